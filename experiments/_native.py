@@ -1,0 +1,314 @@
+"""Numba CPU baseline for batched epsilon-greedy tabular Q-learning.
+
+Every seed trains its own Q table inside a ``prange`` loop. Environments are compiled to
+transition tables (``next_state``, ``reward``, ``done``, each ``n_states x 4``); the
+stochastic grid adds an action slip on top of the simple grid's table. Each seed draws from
+its own splitmix64 stream derived from ``(seed, seed_index)``, so results are deterministic
+and do not depend on the number of threads.
+
+Semantics match ``tests/reference.py``: explore when ``u < epsilon`` and then pick a uniform
+action, otherwise take the first maximising action; the target is ``r + gamma * max Q[s']``
+without terminal masking; an episode ends on ``done`` or after ``max_steps`` steps.
+``train_numpy_reference`` is the same algorithm as plain Python loops with one
+``np.random.RandomState(seed + i)`` per seed (bit-identical to the test reference).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+from numba import njit, prange
+
+N_ACTIONS = 4
+ENVS = ("simple", "windy", "stochastic")
+
+WINDY_ROWS = 7
+WINDY_COLS = 10
+WINDY_START = 3 * WINDY_COLS + 0
+WINDY_GOAL = 3 * WINDY_COLS + 7
+WINDY_WIND = (0, 0, 0, 1, 1, 1, 2, 2, 1, 0)
+
+_DROW = (-1, 0, 1, 0)
+_DCOL = (0, 1, 0, -1)
+
+_MASK64 = (1 << 64) - 1
+_GOLDEN = np.uint64(0x9E3779B97F4A7C15)
+_MIX1 = np.uint64(0xBF58476D1CE4E5B9)
+_MIX2 = np.uint64(0x94D049BB133111EB)
+_INV_2_53 = 1.0 / 9007199254740992.0
+
+Epsilon = float | Sequence[float] | np.ndarray
+
+
+# ----------------------------------------------------------------------------- environments
+
+
+def _clip_move(row: int, col: int, action: int, n_rows: int, n_cols: int) -> tuple[int, int]:
+    row = min(max(row + _DROW[action], 0), n_rows - 1)
+    col = min(max(col + _DCOL[action], 0), n_cols - 1)
+    return row, col
+
+
+def transition_tables(env: str, size: int = 4) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+    """Return ``(next_state, reward, done, start)`` tables for a deterministic grid.
+
+    ``'stochastic'`` shares the tables of ``'simple'``; its slips are applied by the trainer.
+    """
+    if env in ("simple", "stochastic"):
+        n_rows, n_cols, start, goal = size, size, 0, size * size - 1
+        wind = (0,) * size
+        goal_reward, step_reward = 1.0, -0.01
+    elif env == "windy":
+        n_rows, n_cols, start, goal = WINDY_ROWS, WINDY_COLS, WINDY_START, WINDY_GOAL
+        wind = WINDY_WIND
+        goal_reward, step_reward = 0.0, -1.0
+    else:
+        raise ValueError(f"unknown env {env!r}; expected one of {ENVS}")
+
+    n_states = n_rows * n_cols
+    next_state = np.zeros((n_states, N_ACTIONS), dtype=np.int64)
+    reward = np.zeros((n_states, N_ACTIONS), dtype=np.float64)
+    done = np.zeros((n_states, N_ACTIONS), dtype=np.bool_)
+    for s in range(n_states):
+        row0, col0 = divmod(s, n_cols)
+        for a in range(N_ACTIONS):
+            row, col = _clip_move(row0, col0, a, n_rows, n_cols)
+            row = max(row - wind[col0], 0)
+            s2 = row * n_cols + col
+            next_state[s, a] = s2
+            done[s, a] = s2 == goal
+            reward[s, a] = goal_reward if s2 == goal else step_reward
+    return next_state, reward, done, start
+
+
+def _epsilon_schedule(epsilon: Epsilon, n_episodes: int) -> np.ndarray:
+    eps = np.asarray(epsilon, dtype=np.float64)
+    if eps.ndim == 0:
+        return np.full(n_episodes, float(eps))
+    if eps.shape != (n_episodes,):
+        raise ValueError(f"epsilon schedule has shape {eps.shape}, expected ({n_episodes},)")
+    return np.ascontiguousarray(eps)
+
+
+def _effective_p(env: str, p_success: float) -> float:
+    if not 0.0 <= p_success <= 1.0:
+        raise ValueError(f"p_success must be in [0, 1], got {p_success}")
+    return float(p_success) if env == "stochastic" else 1.0
+
+
+# ----------------------------------------------------------------------------- random numbers
+
+
+def _seed_key(seed: int) -> np.uint64:
+    """Scramble a user seed into a 64-bit stream key (one splitmix64 output)."""
+    z = (int(seed) * 0x9E3779B97F4A7C15 + 0x9E3779B97F4A7C15) & _MASK64
+    z = ((z ^ (z >> 30)) * 0xBF58476D1CE4E5B9) & _MASK64
+    z = ((z ^ (z >> 27)) * 0x94D049BB133111EB) & _MASK64
+    return np.uint64(z ^ (z >> 31))
+
+
+@njit(inline="always")
+def _splitmix64(state: np.uint64) -> tuple[np.uint64, np.uint64]:
+    """Advance a splitmix64 state; return ``(new_state, 64-bit output)``."""
+    state = state + _GOLDEN
+    z = state
+    z = (z ^ (z >> np.uint64(30))) * _MIX1
+    z = (z ^ (z >> np.uint64(27))) * _MIX2
+    return state, z ^ (z >> np.uint64(31))
+
+
+@njit(inline="always")
+def _unit(z: np.uint64) -> float:
+    """Map 64 random bits to a float64 uniform on [0, 1)."""
+    return float(z >> np.uint64(11)) * _INV_2_53
+
+
+# ----------------------------------------------------------------------------- numba kernel
+
+
+@njit(parallel=True)
+def _train_kernel(
+    next_state: np.ndarray,
+    reward: np.ndarray,
+    done: np.ndarray,
+    start: int,
+    n_episodes: int,
+    max_steps: int,
+    alpha: float,
+    gamma: float,
+    eps: np.ndarray,
+    p_success: float,
+    key: np.uint64,
+    q_out: np.ndarray,
+    returns: np.ndarray,
+    lengths: np.ndarray,
+) -> None:
+    n_seeds = q_out.shape[0]
+    n_actions = next_state.shape[1]
+    slips = p_success < 1.0
+    for i in prange(n_seeds):
+        # Per-seed stream: start from the i-th output of the key's splitmix64 sequence.
+        _, rng = _splitmix64(key + np.uint64(i) * _GOLDEN)
+        q = q_out[i]
+        for ep in range(n_episodes):
+            e = eps[ep]
+            s = start
+            total = 0.0
+            t = 0
+            while t < max_steps:
+                rng, z = _splitmix64(rng)
+                if _unit(z) < e:
+                    rng, z = _splitmix64(rng)
+                    a = int(_unit(z) * n_actions)
+                else:
+                    a = 0
+                    best = q[s, 0]
+                    for b in range(1, n_actions):
+                        if q[s, b] > best:
+                            best = q[s, b]
+                            a = b
+                # A slip changes the executed move; the update is for the chosen action.
+                move = a
+                if slips:
+                    rng, z = _splitmix64(rng)
+                    if _unit(z) >= p_success:
+                        rng, z = _splitmix64(rng)
+                        other = int(_unit(z) * (n_actions - 1))
+                        move = other if other < a else other + 1
+                s2 = next_state[s, move]
+                r = reward[s, move]
+                finished = done[s, move]
+                m = q[s2, 0]
+                for b in range(1, n_actions):
+                    m = max(m, q[s2, b])
+                q[s, a] += alpha * (r + gamma * m - q[s, a])
+                total += r
+                t += 1
+                s = s2
+                if finished:
+                    break
+            returns[i, ep] = total
+            lengths[i, ep] = t
+
+
+# ----------------------------------------------------------------------------- public API
+
+
+def train_native_with_q(
+    env: str,
+    n_seeds: int,
+    n_episodes: int,
+    max_steps: int,
+    alpha: float,
+    gamma: float,
+    epsilon: Epsilon,
+    p_success: float = 1.0,
+    seed: int = 0,
+    size: int = 4,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Like :func:`train_native`, also returning the final Q tables ``[n_seeds, S, 4]``."""
+    next_state, reward, done, start = transition_tables(env, size)
+    eps = _epsilon_schedule(epsilon, n_episodes)
+    q = np.zeros((n_seeds, next_state.shape[0], N_ACTIONS), dtype=np.float64)
+    returns = np.zeros((n_seeds, n_episodes), dtype=np.float32)
+    lengths = np.zeros((n_seeds, n_episodes), dtype=np.int32)
+    _train_kernel(
+        next_state,
+        reward,
+        done,
+        int(start),
+        int(n_episodes),
+        int(max_steps),
+        float(alpha),
+        float(gamma),
+        eps,
+        _effective_p(env, p_success),
+        _seed_key(seed),
+        q,
+        returns,
+        lengths,
+    )
+    return returns, lengths, q
+
+
+def train_native(
+    env: str,
+    n_seeds: int,
+    n_episodes: int,
+    max_steps: int,
+    alpha: float,
+    gamma: float,
+    epsilon: Epsilon,
+    p_success: float = 1.0,
+    seed: int = 0,
+    size: int = 4,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Train ``n_seeds`` independent Q-learning agents in parallel with Numba.
+
+    ``env`` is ``'simple'`` (``size x size`` grid), ``'windy'`` (7x10) or ``'stochastic'``
+    (simple grid with action success probability ``p_success``; ignored by the other envs).
+    ``epsilon`` is a constant or a per-episode array. Returns per-episode undiscounted
+    ``returns`` (float32) and ``lengths`` (int32), both ``[n_seeds, n_episodes]``.
+    """
+    returns, lengths, _ = train_native_with_q(
+        env, n_seeds, n_episodes, max_steps, alpha, gamma, epsilon, p_success, seed, size
+    )
+    return returns, lengths
+
+
+def train_numpy_reference(
+    env: str,
+    n_seeds: int,
+    n_episodes: int,
+    max_steps: int,
+    alpha: float,
+    gamma: float,
+    epsilon: Epsilon,
+    p_success: float = 1.0,
+    seed: int = 0,
+    size: int = 4,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Sequential NumPy version of :func:`train_native` (same outputs, same semantics).
+
+    Seed ``i`` uses ``np.random.RandomState(seed + i)`` with the draw order of
+    ``tests/reference.py``, so each row reproduces that reference exactly.
+    """
+    next_state, reward, done, start = transition_tables(env, size)
+    eps = _epsilon_schedule(epsilon, n_episodes)
+    p = _effective_p(env, p_success)
+    returns = np.zeros((n_seeds, n_episodes), dtype=np.float32)
+    lengths = np.zeros((n_seeds, n_episodes), dtype=np.int32)
+    for i in range(n_seeds):
+        rng = np.random.RandomState(seed + i)
+        q = np.zeros((next_state.shape[0], N_ACTIONS))
+        for ep in range(n_episodes):
+            e = eps[ep]
+            s = start
+            total = 0.0
+            steps = 0
+            for _ in range(max_steps):
+                a = rng.randint(N_ACTIONS) if rng.random() < e else int(np.argmax(q[s]))
+                # A slip changes the executed move; the update is for the chosen action.
+                move = a
+                if p < 1.0 and rng.random() >= p:
+                    other = rng.randint(N_ACTIONS - 1)
+                    move = other if other < a else other + 1
+                s2 = int(next_state[s, move])
+                r = float(reward[s, move])
+                q[s, a] += alpha * (r + gamma * np.max(q[s2]) - q[s, a])
+                total += r
+                steps += 1
+                finished = done[s, move]
+                s = s2
+                if finished:
+                    break
+            returns[i, ep] = total
+            lengths[i, ep] = steps
+    return returns, lengths
+
+
+def warmup() -> None:
+    """Compile the Numba kernel once (tiny problem) so later timings exclude JIT cost."""
+    for env in ENVS:
+        train_native(env, 2, 2, 5, 0.1, 0.99, 0.2, p_success=0.8)

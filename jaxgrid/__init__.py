@@ -1,0 +1,49 @@
+"""jaxgrid: a JAX-vectorized batch trainer for tabular reinforcement learning.
+
+Thousands of seeds, every epsilon schedule, step size, discount and environment
+parameter of a sweep train together in one compiled call::
+
+    import jaxgrid
+    result = jaxgrid.train("stochastic", env_params={"p_success": [1.0, 0.8, 0.5]},
+                           epsilon=0.1, alpha=0.1, gamma=0.99, n_episodes=2000,
+                           max_steps=100, n_seeds=1000)
+    print(result.summary())
+"""
+
+from jaxgrid._platform import configure_host_devices
+
+configure_host_devices()  # must run before JAX creates its CPU backend
+
+from jaxgrid import envs, learners, schedules  # noqa: E402
+from jaxgrid.envs import (  # noqa: E402
+    CliffWalking,
+    Environment,
+    ExplicitMDP,
+    FrozenLake,
+    SimpleGridWorld,
+    StochasticGridWorld,
+    TabularMDP,
+    WindyGridWorld,
+    make,
+)
+from jaxgrid.result import Result  # noqa: E402
+from jaxgrid.trainer import train  # noqa: E402
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "CliffWalking",
+    "Environment",
+    "ExplicitMDP",
+    "FrozenLake",
+    "Result",
+    "SimpleGridWorld",
+    "StochasticGridWorld",
+    "TabularMDP",
+    "WindyGridWorld",
+    "envs",
+    "learners",
+    "make",
+    "schedules",
+    "train",
+]

@@ -1,0 +1,223 @@
+"""The environment interface shared by every jaxgrid environment.
+
+An environment is a small immutable object that holds *structure* (grid shape, map,
+start and goal cells, the slip model) and a params dataclass that holds everything a
+user may *sweep* (``p_success``, the wind, reward values). Params are pytrees of
+arrays, so a sweep is a params object whose leaves have a leading lane axis.
+
+States are flat integer indices (``row * cols + col`` on grids) and every dynamics
+method is elementwise over arrays of states, so the same code runs for one agent,
+under ``vmap``, or over thousands of lanes inside the compiled training loop.
+
+Two views of the same dynamics are provided:
+
+* ``transition`` / ``reward`` / ``is_terminal``: the sampled step, driven by uniforms
+  in [0, 1) so the caller controls the random stream.
+* ``model``: the exact tabular model ``P[s, a, s']``, ``r[s, a, s']`` and terminal
+  flags, written independently from the sampler; tests check one against the other.
+
+The gymnax-style ``reset(key, params)`` / ``step(key, state, action, params)`` API is
+built on top of the sampled step.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any, ClassVar
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxgrid.rng import uniform24
+
+Array = jax.Array
+
+
+def params_dataclass(cls: type) -> type:
+    """Make ``cls`` a frozen dataclass registered as a pytree (all fields are leaves)."""
+    cls = dataclasses.dataclass(frozen=True)(cls)
+    names = [f.name for f in dataclasses.fields(cls)]
+    return jax.tree_util.register_dataclass(cls, data_fields=names, meta_fields=[])
+
+
+@params_dataclass
+class EnvState:
+    """State of one episode: the flat state index and the steps taken so far."""
+
+    s: Array
+    time: Array
+
+
+@params_dataclass
+class NoParams:
+    """Params of an environment with nothing to sweep."""
+
+
+@dataclasses.dataclass(frozen=True)
+class TabularModel:
+    """Exact model of a finite MDP.
+
+    ``P[s, a, s']`` transition probabilities, ``R[s, a]`` the expected immediate reward,
+    ``terminal[s]`` absorbing states (value 0, never left), ``start`` the start state.
+    Arrays are float64/bool NumPy arrays; this is the format the exact solvers take.
+    """
+
+    P: np.ndarray
+    R: np.ndarray
+    terminal: np.ndarray
+    start: int
+
+    @property
+    def n_states(self) -> int:
+        return int(self.P.shape[0])
+
+    @property
+    def n_actions(self) -> int:
+        return int(self.P.shape[1])
+
+
+class Environment:
+    """Base class; subclasses set the structure attributes and the four dynamics methods."""
+
+    name: ClassVar[str] = "environment"
+    #: Number of uniforms the sampled step consumes (0 for deterministic dynamics).
+    n_uniforms: int = 0
+    n_states: int
+    n_actions: int
+    start_state: int
+    #: Printable action glyphs, used by policy plots.
+    action_glyphs: tuple[str, ...] = ()
+    #: Grid shape ``(rows, cols)`` or ``None`` for non-grid MDPs.
+    grid_shape: tuple[int, int] | None = None
+
+    params_type: ClassVar[type] = NoParams
+
+    # --- params -------------------------------------------------------------------
+    def default_params(self) -> Any:
+        """Params with the environment's documented defaults."""
+        return self.params_type()
+
+    def param_names(self) -> tuple[str, ...]:
+        return tuple(f.name for f in dataclasses.fields(self.params_type))
+
+    def param_shape(self, name: str) -> tuple[int, ...]:
+        """Shape of one setting of the params field ``name`` (``()`` for scalars)."""
+        return tuple(np.shape(getattr(self.default_params(), name)))
+
+    def param_dtype(self, name: str) -> np.dtype:
+        return np.asarray(getattr(self.default_params(), name)).dtype
+
+    def validate_param(self, name: str, value: np.ndarray) -> None:
+        """Raise ``ValueError`` if ``value`` (one setting of ``name``) is out of range."""
+
+    def make_params(self, **values: Any) -> Any:
+        """Default params with some fields replaced; values are validated first."""
+        from jaxgrid.validation import check_env_params
+
+        return check_env_params(self, values)
+
+    # --- dynamics (elementwise over states) ----------------------------------------
+    def transition(
+        self, s: Array, a: Array, u: tuple[Array, ...], params: Any
+    ) -> tuple[Array, Array]:
+        """``(s2, event)`` for states ``s``, actions ``a`` and uniforms ``u``.
+
+        ``event`` is a small non-negative int32 (< 4) that the reward may depend on
+        beyond ``(s, a, s2)``, e.g. "fell off the cliff"; most environments return 0.
+        """
+        raise NotImplementedError
+
+    def reward(self, s: Array, a: Array, s2: Array, event: Array, params: Any) -> Array:
+        """Reward of the transition ``s --a--> s2`` with ``event`` (float32)."""
+        raise NotImplementedError
+
+    def is_terminal(self, s: Array, params: Any) -> Array:
+        """Whether ``s`` ends the episode."""
+        raise NotImplementedError
+
+    def model(self, params: Any | None = None) -> TabularModel:
+        """Exact tabular model for one setting of the params."""
+        raise NotImplementedError
+
+    # --- gymnax-style API ------------------------------------------------------------
+    def reset(self, key: Array, params: Any | None = None) -> tuple[Array, EnvState]:
+        """Start an episode: ``(obs, state)``. Every jaxgrid environment has a fixed start."""
+        del key, params
+        s = jnp.asarray(self.start_state, jnp.int32)
+        return s, EnvState(s=s, time=jnp.asarray(0, jnp.int32))
+
+    def step(
+        self, key: Array, state: EnvState, action: Array, params: Any | None = None
+    ) -> tuple[Array, EnvState, Array, Array, Array, dict]:
+        """One step: ``(obs, state, reward, terminated, truncated, info)``.
+
+        There is no automatic reset and no time limit here (``truncated`` is always
+        False); the training loop applies ``max_steps`` itself.
+        """
+        params = self.default_params() if params is None else params
+        a = jnp.asarray(action, jnp.int32)
+        if self.n_uniforms:
+            keys = jax.random.split(key, self.n_uniforms)
+            u = tuple(uniform24(jax.random.bits(k, dtype=jnp.uint32)) for k in keys)
+        else:
+            u = ()
+        s2, event = self.transition(state.s, a, u, params)
+        r = self.reward(state.s, a, s2, event, params)
+        term = self.is_terminal(s2, params)
+        new = EnvState(s=s2, time=state.time + 1)
+        return s2, new, r, term, jnp.zeros_like(term), {}
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}()"
+
+    # Environments compare by structure so that two equal environments share one
+    # compiled training function (no retracing when a script rebuilds its env).
+    def structure_key(self) -> tuple:
+        return (type(self), repr(self))
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, Environment) and self.structure_key() == other.structure_key()
+
+    def __hash__(self) -> int:
+        return hash(self.structure_key())
+
+
+# --- grid helpers -------------------------------------------------------------------
+# Seed encoding used by the tutorial's grids: 0=up, 1=right, 2=down, 3=left.
+UP, RIGHT, DOWN, LEFT = 0, 1, 2, 3
+ARROWS = ("^", ">", "v", "<")
+
+
+def move(row: Array, col: Array, a: Array, rows: int, cols: int) -> tuple[Array, Array]:
+    """Move on a grid with the tutorial's action encoding, clipping at the edges."""
+    r2 = jnp.where(a == UP, jnp.maximum(row - 1, 0), jnp.where(a == DOWN, jnp.minimum(row + 1, rows - 1), row))
+    c2 = jnp.where(a == RIGHT, jnp.minimum(col + 1, cols - 1), jnp.where(a == LEFT, jnp.maximum(col - 1, 0), col))
+    return r2, c2
+
+
+def move_np(row: int, col: int, a: int, rows: int, cols: int) -> tuple[int, int]:
+    """NumPy/Python twin of :func:`move`, used to build exact models."""
+    if a == UP:
+        row = max(row - 1, 0)
+    elif a == RIGHT:
+        col = min(col + 1, cols - 1)
+    elif a == DOWN:
+        row = min(row + 1, rows - 1)
+    elif a == LEFT:
+        col = max(col - 1, 0)
+    return row, col
+
+
+def divmod_state(s: Array, cols: int) -> tuple[Array, Array]:
+    """``(row, col)`` of flat non-negative states (truncating division is exact here)."""
+    s = jnp.asarray(s, jnp.int32)
+    return jax.lax.div(s, jnp.int32(cols)), jax.lax.rem(s, jnp.int32(cols))
+
+
+def select_by_index(index: Array, table: Array, n: int) -> Array:
+    """``table[..., index]`` as a chain of selects (elementwise; fuses on CPU)."""
+    out = table[..., 0]
+    for j in range(1, n):
+        out = jnp.where(index == j, table[..., j], out)
+    return out

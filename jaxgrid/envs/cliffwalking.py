@@ -1,0 +1,103 @@
+"""CliffWalking, with the dynamics of Gymnasium's ``CliffWalking-v1`` (Sutton & Barto, Example 6.6)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import jax.numpy as jnp
+import numpy as np
+
+from jaxgrid.envs.base import (
+    ARROWS,
+    Environment,
+    TabularModel,
+    divmod_state,
+    move,
+    move_np,
+    params_dataclass,
+)
+from jaxgrid.validation import check_finite_scalar
+
+FELL = 1  # transition event: the agent stepped into the cliff
+
+
+@params_dataclass
+class CliffParams:
+    step_reward: Any = np.float32(-1.0)
+    cliff_reward: Any = np.float32(-100.0)
+
+
+class CliffWalking(Environment):
+    """4x12 grid, start (3, 0), goal (3, 11), cliff along row 3, columns 1..10.
+
+    Identical dynamics to Gymnasium's ``CliffWalking-v1`` (tested against it): actions
+    0=up, 1=right, 2=down, 3=left; moves clipped at the edges; stepping into the cliff
+    gives ``cliff_reward`` (-100) and returns the agent to the start *without* ending the
+    episode; every other step gives ``step_reward`` (-1), including the one that enters
+    the goal, which ends the episode. With ``is_slippery=True`` the agent moves in the
+    intended or either perpendicular direction with probability 1/3 each (Gymnasium's
+    slippery variant); one uniform per step.
+    """
+
+    name = "cliffwalking"
+    params_type = CliffParams
+    action_glyphs = ARROWS
+
+    def __init__(self, is_slippery: bool = False) -> None:
+        self.is_slippery = bool(is_slippery)
+        self.n_uniforms = 1 if self.is_slippery else 0
+        self.rows, self.cols = 4, 12
+        self.grid_shape = (4, 12)
+        self.n_states = 48
+        self.n_actions = 4
+        self.start_state = 3 * 12
+        self.goal_state = 3 * 12 + 11
+
+    def validate_param(self, name: str, value: np.ndarray) -> None:
+        check_finite_scalar(name, value)
+
+    def _is_cliff(self, row, col):
+        return (row == 3) & (col >= 1) & (col <= 10)
+
+    def transition(self, s, a, u, params):
+        if self.is_slippery:
+            k = jnp.minimum(jnp.floor(u[0] * 3.0).astype(jnp.int32), 2)
+            a = (a + 3 + k) % 4  # (a - 1), a, (a + 1) with probability 1/3 each
+        row, col = divmod_state(s, self.cols)
+        r2, c2 = move(row, col, a, self.rows, self.cols)
+        fell = self._is_cliff(r2, c2)
+        s2 = jnp.where(fell, self.start_state, r2 * self.cols + c2)
+        return s2, fell.astype(jnp.int32) * FELL
+
+    def reward(self, s, a, s2, event, params):
+        return jnp.where(event == FELL, params.cliff_reward, params.step_reward).astype(jnp.float32)
+
+    def is_terminal(self, s, params):
+        return s == self.goal_state
+
+    def model(self, params: CliffParams | None = None) -> TabularModel:
+        p = self.default_params() if params is None else params
+        n = self.n_states
+        P = np.zeros((n, 4, n))
+        R = np.zeros((n, 4))
+        terminal = np.zeros(n, bool)
+        terminal[self.goal_state] = True
+        for s in range(n):
+            for a in range(4):
+                if terminal[s]:
+                    P[s, a, s] = 1.0
+                    continue
+                moves = [(a - 1) % 4, a, (a + 1) % 4] if self.is_slippery else [a]
+                for b in moves:
+                    prob = 1.0 / len(moves)
+                    r2, c2 = move_np(s // 12, s % 12, b, 4, 12)
+                    if r2 == 3 and 1 <= c2 <= 10:
+                        P[s, a, self.start_state] += prob
+                        R[s, a] += prob * float(p.cliff_reward)
+                    else:
+                        P[s, a, r2 * 12 + c2] += prob
+                        R[s, a] += prob * float(p.step_reward)
+        return TabularModel(P=P, R=R, terminal=terminal, start=self.start_state)
+
+    def __repr__(self) -> str:
+        return f"CliffWalking(is_slippery={self.is_slippery})"

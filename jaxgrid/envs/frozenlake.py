@@ -1,0 +1,163 @@
+"""FrozenLake, with the dynamics of Gymnasium's ``FrozenLake-v1``."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import jax.numpy as jnp
+import numpy as np
+
+from jaxgrid.envs.base import Environment, TabularModel, divmod_state, params_dataclass
+from jaxgrid.validation import check_finite_scalar, check_in_range
+
+MAPS = {
+    "4x4": ("SFFF", "FHFH", "FFFH", "HFFG"),
+    "8x8": (
+        "SFFFFFFF",
+        "FFFFFFFF",
+        "FFFHFFFF",
+        "FFFFFHFF",
+        "FFFHFFFF",
+        "FHHFFFHF",
+        "FHFFHFHF",
+        "FFFHFFFG",
+    ),
+}
+# Gymnasium's action encoding for FrozenLake (differs from the tutorial's grids).
+LEFT, DOWN, RIGHT, UP = 0, 1, 2, 3
+
+
+@params_dataclass
+class FrozenLakeParams:
+    """``success_rate``: probability of the intended move on slippery ice (Gymnasium: 1/3)."""
+
+    success_rate: Any = np.float32(1.0 / 3.0)
+    goal_reward: Any = np.float32(1.0)
+    hole_reward: Any = np.float32(0.0)
+    frozen_reward: Any = np.float32(0.0)
+
+
+def _inc(row: Any, col: Any, a: Any, nrow: int, ncol: int) -> tuple[Any, Any]:
+    r2 = jnp.where(a == DOWN, jnp.minimum(row + 1, nrow - 1), jnp.where(a == UP, jnp.maximum(row - 1, 0), row))
+    c2 = jnp.where(a == LEFT, jnp.maximum(col - 1, 0), jnp.where(a == RIGHT, jnp.minimum(col + 1, ncol - 1), col))
+    return r2, c2
+
+
+def _inc_np(row: int, col: int, a: int, nrow: int, ncol: int) -> tuple[int, int]:
+    if a == LEFT:
+        col = max(col - 1, 0)
+    elif a == DOWN:
+        row = min(row + 1, nrow - 1)
+    elif a == RIGHT:
+        col = min(col + 1, ncol - 1)
+    elif a == UP:
+        row = max(row - 1, 0)
+    return row, col
+
+
+class FrozenLake(Environment):
+    """Cross a frozen lake from S to G without falling into a hole H.
+
+    Identical dynamics to Gymnasium's ``FrozenLake-v1`` (tested against it): actions
+    0=left, 1=down, 2=right, 3=up (Gymnasium's encoding); on slippery ice the agent
+    moves in the intended direction with probability ``success_rate`` and in each
+    perpendicular direction, ``(a - 1) % 4`` and ``(a + 1) % 4``, with
+    ``(1 - success_rate) / 2``; moves are clipped at the edges. Entering G gives
+    ``goal_reward`` (1), entering H ``hole_reward`` (0), anything else
+    ``frozen_reward`` (0); G and H end the episode. One uniform per step.
+    """
+
+    name = "frozenlake"
+    params_type = FrozenLakeParams
+    action_glyphs = ("<", "v", ">", "^")
+    n_uniforms = 1
+
+    def __init__(
+        self, map_name: str = "4x4", is_slippery: bool = True, desc: Sequence[str] | None = None
+    ) -> None:
+        if desc is None:
+            if map_name not in MAPS:
+                raise ValueError(f"unknown map_name {map_name!r}; known: {', '.join(MAPS)}")
+            desc = MAPS[map_name]
+        rows = [str(r) for r in desc]
+        if not rows or any(len(r) != len(rows[0]) for r in rows):
+            raise ValueError(f"desc must be equal-length strings, got {desc!r}")
+        letters = "".join(rows)
+        if set(letters) - set("SFHG"):
+            raise ValueError(f"desc may only contain S, F, H, G, got {desc!r}")
+        if letters.count("S") != 1 or "G" not in letters:
+            raise ValueError(f"desc needs exactly one S and at least one G, got {desc!r}")
+        self.desc = tuple(rows)
+        self.is_slippery = bool(is_slippery)
+        self.n_actions = 4
+        self.grid_shape = (len(rows), len(rows[0]))
+        self.n_states = len(letters)
+        self.start_state = letters.index("S")
+        self._letters = letters
+        self._goal = np.array([c == "G" for c in letters])
+        self._hole = np.array([c == "H" for c in letters])
+
+    def validate_param(self, name: str, value: np.ndarray) -> None:
+        if name == "success_rate":
+            check_in_range("success_rate", value, 0.0, 1.0)
+        else:
+            check_finite_scalar(name, value)
+
+    def transition(self, s, a, u, params):
+        nrow, ncol = self.grid_shape
+        if self.is_slippery:
+            fail = (1.0 - params.success_rate) / 2.0
+            b = jnp.where(u[0] < fail, (a + 3) % 4, jnp.where(u[0] < fail + params.success_rate, a, (a + 1) % 4))
+        else:
+            b = a
+        row, col = divmod_state(s, ncol)
+        r2, c2 = _inc(row, col, b, nrow, ncol)
+        s2 = r2 * ncol + c2
+        # Terminal cells are absorbing.
+        s2 = jnp.where(self.is_terminal(s, params), s, s2)
+        return s2, jnp.zeros_like(s2)
+
+    def _mask(self, s, mask: np.ndarray):
+        hit = jnp.zeros(jnp.shape(s), bool)
+        for i in np.flatnonzero(mask):
+            hit = hit | (s == int(i))
+        return hit
+
+    def reward(self, s, a, s2, event, params):
+        goal = self._mask(s2, self._goal)
+        hole = self._mask(s2, self._hole)
+        r = jnp.where(goal, params.goal_reward, jnp.where(hole, params.hole_reward, params.frozen_reward))
+        return jnp.where(self.is_terminal(s, params), 0.0, r).astype(jnp.float32)
+
+    def is_terminal(self, s, params):
+        return self._mask(s, self._goal | self._hole)
+
+    def model(self, params: FrozenLakeParams | None = None) -> TabularModel:
+        p = self.default_params() if params is None else params
+        nrow, ncol = self.grid_shape
+        n = self.n_states
+        sr = float(p.success_rate)
+        P = np.zeros((n, 4, n))
+        R = np.zeros((n, 4))
+        terminal = self._goal | self._hole
+        for s in range(n):
+            for a in range(4):
+                if terminal[s]:
+                    P[s, a, s] = 1.0
+                    continue
+                if self.is_slippery:
+                    outcomes = [((a - 1) % 4, (1 - sr) / 2), (a, sr), ((a + 1) % 4, (1 - sr) / 2)]
+                else:
+                    outcomes = [(a, 1.0)]
+                for b, prob in outcomes:
+                    r2, c2 = _inc_np(s // ncol, s % ncol, b, nrow, ncol)
+                    s2 = r2 * ncol + c2
+                    P[s, a, s2] += prob
+                    letter = self._letters[s2]
+                    rew = {"G": p.goal_reward, "H": p.hole_reward}.get(letter, p.frozen_reward)
+                    R[s, a] += prob * float(rew)
+        return TabularModel(P=P, R=R, terminal=terminal.copy(), start=self.start_state)
+
+    def __repr__(self) -> str:
+        return f"FrozenLake(desc={self.desc!r}, is_slippery={self.is_slippery})"

@@ -1,0 +1,87 @@
+"""The tutorial's 4x4 grid world (any ``size``), deterministic."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import jax.numpy as jnp
+import numpy as np
+
+from jaxgrid.envs.base import (
+    ARROWS,
+    Environment,
+    TabularModel,
+    divmod_state,
+    move,
+    move_np,
+    params_dataclass,
+)
+from jaxgrid.validation import check_finite_scalar, check_int
+
+
+@params_dataclass
+class GridParams:
+    """Rewards of the grid worlds: ``goal_reward`` on entering the goal, else ``step_reward``."""
+
+    goal_reward: Any = np.float32(1.0)
+    step_reward: Any = np.float32(-0.01)
+
+
+class SimpleGridWorld(Environment):
+    """``size x size`` grid; start top-left, goal bottom-right (the tutorial's SimpleGridWorld).
+
+    Actions 0=up, 1=right, 2=down, 3=left; moves that would leave the grid leave the agent
+    in place. Entering the goal gives ``goal_reward`` (+1) and ends the episode; every
+    other step gives ``step_reward`` (-0.01). States are ``row * size + col``.
+    """
+
+    name = "simple"
+    params_type = GridParams
+    action_glyphs = ARROWS
+
+    def __init__(self, size: int = 4) -> None:
+        self.size = check_int("size", size, minimum=2)
+        self.grid_shape = (self.size, self.size)
+        self.n_states = self.size * self.size
+        self.n_actions = 4
+        self.start_state = 0
+        self.goal_state = self.n_states - 1
+
+    def validate_param(self, name: str, value: np.ndarray) -> None:
+        check_finite_scalar(name, value)
+
+    def transition(self, s, a, u, params):
+        row, col = divmod_state(s, self.size)
+        r2, c2 = move(row, col, a, self.size, self.size)
+        return r2 * self.size + c2, jnp.zeros_like(r2)
+
+    def reward(self, s, a, s2, event, params):
+        return jnp.where(s2 == self.goal_state, params.goal_reward, params.step_reward).astype(
+            jnp.float32
+        )
+
+    def is_terminal(self, s, params):
+        return s == self.goal_state
+
+    def model(self, params: GridParams | None = None) -> TabularModel:
+        p = self.default_params() if params is None else params
+        n, size = self.n_states, self.size
+        P = np.zeros((n, 4, n))
+        R = np.zeros((n, 4))
+        terminal = np.zeros(n, bool)
+        terminal[self.goal_state] = True
+        for s in range(n):
+            for a in range(4):
+                if terminal[s]:
+                    P[s, a, s] = 1.0
+                    continue
+                r2, c2 = move_np(s // size, s % size, a, size, size)
+                s2 = r2 * size + c2
+                P[s, a, s2] = 1.0
+                R[s, a] = float(p.goal_reward) if s2 == self.goal_state else float(p.step_reward)
+        return TabularModel(P=P, R=R, terminal=terminal, start=self.start_state)
+
+    def __repr__(self) -> str:
+        return f"SimpleGridWorld(size={self.size})"
+
+

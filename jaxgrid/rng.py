@@ -1,0 +1,65 @@
+"""Counter-based random numbers for the training loop.
+
+Every lane (one seed of one setting) owns a 64-bit key derived from the root seed
+and its seed index, and the random words it consumes at its global step ``t`` are
+``threefry2x32(key, (t, stream))``. The stream of a lane therefore depends only on
+``(seed, seed index)``: not on how many seeds run beside it, on the other settings,
+on chunking or on the device count, which is what makes results bitwise
+reproducible. Settings share streams by seed index (common random numbers), so
+comparisons between settings are paired by seed.
+
+``threefry2x32`` is the Threefry-2x32 block cipher with 20 rounds (Salmon et al.,
+2011), bit-identical to :func:`jax.extend.random.threefry_2x32` (tested). It is
+written here as plain unrolled ``uint32`` arithmetic because that lowers to a single
+vectorised loop fusion on CPU, whereas the library primitive lowers to a rolled loop
+that cannot fuse with the training step.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+_ROTATIONS = ((13, 15, 26, 6), (17, 29, 16, 24))
+_PARITY = np.uint32(0x1BD11BDA)
+_INV_2_24 = np.float32(2.0**-24)
+
+
+def _rotl(x: jax.Array, r: int) -> jax.Array:
+    return (x << np.uint32(r)) | (x >> np.uint32(32 - r))
+
+
+def threefry2x32(
+    k0: jax.Array, k1: jax.Array, x0: jax.Array, x1: jax.Array
+) -> tuple[jax.Array, jax.Array]:
+    """Threefry-2x32-20 of the counter ``(x0, x1)`` under key ``(k0, k1)``; uint32 in/out."""
+    ks = (k0, k1, k0 ^ k1 ^ _PARITY)
+    x0 = x0 + ks[0]
+    x1 = x1 + ks[1]
+    for i in range(5):
+        for r in _ROTATIONS[i % 2]:
+            x0 = x0 + x1
+            x1 = _rotl(x1, r) ^ x0
+        x0 = x0 + ks[(i + 1) % 3]
+        x1 = x1 + ks[(i + 2) % 3] + np.uint32(i + 1)
+    return x0, x1
+
+
+def random_word(k0: jax.Array, k1: jax.Array, t: jax.Array, stream: int) -> jax.Array:
+    """One uint32 word per lane for global step ``t`` and a fixed ``stream`` number."""
+    t = jnp.broadcast_to(jnp.asarray(t, jnp.uint32), jnp.shape(k0))
+    return threefry2x32(k0, k1, t, jnp.full(jnp.shape(k0), stream, jnp.uint32))[0]
+
+
+def uniform24(word: jax.Array) -> jax.Array:
+    """Float32 in [0, 1) from the top 24 bits of ``word`` (exactly representable)."""
+    return (word >> np.uint32(8)).astype(jnp.float32) * _INV_2_24
+
+
+def lane_keys(seed: int, seed_index: np.ndarray) -> np.ndarray:
+    """Keys ``fold_in(PRNGKey(seed), i)`` for each seed index, as uint32 [n, 2]."""
+    root = jax.random.PRNGKey(seed)
+    idx = jnp.asarray(seed_index, dtype=jnp.uint32)
+    keys = jax.vmap(lambda i: jax.random.fold_in(root, i))(idx)
+    return np.asarray(keys, dtype=np.uint32).reshape(-1, 2)
