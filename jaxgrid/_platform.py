@@ -14,6 +14,8 @@ from __future__ import annotations
 import os
 
 _DEVICE_FLAG = "--xla_force_host_platform_device_count"
+# Known to jaxlib 0.10 (the range pyproject.toml pins); unknown XLA flags are fatal.
+_YNN_FLAG = "--xla_cpu_experimental_ynn_fusion_type"
 
 
 def requested_cpu_devices() -> int:
@@ -33,9 +35,19 @@ def requested_cpu_devices() -> int:
 
 
 def configure_host_devices() -> None:
-    """Add the host-device-count flag to ``XLA_FLAGS`` unless the user set one."""
+    """Add jaxgrid's CPU flags to ``XLA_FLAGS`` unless the user set them.
+
+    Besides the device count, jaxgrid turns off XLA:CPU's experimental YNNPACK fusions
+    (``--xla_cpu_experimental_ynn_fusion_type=``): the training loop consists of small
+    elementwise fusions, which these library calls slow down and take longer to
+    compile. ``JAXGRID_XLA_TUNING=0`` leaves that flag alone.
+    """
     n = requested_cpu_devices()
     flags = os.environ.get("XLA_FLAGS", "")
-    if n == 0 or _DEVICE_FLAG in flags:
+    if n == 0:
         return
-    os.environ["XLA_FLAGS"] = f"{flags} {_DEVICE_FLAG}={n}".strip()
+    if _DEVICE_FLAG not in flags:
+        flags = f"{flags} {_DEVICE_FLAG}={n}"
+    if os.environ.get("JAXGRID_XLA_TUNING", "1") != "0" and _YNN_FLAG not in flags:
+        flags = f"{flags} {_YNN_FLAG}="
+    os.environ["XLA_FLAGS"] = flags.strip()

@@ -60,7 +60,26 @@ from jaxgrid import learners
 from jaxgrid.envs.base import Environment
 from jaxgrid.rng import random_word, uniform24
 
+#: Largest block; its Q-tables (S*A*B floats) should stay in the core's L2 cache.
+MAX_LANES_PER_BLOCK = 2048
+#: Blocks hold a multiple of this many lanes, so vector loops have no remainder.
+LANE_QUANTUM = 128
 LANES_PER_BLOCK = 256
+
+
+def block_layout(n_lanes: int, n_devices: int) -> tuple[int, int]:
+    """``(lanes_per_block, padded_lanes)`` for a call over ``n_lanes`` lanes.
+
+    Each device gets the same number of equal blocks of at most
+    ``MAX_LANES_PER_BLOCK`` lanes (a multiple of ``LANE_QUANTUM``), with as little
+    padding as possible. A lane's result does not depend on the layout (tested
+    bitwise), only on its own key and setting.
+    """
+    per_device = -(-n_lanes // n_devices)
+    n_blocks = -(-per_device // MAX_LANES_PER_BLOCK)
+    block = -(-per_device // n_blocks)
+    block = -(-block // LANE_QUANTUM) * LANE_QUANTUM
+    return block, block * n_blocks * n_devices
 
 _AGENT, _ACTION, _TIE, _ENV = 0, 1, 2, 3
 

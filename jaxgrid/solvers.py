@@ -6,7 +6,9 @@ Every function takes the tabular model used throughout jaxgrid:
   ``s'`` after taking ``a`` in ``s``; rows of non-terminal states sum to 1.
 * ``R``: float ``[..., S, A]``, the expected immediate reward of ``(s, a)``.
 * ``terminal``: bool ``[..., S]``, absorbing states. Their value is *defined* as 0 and
-  their rows of ``P`` and ``R`` are ignored (they may hold anything finite or not).
+  transitions out of them are ignored: their rows of ``P`` (and of a policy ``pi``) are
+  neither validated nor used and may hold anything, even NaN. ``R`` must be finite
+  everywhere, although its terminal rows are not used either.
 * ``gamma``: discount, scalar or ``[...]``, in ``[0, 1]``.
 
 The leading ``...`` are batch axes and broadcast against each other (NumPy rules), so a
@@ -572,7 +574,9 @@ def policy_iteration(
     ``-inf`` during the iteration (the stochastic-shortest-path convention: improper
     policies are assumed to be infinitely bad), so improvement steers towards proper
     policies. An eager call raises ``ValueError`` if the final values are not finite
-    (no policy terminates from some state) and warns when ``max_iter`` was hit.
+    (no policy terminates from some state) and warns when ``max_iter`` was hit; ``V``
+    and ``Q`` are then those of the last evaluated policy and ``policy`` its greedy
+    improvement.
 
     Args:
       P, R, terminal, gamma: as in ``policy_evaluation``.

@@ -275,18 +275,10 @@ def train(
         env_params=env_params,
     )
     devs = resolve_devices(devices)
-    spec = loop.LoopSpec(
-        env=env,
-        algo=algo,
-        n_episodes=n_episodes,
-        tie_break=tie_break,
-        learn=_learn,
-        discounted=bool(discounted),
-    )
     S, A = env.n_states, env.n_actions
     n_lanes = sweep.n_settings * n_seeds
     q0_all = _initial_tables(q_init, S, A, n_lanes)
-    unit = spec.lanes_per_block * len(devs)
+    unit = loop.LANE_QUANTUM * len(devs)
     per_lane = n_episodes * (8 + (4 if discounted else 0)) + S * A * 8
     if chunk_seeds is None:
         chunk = max(unit, (memory_budget // per_lane) // unit * unit)
@@ -306,6 +298,16 @@ def train(
             f"(about {unit * per_lane} bytes); raise memory_budget"
         )
     chunk = min(chunk, -(-n_lanes // unit) * unit)
+    block, chunk = loop.block_layout(chunk, len(devs))
+    spec = loop.LoopSpec(
+        env=env,
+        algo=algo,
+        n_episodes=n_episodes,
+        tie_break=tie_break,
+        learn=_learn,
+        discounted=bool(discounted),
+        lanes_per_block=block,
+    )
 
     settings = sweep.setting_arrays()
     setting_of_lane = np.repeat(np.arange(sweep.n_settings), n_seeds)

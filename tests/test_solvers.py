@@ -352,14 +352,15 @@ def test_grid_world_undiscounted_and_truncated():
 
 def test_gamma_one_partially_defined_and_under_jit():
     # 0 -> 1 -> terminal 2 is fine; 3 <-> 4 loop forever; 5 -> 3 may never terminate.
-    S = 6
-    P = np.zeros((S, 1, S))
-    P[0, 0, 1] = P[1, 0, 2] = P[2, 0, 2] = 1
-    P[3, 0, 4] = P[4, 0, 3] = 1
-    P[5, 0, 3] = P[5, 0, 2] = 0.5
-    R = np.ones((S, 1))
+    # (Shape [N_S, N_A] with identical actions, to reuse compiled code.)
+    S = N_S
+    P = np.zeros((S, N_A, S))
+    P[0, :, 1] = P[1, :, 2] = P[2, :, 2] = 1
+    P[3, :, 4] = P[4, :, 3] = 1
+    P[5, :, 3] = P[5, :, 2] = 0.5
+    R = np.ones((S, N_A))
     terminal = np.array([0, 0, 1, 0, 0, 0], bool)
-    pi = np.ones((S, 1))
+    pi = one_hot(np.zeros(S, int), N_A)
     with pytest.raises(ValueError, match=r"\(3,\), \(4,\), \(5,\)"):
         solvers.policy_evaluation(P, R, terminal, pi, 1.0)
     V = jax.jit(solvers.policy_evaluation)(P, R, terminal, pi, 1.0)
@@ -388,6 +389,7 @@ def test_batched_stack_equals_separate_solves():
         "pi": solvers.policy_iteration(P, R, terminal, gamma),
         "fh": solvers.finite_horizon_value(P, R, terminal, gamma, 4),
         "fe": solvers.finite_horizon_evaluation(P, R, terminal, pi, gamma, 4),
+        "fe_scalar_gamma": solvers.finite_horizon_evaluation(P, R, terminal, pi, 0.9, 4),
     }
     for i in range(3):
         a = (P[i], R[i], terminal[i])
@@ -397,6 +399,7 @@ def test_batched_stack_equals_separate_solves():
             "pi": solvers.policy_iteration(*a, gamma[i]),
             "fh": solvers.finite_horizon_value(*a, gamma[i], 4),
             "fe": solvers.finite_horizon_evaluation(*a, pi[i], gamma[i], 4),
+            "fe_scalar_gamma": solvers.finite_horizon_evaluation(*a, pi[i], 0.9, 4),
         }
         for k, v in single.items():
             for b, s in zip(jax.tree.leaves(batched[k]), jax.tree.leaves(v), strict=True):

@@ -1,0 +1,316 @@
+"""Labelled results on disk: xarray datasets, netCDF files and tidy data frames.
+
+``to_xarray`` turns a :class:`~jaxgrid.result.Result` into an :class:`xarray.Dataset`
+with dimensions ``(*sweep axes, seed, episode, state, action)``; ``save`` writes it as
+netCDF (h5netcdf engine) atomically and ``load`` reads it back into a ``Result`` whose
+arrays, axes, coordinates and config equal the saved ones exactly. ``to_dataframe``
+gives the tidy long format (one row per setting x seed x episode, or per setting x
+seed) that seaborn and rliable take.
+
+xarray, pandas and h5netcdf are optional: install them with ``pip install jaxgrid[io]``.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import importlib
+import json
+import os
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from jaxgrid.result import Result
+
+__all__ = ["load", "save", "to_csv", "to_dataframe", "to_parquet", "to_xarray"]
+
+#: Identifies files written by :func:`save`.
+FORMAT = "jaxgrid-result"
+FORMAT_VERSION = 1
+
+_SEED_VARS = ("explore_counts", "states_visited")
+_UMASK = os.umask(0o022)
+os.umask(_UMASK)
+_EPISODE_VARS = ("returns", "lengths", "discounted_returns")
+
+
+def _require(module: str, what: str) -> Any:
+    try:
+        return importlib.import_module(module)
+    except ImportError as err:
+        raise ImportError(
+            f"{what} needs the optional package {module!r} ({err}); install the extra with "
+            "`pip install jaxgrid[io]`"
+        ) from None
+
+
+# --- exact JSON for configs and coordinates -------------------------------------------
+def _encode(obj: Any) -> Any:
+    """Plain JSON data from configs/coords; tuples and arrays are tagged to round-trip."""
+    if isinstance(obj, tuple):
+        return {"__tuple__": [_encode(v) for v in obj]}
+    if isinstance(obj, list):
+        return [_encode(v) for v in obj]
+    if isinstance(obj, dict):
+        return {str(k): _encode(v) for k, v in obj.items()}
+    if isinstance(obj, np.ndarray):
+        return {"__ndarray__": _encode(obj.tolist()), "dtype": obj.dtype.str}
+    if isinstance(obj, np.generic):
+        return obj.item()
+    return obj
+
+
+def _decode(obj: Any) -> Any:
+    if isinstance(obj, list):
+        return [_decode(v) for v in obj]
+    if isinstance(obj, dict):
+        if set(obj) == {"__tuple__"}:
+            return tuple(_decode(v) for v in obj["__tuple__"])
+        if set(obj) == {"__ndarray__", "dtype"}:
+            return np.asarray(_decode(obj["__ndarray__"]), dtype=np.dtype(obj["dtype"]))
+        return {k: _decode(v) for k, v in obj.items()}
+    return obj
+
+
+def dumps(obj: Any) -> str:
+    """JSON text of a config/coords structure (tuples and arrays preserved by :func:`loads`)."""
+    return json.dumps(_encode(obj), sort_keys=False)
+
+
+def loads(text: str) -> Any:
+    return _decode(json.loads(text))
+
+
+# --- coordinates ------------------------------------------------------------------------
+def _label(v: Any) -> str:
+    if isinstance(v, tuple | list):
+        return ",".join(_label(x) for x in v)
+    return str(v)
+
+
+def _coord_array(values: list[Any]) -> np.ndarray:
+    """Index values of a sweep axis: numbers stay numbers, anything else becomes a label."""
+    if all(isinstance(v, bool | int | float | np.number) and not isinstance(v, bool)
+           for v in values):
+        return np.asarray(values)
+    return np.asarray([_label(v) for v in values], dtype=object)
+
+
+def to_xarray(result: Result):
+    """The result as an :class:`xarray.Dataset`.
+
+    Dimensions ``(*sweep axes, seed, episode, state, action)``; data variables
+    ``returns``, ``lengths``, ``q``, ``explore_counts``, ``states_visited`` (and
+    ``discounted_returns`` when recorded). Sweep axes are index coordinates (schedule
+    labels and vector parameters such as ``wind`` as string labels; a vector parameter
+    also gets a ``<name>_value`` coordinate with an extra ``<name>_component`` dim).
+    ``attrs`` hold the config as JSON, the jaxgrid and JAX versions, the root seed and
+    the creation time.
+    """
+    xr = _require("xarray", "to_xarray")
+    import jax
+
+    import jaxgrid
+
+    axes = tuple(result.axes)
+    for name in axes:
+        if name in ("seed", "episode", "state", "action"):
+            raise ValueError(f"sweep axis name {name!r} clashes with a jaxgrid dimension")
+    seed_dims = (*axes, "seed")
+    data: dict[str, Any] = {
+        "returns": ((*seed_dims, "episode"), result.returns),
+        "lengths": ((*seed_dims, "episode"), result.lengths),
+        "q": ((*seed_dims, "state", "action"), result.q),
+        "explore_counts": (seed_dims, result.explore_counts),
+        "states_visited": (seed_dims, result.states_visited),
+    }
+    if result.discounted_returns is not None:
+        data["discounted_returns"] = ((*seed_dims, "episode"), result.discounted_returns)
+    S, A = result.q.shape[-2:]
+    coords: dict[str, Any] = {
+        "seed": np.arange(result.n_seeds),
+        "episode": np.arange(result.n_episodes),
+        "state": np.arange(S),
+        "action": np.arange(A),
+    }
+    for name in axes:
+        values = list(result.coords[name])
+        coords[name] = _coord_array(values)
+        if values and isinstance(values[0], tuple | list):
+            try:
+                vec = np.asarray(values)
+            except ValueError:
+                vec = None
+            if vec is not None and vec.ndim == 2:
+                coords[f"{name}_value"] = ((name, f"{name}_component"), vec)
+    attrs = {
+        "format": FORMAT,
+        "format_version": FORMAT_VERSION,
+        "config": dumps(result.config),
+        "axes": dumps(list(axes)),
+        "coords": dumps({a: list(result.coords[a]) for a in axes}),
+        "jaxgrid_version": jaxgrid.__version__,
+        "jax_version": jax.__version__,
+        "seed": int(result.config.get("seed", 0)),
+        "total_steps": int(result.total_steps),
+        "wall_time": float(result.wall_time),
+        "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
+    }
+    return xr.Dataset(data, coords=coords, attrs=attrs)
+
+
+def from_xarray(ds) -> Result:
+    """The :class:`~jaxgrid.result.Result` stored in a dataset made by :func:`to_xarray`."""
+    if ds.attrs.get("format") != FORMAT:
+        raise ValueError("this dataset was not written by jaxgrid.io (no 'format' attribute)")
+    axes = tuple(loads(ds.attrs["axes"]))
+    coords = loads(ds.attrs["coords"])
+    order = {
+        "q": (*axes, "seed", "state", "action"),
+        **{v: (*axes, "seed") for v in _SEED_VARS},
+        **{v: (*axes, "seed", "episode") for v in _EPISODE_VARS},
+    }
+
+    def get(name: str) -> np.ndarray | None:
+        if name not in ds:
+            return None
+        return np.ascontiguousarray(ds[name].transpose(*order[name]).values)
+
+    return Result(
+        returns=get("returns"),
+        lengths=get("lengths"),
+        q=get("q"),
+        explore_counts=get("explore_counts"),
+        states_visited=get("states_visited"),
+        discounted_returns=get("discounted_returns"),
+        axes=axes,
+        coords={a: list(coords[a]) for a in axes},
+        config=loads(ds.attrs["config"]),
+        total_steps=int(ds.attrs.get("total_steps", 0)),
+        wall_time=float(ds.attrs.get("wall_time", 0.0)),
+    )
+
+
+# --- files ------------------------------------------------------------------------------
+def atomic_write(path: str | os.PathLike, write) -> Path:
+    """Call ``write(tmp_path)`` on a temporary file beside ``path``, then rename it over ``path``.
+
+    Readers see either the old file or the complete new one, never a partial write.
+    """
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.close(fd)
+    try:
+        os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp's 0600 -> what open() would have made
+        write(tmp)
+        with open(tmp, "rb+") as f:
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return path
+
+
+def save(result: Result, path: str | os.PathLike, *, compress: bool = True) -> Path:
+    """Write ``result`` as a netCDF-4 file (h5netcdf engine), atomically.
+
+    The file is written to a temporary file in the same folder and renamed into place,
+    so an interrupted save never leaves a partial ``path``.
+    """
+    _require("h5netcdf", "save")
+    ds = to_xarray(result)
+    encoding = {}
+    for name in ds.data_vars:
+        enc: dict[str, Any] = {"_FillValue": None}
+        if compress:
+            enc.update(zlib=True, complevel=4, shuffle=True)
+        encoding[name] = enc
+    path = Path(path)
+    if not path.parent.is_dir():
+        raise FileNotFoundError(f"cannot save to {str(path)!r}: folder {str(path.parent)!r} "
+                                "does not exist")
+    return atomic_write(
+        path, lambda tmp: ds.to_netcdf(tmp, engine="h5netcdf", encoding=encoding)
+    )
+
+
+def load(path: str | os.PathLike) -> Result:
+    """Read a file written by :func:`save` (or ``run_sweep``) back into a ``Result``."""
+    xr = _require("xarray", "load")
+    _require("h5netcdf", "load")
+    path = Path(path)
+    if path.is_dir():
+        path = path / "result.nc"
+    if not path.exists():
+        raise FileNotFoundError(f"no such result file: {str(path)!r}")
+    with xr.open_dataset(
+        path, engine="h5netcdf", mask_and_scale=False, decode_times=False,
+        decode_timedelta=False,
+    ) as ds:
+        ds.load()
+        return from_xarray(ds)
+
+
+# --- tidy frames ------------------------------------------------------------------------
+def to_dataframe(result: Result, what: str = "returns", last: int = 100,
+                 value_name: str = "value"):
+    """Tidy long-format :class:`pandas.DataFrame` of one quantity.
+
+    ``what``: ``"returns"``, ``"lengths"`` or ``"discounted_returns"`` give one row per
+    setting x seed x episode; ``"final"`` (mean return of the last ``last`` episodes),
+    ``"explore_counts"`` or ``"states_visited"`` one row per setting x seed. Columns: one
+    per sweep axis (schedule and vector labels as strings), ``seed``, ``episode`` (per
+    episode quantities only) and ``value_name``.
+    """
+    pd = _require("pandas", "to_dataframe")
+    per_episode = {"returns", "lengths", "discounted_returns"}
+    per_seed = {"final", "explore_counts", "states_visited"}
+    if what not in per_episode | per_seed:
+        raise ValueError(
+            f"what must be one of {sorted(per_episode | per_seed)}, got {what!r}"
+        )
+    if what == "final":
+        if last < 1:
+            raise ValueError(f"last must be a positive integer, got {last}")
+        values = result.final_return(last)
+    else:
+        values = getattr(result, what)
+        if values is None:
+            raise ValueError(f"this result has no {what} (train with discounted=True)")
+    shape = values.shape
+    grids = np.indices(shape, sparse=False).reshape(len(shape), -1) if values.size else None
+    cols: dict[str, Any] = {}
+    for i, name in enumerate(result.axes):
+        labels = _coord_array(list(result.coords[name]))
+        cols[name] = labels[grids[i]] if grids is not None else labels[:0]
+    k = len(result.axes)
+    cols["seed"] = grids[k] if grids is not None else np.zeros(0, int)
+    if what in per_episode:
+        cols["episode"] = grids[k + 1] if grids is not None else np.zeros(0, int)
+    cols[value_name] = values.reshape(-1)
+    return pd.DataFrame(cols)
+
+
+def to_csv(result: Result, path: str | os.PathLike, what: str = "returns", last: int = 100,
+           value_name: str = "value") -> Path:
+    """Write :func:`to_dataframe` as CSV (atomically)."""
+    df = to_dataframe(result, what, last, value_name)
+    return atomic_write(path, lambda tmp: df.to_csv(tmp, index=False))
+
+
+def to_parquet(result: Result, path: str | os.PathLike, what: str = "returns",
+               last: int = 100, value_name: str = "value") -> Path:
+    """Write :func:`to_dataframe` as Parquet (needs ``pyarrow``), atomically."""
+    try:
+        importlib.import_module("pyarrow")
+    except ImportError:
+        raise ImportError(
+            "to_parquet needs the optional package 'pyarrow'; install it with "
+            "`pip install pyarrow` (or use to_csv)"
+        ) from None
+    df = to_dataframe(result, what, last, value_name)
+    return atomic_write(path, lambda tmp: df.to_parquet(tmp, index=False))

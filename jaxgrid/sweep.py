@@ -1,0 +1,619 @@
+"""Chunked, resumable and shardable sweeps on disk.
+
+:func:`run_sweep` splits the seed axis of a :func:`jaxgrid.train` call into chunks of
+``chunk_seeds`` seeds. Each chunk trains every setting for its seeds in one compiled call
+(every chunk has the same lane count, the last one padded, so nothing recompiles) and is
+written atomically to ``out_dir/chunks/chunk-NNNNN.npz``; ``out_dir/manifest.json``
+records the configuration, its hash and a SHA-256 checksum per finished chunk. A rerun
+skips the chunks that are complete and valid and recomputes the rest (a chunk file that
+is missing from the manifest, truncated or otherwise corrupt is never trusted). At the
+end the chunks are merged into ``out_dir/result.nc``, bitwise equal to one uninterrupted
+``train`` call: seed ``i``'s result depends only on ``(seed, setting, i)``.
+
+For job arrays, ``run_sweep(..., shard=(i, N))`` runs only the chunks whose index is
+``i`` modulo ``N``; :func:`merge` assembles ``result.nc`` once every chunk exists.
+
+Layout of ``out_dir``::
+
+    manifest.json              config, config hash, layout, finished chunks + sha256
+    chunks/chunk-00000.npz     arrays of one chunk, (setting, seed, ...) each
+    result.nc                  merged result (jaxgrid.io.save format)
+    summary.nc                 summary_only=True: per-episode aggregates instead
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import json
+import os
+import time
+import warnings
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from jaxgrid import io as jio
+from jaxgrid import loop
+from jaxgrid.learners import ALGORITHMS
+from jaxgrid.result import Result
+from jaxgrid.trainer import (
+    DEFAULT_MEMORY_BUDGET,
+    Sweep,
+    _coord,
+    _initial_tables,
+    _lane_inputs,
+    resolve_devices,
+    resolve_env,
+)
+from jaxgrid.validation import check_choice, check_int
+
+__all__ = ["merge", "run_sweep", "sweep_status"]
+
+MANIFEST = "manifest.json"
+RESULT = "result.nc"
+SUMMARY = "summary.nc"
+_FORMAT = "jaxgrid-sweep"
+_FORMAT_VERSION = 1
+#: Config keys that do not change any number of the result (ignored when resuming).
+_NEUTRAL_KEYS = ("devices",)
+_ARRAYS = ("returns", "lengths", "q", "explore_counts", "states_visited", "discounted_returns")
+
+
+# --- the plan: train()'s validation, for one chunk of seeds at a time ---------------------
+class _Plan:
+    """Everything :func:`jaxgrid.train` derives from its arguments, plus the chunk layout."""
+
+    def __init__(self, env: Any, *, chunk_seeds: int, summary_only: bool, final_last: int,
+                 algo: str = "q_learning", alpha: Any = 0.1, gamma: Any = 0.99,
+                 epsilon: Any = 0.1, n_episodes: int = 1000, max_steps: int = 100,
+                 n_seeds: int = 1000, seed: int = 0, env_params: dict[str, Any] | None = None,
+                 tie_break: str = "first", q_init: Any = 0.0, discounted: bool = False,
+                 devices: Any = None, memory_budget: int = DEFAULT_MEMORY_BUDGET,
+                 _learn: bool = True) -> None:
+        env = resolve_env(env)
+        algo = check_choice("algorithm", algo, ALGORITHMS)
+        tie_break = check_choice("tie_break", tie_break, ("first", "random"))
+        n_episodes = check_int("n_episodes", n_episodes, minimum=1)
+        max_steps = check_int("max_steps", max_steps, minimum=1)
+        n_seeds = check_int("n_seeds", n_seeds, minimum=1)
+        seed = check_int("seed", seed, minimum=0)
+        chunk_seeds = min(check_int("chunk_seeds", chunk_seeds, minimum=1), n_seeds)
+        if max_steps >= 2**31 - 1 or n_episodes * max_steps >= 2**31:
+            raise ValueError(
+                f"n_episodes * max_steps must be below 2**31 per seed, got {n_episodes} * "
+                f"{max_steps}"
+            )
+        sweep = Sweep(env, alpha=alpha, gamma=gamma, epsilon=epsilon, n_episodes=n_episodes,
+                      env_params=env_params)
+        self.env, self.sweep, self.devices = env, sweep, resolve_devices(devices)
+        self.spec = loop.LoopSpec(env=env, algo=algo, n_episodes=n_episodes,
+                                  tie_break=tie_break, learn=bool(_learn),
+                                  discounted=bool(discounted))
+        self.n_episodes, self.max_steps, self.n_seeds, self.seed = (
+            n_episodes, max_steps, n_seeds, seed)
+        self.discounted = bool(discounted)
+        S, A = env.n_states, env.n_actions
+        n_set = sweep.n_settings
+        self.q0_all = _initial_tables(q_init, S, A, n_set * n_seeds)
+        self.chunk_seeds = chunk_seeds
+        self.n_chunks = -(-n_seeds // chunk_seeds)
+        unit = self.spec.lanes_per_block * len(self.devices)
+        self.lanes = -(-(n_set * chunk_seeds) // unit) * unit
+        per_lane = n_episodes * (8 + (4 if discounted else 0)) + S * A * 8
+        if self.lanes * per_lane > memory_budget:
+            raise ValueError(
+                f"one chunk ({n_set} settings x {chunk_seeds} seeds = {self.lanes} lanes) needs "
+                f"about {self.lanes * per_lane / 2**20:.0f} MiB, over memory_budget="
+                f"{memory_budget} bytes; lower chunk_seeds"
+            )
+        self.summary_only = bool(summary_only)
+        self.final_last = check_int("final_last", final_last, minimum=1)
+        self.config = {
+            "env": repr(env),
+            "env_name": env.name,
+            "algo": algo,
+            "alpha": sweep.values["alpha"] if "alpha" in sweep.axes else sweep.values["alpha"][0],
+            "gamma": sweep.values["gamma"] if "gamma" in sweep.axes else sweep.values["gamma"][0],
+            "epsilon": [str(s) for s in sweep.schedules] if "epsilon" in sweep.axes
+            else str(sweep.schedules[0]),
+            "env_params": {
+                k: ([_coord(v) for v in vals] if k in sweep.axes else _coord(vals[0]))
+                for k, vals in sweep.param_settings.items()
+            },
+            "n_episodes": n_episodes,
+            "max_steps": max_steps,
+            "n_seeds": n_seeds,
+            "seed": seed,
+            "tie_break": tie_break,
+            "q_init": q_init if np.ndim(q_init) == 0 else "array",
+            "devices": len(self.devices),
+        }
+        if discounted:
+            self.config["discounted"] = True
+        if not _learn:
+            self.config["learn"] = False
+
+    def identity(self) -> dict[str, Any]:
+        """What a resumed run must agree on: config, exact inputs and chunk layout."""
+        ident = jio.loads(jio.dumps(
+            {k: v for k, v in self.config.items() if k not in _NEUTRAL_KEYS}))
+        ident["env_model_sha256"] = _env_digest(self.env)
+        ident["epsilon_table_sha256"] = _digest(self.sweep.eps_table)
+        ident["q_init_sha256"] = _digest(self.q0_all)
+        ident["chunk_seeds"] = self.chunk_seeds
+        ident["summary_only"] = self.summary_only
+        if self.summary_only:
+            ident["final_last"] = self.final_last
+        return ident
+
+    def seed_range(self, index: int) -> tuple[int, int]:
+        lo = index * self.chunk_seeds
+        return lo, min(lo + self.chunk_seeds, self.n_seeds)
+
+    def train_chunk(self, index: int) -> dict[str, np.ndarray]:
+        """Train every setting for the seeds of chunk ``index``; arrays ``(setting, seed, ...)``."""
+        lo, hi = self.seed_range(index)
+        sw, n_set, n = self.sweep, self.sweep.n_settings, hi - lo
+        settings = sw.setting_arrays()
+        setting_of_lane = np.repeat(np.arange(n_set), n)
+        seed_of_lane = np.tile(np.arange(lo, hi), n_set)
+        if self.q0_all.shape[0] > 1:
+            q0 = self.q0_all.reshape(n_set, self.n_seeds, -1)[:, lo:hi].reshape(n_set * n, -1)
+        else:
+            q0 = self.q0_all
+        inputs = _lane_inputs(self.env, settings, setting_of_lane, seed_of_lane, self.seed, q0,
+                              self.lanes)
+        runner = loop.compiled_runner(self.spec, self.devices)
+        import jax.numpy as jnp
+
+        out = runner(inputs, jnp.asarray(sw.eps_table), np.int32(self.max_steps), np.int32(1))
+        m = n_set * n
+        S, A = self.env.n_states, self.env.n_actions
+        E = self.n_episodes
+        arrays = {
+            "returns": np.asarray(out.returns)[:m].reshape(n_set, n, E),
+            "lengths": np.asarray(out.lengths)[:m].reshape(n_set, n, E),
+            "q": np.asarray(out.q)[:m].reshape(n_set, n, S, A),
+            "explore_counts": np.asarray(out.explore)[:m].astype(np.int64).reshape(n_set, n),
+            "states_visited": np.asarray(out.visited)[:m].reshape(n_set, n),
+            "steps": np.asarray(out.steps)[:m].astype(np.int64).reshape(n_set, n),
+        }
+        if self.discounted:
+            arrays["discounted_returns"] = np.asarray(out.discounted)[:m].reshape(n_set, n, E)
+        for name, key in (("returns", "returns"), ("Q-values", "q")):
+            bad = ~np.isfinite(arrays[key])
+            if bad.any():
+                s, i = (int(v) for v in np.argwhere(bad)[0][:2])
+                raise FloatingPointError(
+                    f"non-finite {name} for setting {sw.describe(s)}, seed {lo + i}; check the "
+                    "rewards and q_init"
+                )
+        return arrays
+
+
+def _digest(arr: np.ndarray) -> str:
+    a = np.ascontiguousarray(arr)
+    h = hashlib.sha256(f"{a.dtype.str}{a.shape}".encode())
+    h.update(a.tobytes())
+    return h.hexdigest()
+
+
+def _env_digest(env: Any) -> str:
+    """Digest of the environment's structure and default model (``repr`` may omit fields)."""
+    h = hashlib.sha256(repr(env.structure_key()).encode())
+    try:
+        m = env.model()
+    except NotImplementedError:
+        return h.hexdigest()
+    for arr in (m.P, m.R, m.terminal, np.asarray(m.start)):
+        h.update(_digest(np.asarray(arr)).encode())
+    return h.hexdigest()
+
+
+def _config_hash(identity: dict[str, Any]) -> str:
+    return hashlib.sha256(
+        json.dumps(jio._encode(identity), sort_keys=True).encode()).hexdigest()
+
+
+def _file_sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+# --- summary mode: per-episode aggregates, merged with Chan et al.'s update ----------------
+def _chunk_summary(arrays: dict[str, np.ndarray], final_last: int) -> dict[str, np.ndarray]:
+    out: dict[str, np.ndarray] = {}
+    n = arrays["returns"].shape[1]
+    for name in ("returns", "lengths", "discounted_returns"):
+        if name not in arrays:
+            continue
+        x = arrays[name].astype(np.float64)
+        mean = x.mean(axis=1)
+        out[f"{name}_mean"] = mean
+        out[f"{name}_m2"] = ((x - mean[:, None]) ** 2).sum(axis=1)
+    out["count"] = np.asarray(n, np.int64)
+    out["final_return"] = arrays["returns"][..., -final_last:].mean(axis=-1)
+    for name in ("explore_counts", "states_visited", "steps"):
+        out[name] = arrays[name]
+    return out
+
+
+def _chan_merge(n_a: int, mean_a, m2_a, n_b: int, mean_b, m2_b):
+    """Combine (count, mean, sum of squared deviations) of two disjoint samples."""
+    n = n_a + n_b
+    delta = mean_b - mean_a
+    mean = mean_a + delta * (n_b / n)
+    m2 = m2_a + m2_b + delta**2 * (n_a * n_b / n)
+    return n, mean, m2
+
+
+# --- out_dir bookkeeping --------------------------------------------------------------------
+@contextlib.contextmanager
+def _locked(out_dir: Path) -> Iterator[None]:
+    """An exclusive lock on ``out_dir`` for manifest updates (shards may run concurrently)."""
+    lock = out_dir / ".manifest.lock"
+    with open(lock, "a+") as f:
+        try:
+            import fcntl
+        except ImportError:  # pragma: no cover - non-POSIX
+            yield
+            return
+        fcntl.flock(f.fileno(), fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(f.fileno(), fcntl.LOCK_UN)
+
+
+def _read_manifest(out_dir: Path) -> dict[str, Any] | None:
+    path = out_dir / MANIFEST
+    if not path.exists():
+        return None
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, ValueError) as err:
+        raise ValueError(f"{path} is not a readable jaxgrid manifest ({err}); remove it or "
+                         "use another output folder") from None
+    if data.get("format") != _FORMAT:
+        raise ValueError(f"{path} was not written by jaxgrid.sweep")
+    return data
+
+
+def _write_manifest(out_dir: Path, data: dict[str, Any]) -> None:
+    text = json.dumps(data, indent=1, sort_keys=False)
+    jio.atomic_write(out_dir / MANIFEST, lambda tmp: Path(tmp).write_text(text))
+
+
+def _differences(old: dict[str, Any], new: dict[str, Any], prefix: str = "") -> list[str]:
+    keys = []
+    for k in sorted(set(old) | set(new)):
+        a, b = old.get(k, "<missing>"), new.get(k, "<missing>")
+        if isinstance(a, dict) and isinstance(b, dict):
+            keys += _differences(a, b, f"{prefix}{k}.")
+        elif a != b:
+            keys.append(f"{prefix}{k} ({a!r} there, {b!r} now)")
+    return keys
+
+
+def _prepare(out_dir: Path, plan: _Plan) -> dict[str, Any]:
+    """Create/check ``out_dir`` and its manifest before anything is trained."""
+    try:
+        (out_dir / "chunks").mkdir(parents=True, exist_ok=True)
+        probe = out_dir / "chunks" / f".write-probe-{os.getpid()}"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as err:
+        raise OSError(
+            f"output folder {str(out_dir)!r} is not writable: {err.strerror or err}"
+        ) from None
+    ident = jio._encode(plan.identity())
+    digest = _config_hash(plan.identity())
+    with _locked(out_dir):
+        manifest = _read_manifest(out_dir)
+        if manifest is None:
+            manifest = {
+                "format": _FORMAT,
+                "format_version": _FORMAT_VERSION,
+                "config_hash": digest,
+                "identity": ident,
+                "config": jio._encode(plan.config),
+                "axes": list(plan.sweep.axes),
+                "coords": jio._encode({a: list(plan.sweep.coords[a]) for a in plan.sweep.axes}),
+                "n_chunks": plan.n_chunks,
+                "chunks": {},
+            }
+            _write_manifest(out_dir, manifest)
+        elif manifest.get("config_hash") != digest:
+            diff = _differences(manifest.get("identity", {}), ident)
+            plain = [d for d in diff if "_sha256 " not in d]
+            diff = plain or diff  # input hashes only matter when nothing else differs
+            raise ValueError(
+                f"{str(out_dir)!r} holds a sweep with a different configuration; differing "
+                f"keys: {'; '.join(diff) or 'unknown'}. Use another output folder, or remove "
+                "this one to start over"
+            )
+    return manifest
+
+
+def _chunk_path(out_dir: Path, index: int) -> Path:
+    return out_dir / "chunks" / f"chunk-{index:05d}.npz"
+
+
+def _chunk_ok(out_dir: Path, manifest: dict[str, Any], index: int) -> bool:
+    entry = manifest["chunks"].get(str(index))
+    path = _chunk_path(out_dir, index)
+    if entry is None or not path.exists():
+        return False
+    try:
+        return path.stat().st_size == entry["bytes"] and _file_sha256(path) == entry["sha256"]
+    except OSError:
+        return False
+
+
+def _write_chunk(out_dir: Path, index: int, arrays: dict[str, np.ndarray],
+                 meta: dict[str, Any]) -> dict[str, Any]:
+    """Write one chunk atomically and record it in the manifest; returns its entry."""
+    path = _chunk_path(out_dir, index)
+    record: dict[str, Any] = {}
+
+    def write(tmp: str) -> None:
+        with open(tmp, "wb") as f:
+            np.savez(f, **arrays)
+        record["sha256"] = _file_sha256(Path(tmp))
+        record["bytes"] = os.path.getsize(tmp)
+
+    jio.atomic_write(path, write)
+    entry = {"file": str(path.relative_to(out_dir)), **meta, **record}
+    with _locked(out_dir):
+        manifest = _read_manifest(out_dir)
+        manifest["chunks"][str(index)] = entry
+        _write_manifest(out_dir, manifest)
+    return entry
+
+
+def _read_chunk(out_dir: Path, entry: dict[str, Any], index: int) -> dict[str, np.ndarray]:
+    path = _chunk_path(out_dir, index)
+    if not path.exists():
+        raise ValueError(f"chunk {index} is missing: {path}")
+    if _file_sha256(path) != entry["sha256"]:
+        raise ValueError(f"chunk {index} ({path}) fails its checksum; rerun the sweep to "
+                         "recompute it")
+    with np.load(path, allow_pickle=False) as z:
+        return {k: z[k] for k in z.files}
+
+
+def _parse_shard(shard: Any) -> tuple[int, int]:
+    if isinstance(shard, str):
+        try:
+            i, n = (int(v) for v in shard.split("/"))
+        except ValueError:
+            raise ValueError(f"shard must look like 'i/N' (e.g. '0/4'), got {shard!r}") from None
+    else:
+        try:
+            i, n = shard
+        except (TypeError, ValueError):
+            raise ValueError(f"shard must be a pair (i, N), got {shard!r}") from None
+    n = check_int("shard count N", n, minimum=1)
+    i = check_int("shard index i", i, minimum=0)
+    if i >= n:
+        raise ValueError(f"shard index must be in [0, {n}), got {i}/{n}")
+    return i, n
+
+
+def _progress(total: int, initial: int, progress: bool, desc: str):
+    if not progress:
+        return None
+    try:
+        from tqdm.auto import tqdm
+    except ImportError:
+        return None
+    return tqdm(total=total, initial=initial, unit="chunk", desc=desc)
+
+
+# --- public API -----------------------------------------------------------------------------
+def run_sweep(
+    out_dir: str | os.PathLike,
+    env: Any = None,
+    *,
+    chunk_seeds: int,
+    progress: bool = True,
+    shard: tuple[int, int] | str | None = None,
+    summary_only: bool = False,
+    final_last: int = 100,
+    **train_kwargs: Any,
+):
+    """Run a :func:`jaxgrid.train` sweep in resumable chunks of ``chunk_seeds`` seeds.
+
+    ``env`` and ``train_kwargs`` are :func:`jaxgrid.train`'s arguments. Finished chunks
+    are kept in ``out_dir``; calling again with the same arguments resumes, skipping
+    valid chunks. A folder that holds a different configuration is refused with a
+    ``ValueError`` naming the differing keys.
+
+    Args:
+      out_dir: output folder (created if needed; must be writable).
+      chunk_seeds: seeds per chunk; each chunk trains all settings for its seeds in one
+        compiled call of ``n_settings * chunk_seeds`` lanes (rounded up to a block).
+      progress: tqdm progress bar with ETA over chunks.
+      shard: ``(i, N)`` or ``"i/N"``: run only chunks with ``index % N == i`` and return
+        ``None``; :func:`merge` assembles the result once every shard has finished.
+      summary_only: keep only aggregates: per-episode mean and variance across seeds
+        (merged exactly with Chan et al.'s pairwise update) and per-seed final return,
+        explore counts and visited states; returns an ``xarray.Dataset`` (see
+        :func:`merge`) written to ``out_dir/summary.nc`` instead of ``result.nc``.
+      final_last: episodes averaged into the per-seed final return in summary mode.
+
+    Returns:
+      The merged :class:`~jaxgrid.result.Result` (also saved as ``out_dir/result.nc``),
+      the summary dataset with ``summary_only=True``, or ``None`` for a shard.
+    """
+    if "env" in train_kwargs:
+        if env is not None:
+            raise TypeError("run_sweep got env twice")
+        env = train_kwargs.pop("env")
+    if env is None:
+        raise TypeError("run_sweep needs env (an Environment or a registered name)")
+    for bad in ("progress", "chunk_seeds"):
+        train_kwargs.pop(bad, None)
+    out = Path(out_dir)
+    jio._require("xarray", "run_sweep")  # fail before training, not at the merge
+    jio._require("h5netcdf", "run_sweep")
+    plan = _Plan(env, chunk_seeds=chunk_seeds, summary_only=summary_only,
+                 final_last=final_last, **train_kwargs)
+    shard_i, shard_n = _parse_shard(shard) if shard is not None else (0, 1)
+    manifest = _prepare(out, plan)
+    mine = [c for c in range(plan.n_chunks) if c % shard_n == shard_i]
+    todo = []
+    for c in mine:
+        if _chunk_ok(out, manifest, c):
+            continue
+        if str(c) in manifest["chunks"] or _chunk_path(out, c).exists():
+            warnings.warn(f"chunk {c} in {out} is incomplete or corrupt; recomputing it",
+                          RuntimeWarning, stacklevel=2)
+        todo.append(c)
+    desc = f"jaxgrid sweep {out.name}" + (f" shard {shard_i}/{shard_n}" if shard else "")
+    bar = _progress(len(mine), len(mine) - len(todo), progress, desc)
+    try:
+        for c in todo:
+            t0 = time.perf_counter()
+            arrays = plan.train_chunk(c)
+            if plan.summary_only:
+                arrays = _chunk_summary(arrays, plan.final_last)
+            lo, hi = plan.seed_range(c)
+            meta = {"seed_lo": lo, "seed_hi": hi, "config_hash": manifest["config_hash"],
+                    "wall_time": time.perf_counter() - t0}
+            _write_chunk(out, c, arrays, meta)
+            if bar is not None:
+                bar.update(1)
+    finally:
+        if bar is not None:
+            bar.close()
+    if shard is not None:
+        return None
+    return merge(out)
+
+
+def sweep_status(out_dir: str | os.PathLike) -> dict[str, Any]:
+    """``{"n_chunks", "done", "missing"}`` of the sweep in ``out_dir`` (checksums verified)."""
+    out = Path(out_dir)
+    manifest = _read_manifest(out)
+    if manifest is None:
+        raise FileNotFoundError(f"{str(out)!r} holds no jaxgrid sweep ({MANIFEST} not found)")
+    done = [c for c in range(manifest["n_chunks"]) if _chunk_ok(out, manifest, c)]
+    missing = sorted(set(range(manifest["n_chunks"])) - set(done))
+    return {"n_chunks": manifest["n_chunks"], "done": done, "missing": missing}
+
+
+def merge(out_dir: str | os.PathLike):
+    """Merge the chunks of ``out_dir`` into ``result.nc`` (or ``summary.nc``) and return it.
+
+    Raises ``ValueError`` naming the missing chunks if the sweep is not complete.
+    """
+    out = Path(out_dir)
+    manifest = _read_manifest(out)
+    if manifest is None:
+        raise FileNotFoundError(f"{str(out)!r} holds no jaxgrid sweep ({MANIFEST} not found)")
+    n_chunks = manifest["n_chunks"]
+    missing = [c for c in range(n_chunks) if str(c) not in manifest["chunks"]]
+    if missing:
+        shown = ", ".join(map(str, missing[:10])) + (" ..." if len(missing) > 10 else "")
+        raise ValueError(f"sweep in {str(out)!r} is incomplete: {len(missing)} of {n_chunks} "
+                         f"chunks missing ({shown}); run the remaining shards first")
+    config = jio._decode(manifest["config"])
+    axes = tuple(manifest["axes"])
+    coords = jio._decode(manifest["coords"])
+    shape = tuple(len(coords[a]) for a in axes)
+    n_seeds = int(config["n_seeds"])
+    entries = [manifest["chunks"][str(c)] for c in range(n_chunks)]
+    wall = float(sum(e.get("wall_time", 0.0) for e in entries))
+    if manifest["identity"].get("summary_only"):
+        return _merge_summary(out, entries, config, axes, coords, shape, n_seeds, wall)
+    full: dict[str, np.ndarray] = {}
+    total_steps = 0
+    for c, entry in enumerate(entries):
+        arrays = _read_chunk(out, entry, c)
+        lo, hi = entry["seed_lo"], entry["seed_hi"]
+        if not full:
+            for k, v in arrays.items():
+                full[k] = np.empty((v.shape[0], n_seeds, *v.shape[2:]), v.dtype)
+        for k, v in arrays.items():
+            full[k][:, lo:hi] = v
+        total_steps += int(arrays["steps"].sum())
+    del full["steps"]
+
+    def shaped(name: str) -> np.ndarray | None:
+        if name not in full:
+            return None
+        v = full[name]
+        return v.reshape(*shape, *v.shape[1:])
+
+    result = Result(
+        returns=shaped("returns"), lengths=shaped("lengths"), q=shaped("q"),
+        explore_counts=shaped("explore_counts"), states_visited=shaped("states_visited"),
+        discounted_returns=shaped("discounted_returns"), axes=axes, coords=coords,
+        config=config, total_steps=total_steps, wall_time=wall,
+    )
+    jio.save(result, out / RESULT)
+    return result
+
+
+def _merge_summary(out: Path, entries, config, axes, coords, shape, n_seeds, wall):
+    xr = jio._require("xarray", "merge")
+    acc: dict[str, Any] = {}
+    per_seed: dict[str, np.ndarray] = {}
+    count = 0
+    for c, entry in enumerate(entries):
+        arrays = _read_chunk(out, entry, c)
+        lo, hi = entry["seed_lo"], entry["seed_hi"]
+        n = int(arrays["count"])
+        for name in ("returns", "lengths", "discounted_returns"):
+            if f"{name}_mean" not in arrays:
+                continue
+            mean_b, m2_b = arrays[f"{name}_mean"], arrays[f"{name}_m2"]
+            if name not in acc:
+                acc[name] = (mean_b, m2_b)
+            else:
+                _, mean, m2 = _chan_merge(count, *acc[name], n, mean_b, m2_b)
+                acc[name] = (mean, m2)
+        count += n
+        for name in ("final_return", "explore_counts", "states_visited", "steps"):
+            v = arrays[name]
+            if name not in per_seed:
+                per_seed[name] = np.empty((v.shape[0], n_seeds), v.dtype)
+            per_seed[name][:, lo:hi] = v
+    dims = (*axes, "seed")
+    data: dict[str, Any] = {}
+    for name, (mean, m2) in acc.items():
+        var = m2 / (count - 1) if count > 1 else np.full_like(m2, np.nan)
+        data[f"{name}_mean"] = ((*axes, "episode"), mean.reshape(*shape, -1))
+        data[f"{name}_var"] = ((*axes, "episode"), var.reshape(*shape, -1))
+    total_steps = int(per_seed.pop("steps").sum())
+    for name, v in per_seed.items():
+        data[name] = (dims, v.reshape(*shape, n_seeds))
+    final = per_seed["final_return"].reshape(*shape, n_seeds).astype(np.float64)
+    qs = np.asarray([0.05, 0.25, 0.5, 0.75, 0.95])
+    data["final_return_quantile"] = (
+        ("quantile", *axes), np.quantile(final, qs, axis=-1))
+    ds_coords: dict[str, Any] = {
+        a: jio._coord_array(list(coords[a])) for a in axes
+    }
+    ds_coords.update(seed=np.arange(n_seeds), quantile=qs)
+    import jax
+
+    import jaxgrid
+
+    ds = xr.Dataset(data, coords=ds_coords, attrs={
+        "format": "jaxgrid-summary", "config": jio.dumps(config), "axes": jio.dumps(list(axes)),
+        "coords": jio.dumps(coords), "n_seeds": count, "total_steps": total_steps,
+        "wall_time": wall, "jaxgrid_version": jaxgrid.__version__,
+        "jax_version": jax.__version__, "seed": int(config.get("seed", 0)),
+    })
+    encoding = {name: {"_FillValue": None} for name in ds.data_vars}
+    jio.atomic_write(out / SUMMARY,
+                     lambda tmp: ds.to_netcdf(tmp, engine="h5netcdf", encoding=encoding))
+    return ds

@@ -1,0 +1,75 @@
+"""Shared helpers for the environment tests: a compiled, vectorised sampled step."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxgrid  # noqa: F401  (configures the host devices before JAX starts)
+from jaxgrid.envs.base import Environment
+from jaxgrid.rng import uniform24
+
+_SAMPLERS: dict[Environment, Callable] = {}
+
+
+def _sampler(env: Environment) -> Callable:
+    """``jit(f)(s, a, u[k, N], params) -> (s2, event, reward, terminated)``, one per structure.
+
+    ``params`` is a traced argument, so new parameter values reuse the compiled code;
+    environments that compare equal (same structure) share one entry.
+    """
+    if env not in _SAMPLERS:
+
+        def f(s, a, u, params):
+            us = tuple(u[j] for j in range(env.n_uniforms))
+            s2, event = env.transition(s, a, us, params)
+            r = env.reward(s, a, s2, event, params)
+            return s2, event, r, env.is_terminal(s2, params)
+
+        _SAMPLERS[env] = jax.jit(f)
+    return _SAMPLERS[env]
+
+
+#: Every sampler call is padded to a multiple of this many elements, so each environment
+#: structure compiles once (jit specialises on shapes).
+CHUNK = 1 << 19
+
+
+def _sample_step(
+    env: Environment, params: Any, s: np.ndarray, a: np.ndarray, key: jax.Array
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """One sampled step for each element of the flat arrays ``s`` and ``a``.
+
+    The uniforms are 24-bit uniforms of ``jax.random.bits`` under ``key`` (one key per
+    chunk), the same construction the gymnax-style ``step`` uses.
+    """
+    s = np.asarray(s, np.int32).ravel()
+    a = np.asarray(a, np.int32).ravel()
+    n = s.size
+    n_chunks = max(1, -(-n // CHUNK))
+    pad = n_chunks * CHUNK - n
+    s = np.concatenate([s, np.full(pad, s[0], np.int32)]).reshape(n_chunks, CHUNK)
+    a = np.concatenate([a, np.full(pad, a[0], np.int32)]).reshape(n_chunks, CHUNK)
+    params = env.default_params() if params is None else params
+    fn = _sampler(env)
+    outs = []
+    for i, k in enumerate(jax.random.split(key, n_chunks)):
+        bits = jax.random.bits(k, (env.n_uniforms, CHUNK), dtype=jnp.uint32)
+        outs.append([np.asarray(x) for x in fn(s[i], a[i], uniform24(bits), params)])
+    return tuple(np.concatenate([o[j] for o in outs])[:n] for j in range(4))
+
+
+@pytest.fixture(scope="session")
+def sample_step() -> Callable:
+    """``sample_step(env, params, s, a, key) -> (s2, event, reward, terminated)`` as NumPy.
+
+    One sampled step per element of the flat arrays ``s`` and ``a``; compiled functions
+    are cached per environment structure across tests. Session-scoped, so it can be used
+    by Hypothesis tests.
+    """
+    return _sample_step

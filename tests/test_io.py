@@ -1,0 +1,131 @@
+"""jaxgrid.io: xarray conversion, exact netCDF round trip and tidy data frames."""
+
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+import pytest
+
+pytest.importorskip("xarray")
+pytest.importorskip("h5netcdf")
+pytest.importorskip("h5py")
+
+import jaxgrid  # noqa: E402
+from jaxgrid import io  # noqa: E402
+from jaxgrid.result import Result  # noqa: E402
+
+ARRAYS = ("returns", "lengths", "q", "explore_counts", "states_visited", "discounted_returns")
+
+
+def assert_same(a: Result, b: Result) -> None:
+    for name in ARRAYS:
+        x, y = getattr(a, name), getattr(b, name)
+        if x is None or y is None:
+            assert x is None and y is None, name
+            continue
+        assert x.dtype == y.dtype and x.shape == y.shape, name
+        assert x.tobytes() == y.tobytes(), name
+    assert a.axes == b.axes
+    assert a.coords == b.coords
+    assert a.config == b.config
+    assert a.total_steps == b.total_steps
+
+
+@pytest.fixture
+def synthetic() -> Result:
+    rng = np.random.default_rng(0)
+    sh = (2, 3, 5)
+    wind = [(0, 0, 1), (1, 2, 0), (0, 0, 0)]
+    return Result(
+        returns=rng.standard_normal((*sh, 7)).astype(np.float32),
+        lengths=rng.integers(0, 100, (*sh, 7)).astype(np.int32),
+        q=rng.standard_normal((*sh, 4, 2)).astype(np.float32),
+        explore_counts=rng.integers(0, 10**6, sh).astype(np.int64),
+        states_visited=rng.integers(0, 4, sh).astype(np.int32),
+        discounted_returns=rng.standard_normal((*sh, 7)).astype(np.float32),
+        axes=("epsilon", "wind"),
+        coords={"epsilon": ["linear:1:0.01:20", 0.1], "wind": wind},
+        config={"env": "WindyGridWorld(rows=7, cols=10)", "seed": 3, "alpha": 0.1,
+                "env_params": {"wind": wind}, "epsilon": ["linear:1:0.01:20", "0.1"]},
+        total_steps=123,
+        wall_time=1.5,
+    )
+
+
+def test_to_xarray_layout(synthetic):
+    ds = io.to_xarray(synthetic)
+    assert ds["returns"].dims == ("epsilon", "wind", "seed", "episode")
+    assert ds["q"].dims == ("epsilon", "wind", "seed", "state", "action")
+    assert ds["explore_counts"].dims == ("epsilon", "wind", "seed")
+    assert "discounted_returns" in ds
+    assert list(ds["epsilon"].values) == ["linear:1:0.01:20", "0.1"]
+    assert list(ds["wind"].values) == ["0,0,1", "1,2,0", "0,0,0"]
+    assert ds["wind_value"].values.tolist() == [[0, 0, 1], [1, 2, 0], [0, 0, 0]]
+    for key in ("config", "jaxgrid_version", "jax_version", "seed", "created"):
+        assert key in ds.attrs
+    assert ds.attrs["seed"] == 3
+    assert io.loads(ds.attrs["config"]) == synthetic.config
+
+
+def test_save_load_bitwise(synthetic, tmp_path):
+    path = io.save(synthetic, tmp_path / "r.nc")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["r.nc"]  # no temporary left
+    back = io.load(path)
+    assert isinstance(back, Result)
+    assert_same(synthetic, back)
+    assert back.wall_time == synthetic.wall_time
+    assert isinstance(back.coords["wind"][0], tuple)
+
+
+def test_round_trip_of_a_trained_result(tmp_path):
+    res = jaxgrid.train("simple", alpha=[0.1, 0.5], n_episodes=20, max_steps=30, n_seeds=16,
+                        chunk_seeds=512, progress=False)
+    back = io.load(io.save(res, tmp_path / "t.nc"))
+    assert_same(res, back)
+    assert np.array_equal(back.sel(alpha=0.5).returns, res.sel(alpha=0.5).returns)
+
+
+def test_save_into_missing_folder(synthetic, tmp_path):
+    with pytest.raises(FileNotFoundError, match="does not exist"):
+        io.save(synthetic, tmp_path / "nope" / "r.nc")
+
+
+def test_dataframe_long_format(synthetic):
+    df = io.to_dataframe(synthetic)
+    assert list(df.columns) == ["epsilon", "wind", "seed", "episode", "value"]
+    assert len(df) == synthetic.returns.size
+    row = df.iloc[7 * 5 + 2]  # epsilon 0, wind 1, seed 0, episode 2
+    assert (row["epsilon"], row["wind"], row["seed"], row["episode"]) == (
+        "linear:1:0.01:20", "1,2,0", 0, 2)
+    assert row["value"] == synthetic.returns[0, 1, 0, 2]
+
+    final = io.to_dataframe(synthetic, "final", last=3, value_name="final_return")
+    assert list(final.columns) == ["epsilon", "wind", "seed", "final_return"]
+    assert len(final) == 2 * 3 * 5
+    np.testing.assert_array_equal(final["final_return"].to_numpy(),
+                                  synthetic.final_return(3).reshape(-1))
+    with pytest.raises(ValueError, match="what must be one of"):
+        io.to_dataframe(synthetic, "nope")
+
+
+def test_csv_and_parquet(synthetic, tmp_path):
+    import pandas as pd
+
+    io.to_csv(synthetic, tmp_path / "r.csv", what="final")
+    back = pd.read_csv(tmp_path / "r.csv")
+    assert len(back) == 30 and "value" in back.columns
+    try:
+        import pyarrow  # noqa: F401
+    except ImportError:
+        with pytest.raises(ImportError, match="pyarrow"):
+            io.to_parquet(synthetic, tmp_path / "r.parquet")
+    else:
+        io.to_parquet(synthetic, tmp_path / "r.parquet")
+        assert len(pd.read_parquet(tmp_path / "r.parquet")) == synthetic.returns.size
+
+
+def test_missing_extra_names_it(synthetic, monkeypatch):
+    monkeypatch.setitem(sys.modules, "xarray", None)
+    with pytest.raises(ImportError, match=r"pip install jaxgrid\[io\]"):
+        io.to_xarray(synthetic)

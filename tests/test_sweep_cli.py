@@ -1,0 +1,254 @@
+"""Chunked, resumable, sharded sweeps (jaxgrid.sweep) and the command line (jaxgrid.cli).
+
+Every run here has 2 settings x 256 seeds per chunk = 512 lanes per compiled call, the
+same shape as the reference ``train(..., chunk_seeds=512)``, so everything shares one
+compilation.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("xarray")
+pytest.importorskip("h5netcdf")
+pytest.importorskip("h5py")
+
+import jaxgrid  # noqa: E402
+from jaxgrid import io, sweep  # noqa: E402
+from jaxgrid.cli import _build_parser, _sweep_options, main  # noqa: E402
+
+KW = dict(env="simple", alpha=[0.1, 0.5], n_episodes=20, max_steps=30, n_seeds=600)
+CHUNK = 256  # -> chunks of 256, 256 and 88 seeds
+ROOT = Path(__file__).resolve().parents[1]
+ARRAYS = ("returns", "lengths", "q", "explore_counts", "states_visited")
+
+
+def assert_bitwise(a, b) -> None:
+    for name in ARRAYS:
+        x, y = getattr(a, name), getattr(b, name)
+        assert x.dtype == y.dtype and x.shape == y.shape, name
+        assert x.tobytes() == y.tobytes(), name
+    assert a.axes == b.axes and a.coords == b.coords
+    assert a.total_steps == b.total_steps
+
+
+@pytest.fixture(scope="module")
+def reference():
+    return jaxgrid.train(**KW, chunk_seeds=512, progress=False)
+
+
+@pytest.fixture(scope="module")
+def done_dir(tmp_path_factory, reference):
+    out = tmp_path_factory.mktemp("sweep") / "done"
+    res = sweep.run_sweep(out, chunk_seeds=CHUNK, progress=False, **KW)
+    assert_bitwise(res, reference)
+    return out
+
+
+def copy_of(done_dir: Path, tmp_path: Path) -> Path:
+    dst = tmp_path / "copy"
+    shutil.copytree(done_dir, dst)
+    return dst
+
+
+def test_run_sweep_equals_one_train_call(done_dir, reference):
+    assert sorted(p.name for p in (done_dir / "chunks").glob("chunk-*.npz")) == [
+        "chunk-00000.npz", "chunk-00001.npz", "chunk-00002.npz"]
+    merged = io.load(done_dir / "result.nc")
+    assert_bitwise(merged, reference)
+    assert merged.config == reference.config
+    status = sweep.sweep_status(done_dir)
+    assert status["done"] == [0, 1, 2] and status["missing"] == []
+
+
+def test_resume_after_sigkill(tmp_path, reference):
+    out = tmp_path / "killed"
+    script = textwrap.dedent(f"""
+        import sys, time
+        import jaxgrid.sweep as sw
+        write = sw._write_chunk
+        def slow(*args, **kwargs):  # leave time to kill the run after its first chunk
+            entry = write(*args, **kwargs)
+            time.sleep(120)
+            return entry
+        sw._write_chunk = slow
+        sw.run_sweep(sys.argv[1], chunk_seeds={CHUNK}, progress=False, **{KW!r})
+    """)
+    proc = subprocess.Popen([sys.executable, "-c", script, str(out)], cwd=ROOT,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    first = out / "chunks" / "chunk-00000.npz"
+    try:
+        deadline = time.monotonic() + 90
+        while not first.exists():
+            assert proc.poll() is None, proc.stderr.read().decode()
+            assert time.monotonic() < deadline, "no chunk appeared"
+            time.sleep(0.05)
+        while '"0"' not in (out / "manifest.json").read_text():
+            assert time.monotonic() < deadline, "chunk 0 never recorded"
+            time.sleep(0.05)
+    finally:
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+    assert not (out / "result.nc").exists()
+    assert not (out / "chunks" / "chunk-00001.npz").exists()
+    mtime = first.stat().st_mtime_ns
+    res = sweep.run_sweep(out, chunk_seeds=CHUNK, progress=False, **KW)
+    assert first.stat().st_mtime_ns == mtime  # the finished chunk was kept, not redone
+    assert_bitwise(res, reference)
+    assert_bitwise(io.load(out / "result.nc"), reference)
+
+
+def test_truncated_chunk_is_recomputed(done_dir, tmp_path, reference):
+    out = copy_of(done_dir, tmp_path)
+    bad = out / "chunks" / "chunk-00001.npz"
+    data = bad.read_bytes()
+    bad.write_bytes(data[: len(data) // 2])
+    keep = (out / "chunks" / "chunk-00000.npz").stat().st_mtime_ns
+    with pytest.raises(ValueError, match="checksum"):
+        sweep.merge(out)
+    assert sweep.sweep_status(out)["missing"] == [1]
+    with pytest.warns(RuntimeWarning, match="chunk 1 .*recomputing"):
+        res = sweep.run_sweep(out, chunk_seeds=CHUNK, progress=False, **KW)
+    assert bad.read_bytes() == data
+    assert (out / "chunks" / "chunk-00000.npz").stat().st_mtime_ns == keep
+    assert_bitwise(res, reference)
+
+
+def test_unrecorded_chunk_file_is_not_trusted(done_dir, tmp_path, reference):
+    out = copy_of(done_dir, tmp_path)
+    (out / "chunks" / "chunk-00002.npz").write_bytes(b"garbage")
+    import json
+
+    manifest = json.loads((out / "manifest.json").read_text())
+    del manifest["chunks"]["2"]
+    (out / "manifest.json").write_text(json.dumps(manifest))
+    with pytest.warns(RuntimeWarning, match="chunk 2"):
+        res = sweep.run_sweep(out, chunk_seeds=CHUNK, progress=False, **KW)
+    assert_bitwise(res, reference)
+
+
+def test_different_config_is_refused(done_dir, tmp_path):
+    out = copy_of(done_dir, tmp_path)
+    with pytest.raises(ValueError, match=r"different configuration.*alpha"):
+        sweep.run_sweep(out, chunk_seeds=CHUNK, progress=False, **{**KW, "alpha": [0.1, 0.3]})
+    with pytest.raises(ValueError, match=r"chunk_seeds"):
+        sweep.run_sweep(out, chunk_seeds=128, progress=False, **KW)
+    with pytest.raises(ValueError, match=r"max_steps"):
+        sweep.run_sweep(out, chunk_seeds=CHUNK, progress=False, **{**KW, "max_steps": 31})
+
+
+def test_unwritable_output_folder(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    with pytest.raises(OSError, match="not writable"):
+        sweep.run_sweep(blocker / "out", chunk_seeds=CHUNK, progress=False, **KW)
+
+
+def test_shards_then_merge(tmp_path, reference):
+    out = tmp_path / "sharded"
+    assert sweep.run_sweep(out, chunk_seeds=CHUNK, shard=(0, 2), progress=False, **KW) is None
+    assert sweep.sweep_status(out)["done"] == [0, 2]
+    with pytest.raises(ValueError, match="incomplete"):
+        sweep.merge(out)
+    assert sweep.run_sweep(out, chunk_seeds=CHUNK, shard="1/2", progress=False, **KW) is None
+    assert_bitwise(sweep.merge(out), reference)
+    assert_bitwise(io.load(out), reference)
+    with pytest.raises(ValueError, match="shard index"):
+        sweep.run_sweep(out, chunk_seeds=CHUNK, shard=(2, 2), **KW)
+
+
+def test_summary_only(tmp_path, reference):
+    ds = sweep.run_sweep(tmp_path / "s", chunk_seeds=CHUNK, summary_only=True, final_last=5,
+                         progress=False, **KW)
+    r64 = reference.returns.astype(np.float64)
+    np.testing.assert_allclose(ds["returns_mean"].values, r64.mean(1), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(ds["returns_var"].values, r64.var(1, ddof=1), rtol=1e-10,
+                               atol=1e-14)
+    np.testing.assert_allclose(ds["lengths_mean"].values,
+                               reference.lengths.astype(np.float64).mean(1), rtol=1e-12)
+    np.testing.assert_allclose(ds["final_return"].values, reference.final_return(5),
+                               rtol=1e-6)
+    np.testing.assert_array_equal(ds["explore_counts"].values, reference.explore_counts)
+    assert ds.attrs["total_steps"] == reference.total_steps
+    assert (tmp_path / "s" / "summary.nc").exists()
+
+
+# --- command line ---------------------------------------------------------------------------
+def test_help_everywhere(capsys):
+    for argv in (["--help"], ["sweep", "--help"], ["report", "--help"], ["merge", "--help"]):
+        with pytest.raises(SystemExit) as exc:
+            main(argv)
+        assert exc.value.code == 0
+        assert "examples:" in capsys.readouterr().out
+    proc = subprocess.run([sys.executable, "-m", "jaxgrid.cli", "sweep", "--help"], cwd=ROOT,
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0 and "--chunk-seeds" in proc.stdout
+
+
+def test_cli_sweep_report_merge(tmp_path, reference, capsys):
+    toml = tmp_path / "sweep.toml"
+    toml.write_text('env = "simple"\nalpha = [0.1, 0.5]\nepisodes = 20\nchunk_seeds = 256\n'
+                    f'out = "{tmp_path / "cli"}"\n')
+    rc = main(["sweep", "--config", str(toml), "--seeds", "600", "--max-steps", "30",
+               "--no-progress"])
+    assert rc == 0, capsys.readouterr().err
+    assert_bitwise(io.load(tmp_path / "cli"), reference)
+    capsys.readouterr()
+
+    assert main(["report", str(tmp_path / "cli"), "--last", "10"]) == 0
+    out = capsys.readouterr().out
+    assert "IQM" in out and "95% CI" in out and "alpha" in out
+    figures = sorted(p.name for p in (tmp_path / "cli" / "figures").glob("*.png"))
+    assert figures == ["final_performance.png", "learning_curves.png", "policy.png"]
+    for name in figures:
+        assert (tmp_path / "cli" / "figures" / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+    os.remove(tmp_path / "cli" / "result.nc")
+    assert main(["merge", str(tmp_path / "cli")]) == 0
+    assert_bitwise(io.load(tmp_path / "cli"), reference)
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["sweep", "--env", "nope", "--out", "x"], "unknown environment 'nope'"),
+    (["sweep", "--env", "stochastic", "--p-sucess", "0.5", "--out", "x"], "did you mean"),
+    (["sweep", "--env", "simple"], "no output folder"),
+    (["sweep", "--env", "simple", "--alpha", "0.1,abc", "--out", "x"], "cannot read 'abc'"),
+    (["sweep", "--env", "simple", "--alpha", "2", "--out", "{tmp}/o"], "alpha"),
+    (["report", "{tmp}/missing"], "no jaxgrid result"),
+    (["merge", "{tmp}/missing"], "holds no jaxgrid sweep"),
+])
+def test_cli_errors_are_one_line(argv, message, tmp_path, capsys):
+    argv = [a.replace("{tmp}", str(tmp_path)) for a in argv]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert message in err
+    assert err.count("\n") == 1 and "Traceback" not in err
+
+
+def test_cli_parsing_of_params_and_schedules(tmp_path):
+    parser = _build_parser()
+    args, extra = parser.parse_known_args([
+        "sweep", "--env", "stochastic", "--p-success", "1.0,0.8,0.5",
+        "--epsilon", "linear:1.0:0.01:1000,exp:1.0:0.99:0.01", "--gamma", "0.9",
+        "--param", "step_reward=-0.01", "--seeds", "4096", "--out", str(tmp_path)])
+    kw = _sweep_options(args, extra)
+    assert kw["env_params"] == {"p_success": [1.0, 0.8, 0.5], "step_reward": -0.01}
+    assert kw["epsilon"] == ["linear:1.0:0.01:1000", "exp:1.0:0.99:0.01"]
+    assert kw["gamma"] == 0.9 and kw["alpha"] == 0.1 and kw["n_seeds"] == 4096
+    assert kw["chunk_seeds"] == 1024 and kw["out_dir"] == str(tmp_path)
+
+    args, extra = parser.parse_known_args([
+        "sweep", "--env", "windy", "--param", "wind=0,0,0,1,1,1,2,2,1,0/0,0,0,0,0,0,0,0,0,0",
+        "--out", str(tmp_path)])
+    wind = _sweep_options(args, extra)["env_params"]["wind"]
+    assert len(wind) == 2 and wind[0].dtype == np.int32 and wind[0].tolist()[6] == 2
