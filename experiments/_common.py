@@ -114,6 +114,8 @@ def verdict(
 def fmt_p(p: float) -> str:
     if not np.isfinite(p):
         return "nan"
+    if p == 0:
+        return "<1e-300"
     return f"{p:.2e}" if p < 1e-3 else f"{p:.3f}"
 
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 import argparse
 import importlib.util
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -32,15 +32,22 @@ RUNS = Path("runs")
 
 
 def parse_args(
-    argv: Sequence[str] | None, name: str, description: str, *, seeds: int, episodes: int
+    argv: Sequence[str] | None, name: str, description: str, *, seeds: int, episodes: int,
+    extra: Callable[[argparse.ArgumentParser], None] | None = None,
 ) -> argparse.Namespace:
-    """``--seeds``, ``--episodes`` and ``--out`` (default ``runs/<name>``); creates the folder."""
+    """``--seeds``, ``--episodes`` and ``--out`` (default ``runs/<name>``); creates the folder.
+
+    ``extra`` adds script-specific options to the parser.
+    """
     parser = argparse.ArgumentParser(prog=f"experiments/{name}.py", description=description)
     parser.add_argument("--seeds", type=int, default=seeds, help=f"seeds (default {seeds})")
     parser.add_argument(
         "--episodes", type=int, default=episodes, help=f"episodes per seed (default {episodes})"
     )
-    parser.add_argument("--out", type=Path, default=RUNS / name, help="output folder")
+    parser.add_argument("--out", type=Path, default=RUNS / name,
+                        help=f"output folder (default runs/{name})")
+    if extra is not None:
+        extra(parser)
     args = parser.parse_args(list(argv) if argv is not None else None)
     if args.seeds < 2:
         parser.error("--seeds must be at least 2 (confidence intervals need two samples)")

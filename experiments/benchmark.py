@@ -37,12 +37,33 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 
 CONFIGS = {
-    "simple": dict(env="simple", alpha=0.1, gamma=0.99, epsilon=0.2, n_episodes=1000,
-                   max_steps=100, p_success=1.0),
-    "windy": dict(env="windy", alpha=0.5, gamma=1.0, epsilon=0.1, n_episodes=500,
-                  max_steps=10_000, p_success=1.0),
-    "stochastic": dict(env="stochastic", alpha=0.1, gamma=0.99, epsilon=0.1, n_episodes=1000,
-                       max_steps=100, p_success=0.8),
+    "simple": dict(
+        env="simple",
+        alpha=0.1,
+        gamma=0.99,
+        epsilon=0.2,
+        n_episodes=1000,
+        max_steps=100,
+        p_success=1.0,
+    ),
+    "windy": dict(
+        env="windy",
+        alpha=0.5,
+        gamma=1.0,
+        epsilon=0.1,
+        n_episodes=500,
+        max_steps=10_000,
+        p_success=1.0,
+    ),
+    "stochastic": dict(
+        env="stochastic",
+        alpha=0.1,
+        gamma=0.99,
+        epsilon=0.1,
+        n_episodes=1000,
+        max_steps=100,
+        p_success=0.8,
+    ),
 }
 
 
@@ -51,8 +72,14 @@ def peak_rss_mib() -> float:
 
 
 def run_jaxgrid(cfg: dict, n_seeds: int, repeats: int) -> dict:
-    kwargs = dict(alpha=cfg["alpha"], gamma=cfg["gamma"], epsilon=cfg["epsilon"],
-                  n_episodes=cfg["n_episodes"], max_steps=cfg["max_steps"], n_seeds=n_seeds)
+    kwargs = dict(
+        alpha=cfg["alpha"],
+        gamma=cfg["gamma"],
+        epsilon=cfg["epsilon"],
+        n_episodes=cfg["n_episodes"],
+        max_steps=cfg["max_steps"],
+        n_seeds=n_seeds,
+    )
     if cfg["env"] == "stochastic":
         kwargs["env_params"] = {"p_success": cfg["p_success"]}
     t0 = time.perf_counter()
@@ -78,8 +105,15 @@ def run_jaxgrid(cfg: dict, n_seeds: int, repeats: int) -> dict:
 def run_native(cfg: dict, n_seeds: int, repeats: int) -> dict:
     import _native
 
-    args = (cfg["env"], n_seeds, cfg["n_episodes"], cfg["max_steps"], cfg["alpha"],
-            cfg["gamma"], cfg["epsilon"])
+    args = (
+        cfg["env"],
+        n_seeds,
+        cfg["n_episodes"],
+        cfg["max_steps"],
+        cfg["alpha"],
+        cfg["gamma"],
+        cfg["epsilon"],
+    )
     t0 = time.perf_counter()
     _native.train_native(*args, p_success=cfg["p_success"], seed=1)
     first = time.perf_counter() - t0
@@ -90,8 +124,14 @@ def run_native(cfg: dict, n_seeds: int, repeats: int) -> dict:
         times.append(time.perf_counter() - t0)
     median = float(np.median(times))
     steps = int(lengths.sum(dtype=np.int64))
-    return {"seconds": median, "first_call_seconds": first, "steps": steps,
-            "steps_per_s": steps / median, "returns": returns, "lengths": lengths}
+    return {
+        "seconds": median,
+        "first_call_seconds": first,
+        "steps": steps,
+        "steps_per_s": steps / median,
+        "returns": returns,
+        "lengths": lengths,
+    }
 
 
 def run_numpy(cfg: dict, n_seeds: int) -> dict:
@@ -99,19 +139,35 @@ def run_numpy(cfg: dict, n_seeds: int) -> dict:
 
     t0 = time.perf_counter()
     returns, lengths = _native.train_numpy_reference(
-        cfg["env"], n_seeds, cfg["n_episodes"], cfg["max_steps"], cfg["alpha"], cfg["gamma"],
-        cfg["epsilon"], p_success=cfg["p_success"], seed=2)
+        cfg["env"],
+        n_seeds,
+        cfg["n_episodes"],
+        cfg["max_steps"],
+        cfg["alpha"],
+        cfg["gamma"],
+        cfg["epsilon"],
+        p_success=cfg["p_success"],
+        seed=2,
+    )
     seconds = time.perf_counter() - t0
     steps = int(lengths.sum(dtype=np.int64))
-    return {"seconds": seconds, "steps": steps, "steps_per_s": steps / seconds,
-            "returns": returns, "lengths": lengths, "seeds_measured": n_seeds}
+    return {
+        "seconds": seconds,
+        "steps": steps,
+        "steps_per_s": steps / seconds,
+        "returns": returns,
+        "lengths": lengths,
+        "seeds_measured": n_seeds,
+    }
 
 
 def agreement(a: dict, b: dict) -> dict:
     """Welch z of the two per-seed metrics; |z| < 4 passes (false-alarm rate ~6e-5)."""
     out = {}
-    for name, fa in (("last100_return", lambda r: r["returns"][..., -100:].mean(-1)),
-                     ("first100_length", lambda r: r["lengths"][..., :100].mean(-1))):
+    for name, fa in (
+        ("last100_return", lambda r: r["returns"][..., -100:].mean(-1)),
+        ("first100_length", lambda r: r["lengths"][..., :100].mean(-1)),
+    ):
         x, y = np.ravel(fa(a)).astype(float), np.ravel(fa(b)).astype(float)
         se = np.sqrt(x.var(ddof=1) / x.size + y.var(ddof=1) / y.size)
         z = float((x.mean() - y.mean()) / se) if se > 0 else 0.0
@@ -121,12 +177,21 @@ def agreement(a: dict, b: dict) -> dict:
 
 def main(argv: list[str] | None = None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--seeds", default="1000,10000,100000",
-                        help="comma-separated seed counts for the 4x4 grid")
-    parser.add_argument("--other-seeds", type=int, default=10000,
-                        help="seeds for the windy and stochastic configurations")
-    parser.add_argument("--numpy-seeds", type=int, default=20,
-                        help="seeds the sequential NumPy agent runs (it is slow)")
+    parser.add_argument(
+        "--seeds", default="1000,10000,100000", help="comma-separated seed counts for the 4x4 grid"
+    )
+    parser.add_argument(
+        "--other-seeds",
+        type=int,
+        default=10000,
+        help="seeds for the windy and stochastic configurations",
+    )
+    parser.add_argument(
+        "--numpy-seeds",
+        type=int,
+        default=20,
+        help="seeds the sequential NumPy agent runs (it is slow)",
+    )
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--quick", action="store_true", help="tiny sizes for a smoke test")
     parser.add_argument("--no-native", action="store_true", help="skip the Numba loop")
@@ -162,9 +227,13 @@ def main(argv: list[str] | None = None) -> dict:
         print(_format_row(row), flush=True)
 
     report = {
-        "machine": {"platform": platform.platform(), "cpu_count": os.cpu_count(),
-                    "python": platform.python_version(), "jax": __import__("jax").__version__,
-                    "devices": [str(d) for d in __import__("jax").devices()]},
+        "machine": {
+            "platform": platform.platform(),
+            "cpu_count": os.cpu_count(),
+            "python": platform.python_version(),
+            "jax": __import__("jax").__version__,
+            "devices": [str(d) for d in __import__("jax").devices()],
+        },
         "rows": rows,
     }
     out = Path(args.out)
@@ -178,13 +247,17 @@ def main(argv: list[str] | None = None) -> dict:
 
 def _format_row(row: dict) -> str:
     jx = row["jaxgrid"]
-    parts = [f"{row['config']:>10} {row['n_seeds']:>7} seeds",
-             f"jaxgrid {jx['steps_per_s']:.3g} steps/s (compile ~{jx['compile_seconds_estimate']:.1f}s)",
-             f"numpy {row['numpy']['steps_per_s']:.3g}",
-             f"x{row['ratio_jaxgrid_vs_numpy']:.0f} vs numpy"]
+    parts = [
+        f"{row['config']:>10} {row['n_seeds']:>7} seeds",
+        f"jaxgrid {jx['steps_per_s']:.3g} steps/s (compile ~{jx['compile_seconds_estimate']:.1f}s)",
+        f"numpy {row['numpy']['steps_per_s']:.3g}",
+        f"x{row['ratio_jaxgrid_vs_numpy']:.0f} vs numpy",
+    ]
     if "numba" in row:
-        parts += [f"numba {row['numba']['steps_per_s']:.3g}",
-                  f"x{row['ratio_jaxgrid_vs_numba']:.2f} vs numba"]
+        parts += [
+            f"numba {row['numba']['steps_per_s']:.3g}",
+            f"x{row['ratio_jaxgrid_vs_numba']:.2f} vs numba",
+        ]
     parts.append(f"peak RSS {row['peak_rss_mib']:.0f} MiB")
     return " | ".join(parts)
 

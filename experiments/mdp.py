@@ -34,6 +34,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from scipy.stats import ttest_1samp  # noqa: E402
 from _common import (  # noqa: E402
     finish,
     fmt_ci,
@@ -76,6 +77,24 @@ def exact_values(gamma, horizon: int | None = None) -> np.ndarray:
     return np.asarray(V)[..., MODEL.start]
 
 
+GRID = np.linspace(0.0, 0.999, 2001)
+_TABLE_GAMMAS = np.array([GAMMA_TUTORIAL, GAMMA_LOW])
+_EXACT: dict[str, np.ndarray] = {}
+
+
+def exact_at(gamma: float, horizon: int | None = None) -> np.ndarray:
+    """Exact V^pi(start) of the four policies at the tutorial's or the low gamma.
+
+    One batched solve per kind (the infinite-horizon one shares its call with the gamma
+    grid of the switch-point figure), so nothing is compiled per scalar gamma."""
+    if not _EXACT:
+        both = exact_values(np.concatenate([_TABLE_GAMMAS, GRID]))
+        _EXACT["inf"], _EXACT["grid"] = both[:2], both[2:]
+        _EXACT["fh"] = exact_values(_TABLE_GAMMAS, HORIZON)
+    i = int(np.flatnonzero(np.isclose(_TABLE_GAMMAS, gamma))[0])
+    return _EXACT["inf" if horizon is None else "fh"][i]
+
+
 # %% [markdown]
 # ## Monte Carlo: the tutorial's simulation, repeated for many seeds
 # One `jaxgrid.train` call per policy (the compiled loop is shared) with `gamma` as a sweep
@@ -100,18 +119,19 @@ def simulate(args, report) -> dict[str, np.ndarray]:
 
 def mc_table(per_seed: dict, args) -> None:
     for gi, gamma in enumerate((GAMMA_TUTORIAL, GAMMA_LOW)):
-        ex20 = exact_values(gamma, HORIZON)
-        exinf = exact_values(gamma)
+        ex20 = exact_at(gamma, HORIZON)
+        exinf = exact_at(gamma)
         rows = []
         for k, name in enumerate(NAMES):
             x = per_seed[name][gi]
             m, lo, hi = stats.mean_ci(x)
             q025, q975 = np.quantile(x, [0.025, 0.975])
-            from scipy.stats import ttest_1samp
-
-            p = ttest_1samp(x, ex20[k]).pvalue if x.std() > 0 else float(m == ex20[k])
+            if np.ptp(x) < 1e-4:  # deterministic return: no sampling error to test
+                p_text = f"deterministic (|diff| {abs(m - ex20[k]):.0e})"
+            else:
+                p_text = f"{ttest_1samp(x, ex20[k]).pvalue:.3f}"
             rows.append([name, fmt_ci(m, lo, hi), f"[{q025:.2f}, {q975:.2f}]",
-                         f"{ex20[k]:.4f}", f"{exinf[k]:.4f}", f"{p:.3f}"])
+                         f"{ex20[k]:.4f}", f"{exinf[k]:.4f}", p_text])
         print(f"\n=== MDP Policy Comparison (gamma={gamma}; {args.seeds} seeds x "
               f"{args.episodes} episodes of <= {HORIZON} steps) ===")
         print(table(["policy", "avg return, mean [95% CI]", "one run (95% range)",
@@ -123,7 +143,7 @@ def mc_table(per_seed: dict, args) -> None:
 def plot_mc(per_seed: dict, out: Path, report) -> None:
     fig, axes = plt.subplots(1, 2, figsize=(13, 4.2))
     for ax, gi, gamma in zip(axes, (0, 1), (GAMMA_TUTORIAL, GAMMA_LOW), strict=True):
-        ex20 = exact_values(gamma, HORIZON)
+        ex20 = exact_at(gamma, HORIZON)
         for k, name in enumerate(NAMES):
             x = per_seed[name][gi]
             ax.hist(x, bins=40, alpha=0.55, color=f"C{k}", label=f"{name} (exact {ex20[k]:.2f})")
@@ -150,55 +170,57 @@ def plot_mc(per_seed: dict, out: Path, report) -> None:
 # is g* = 9.7 - sqrt(86.09) ~ 0.4215.
 #
 # The script does not rely on this algebra: value iteration on a dense gamma grid finds
-# where the optimal action at the start changes, bisection on the exact policy values
-# refines it, and the closed form is only the cross-check. The 20-step finite-horizon
+# where the optimal action at the start changes, zooming in on the sign change of
+# Q*(start, safe) - Q*(start, risky) (two rounds of a 2001-point grid inside the bracket, an n-ary bisection) refines it, and
+# the closed form is only the cross-check. The 20-step finite-horizon
 # problem (what the simulation plays) gets its own switch point from backward induction.
 
 
 # %%
-def switch_points(n_grid: int = 2001) -> dict:
-    gammas = np.linspace(0.0, 0.999, n_grid)
+def _zoom(gap_fn, lo: float, hi: float, n: int, rounds: int = 2) -> tuple[float, float]:
+    """Refine a sign change of ``gap_fn`` in [lo, hi] by repeated n-point grids (an n-ary
+    bisection; every round reuses the compiled solver because the grid shape is fixed)."""
+    for _ in range(rounds):
+        grid = np.linspace(lo, hi, n)
+        gap = gap_fn(grid)
+        i = np.flatnonzero(np.diff(np.sign(gap)) != 0)
+        if not len(i):
+            break
+        lo, hi = grid[i[0]], grid[i[0] + 1]
+    return 0.5 * (lo + hi), hi - lo
+
+
+def switch_points() -> dict:
+    gammas, n_grid = GRID, len(GRID)
+
+    def gap_inf(g):  # Q*(start, safe) - Q*(start, risky), infinite horizon
+        _, Q, _ = solvers.value_iteration(MODEL.P, MODEL.R, MODEL.terminal, g)
+        q = np.asarray(Q)[:, MODEL.start]
+        return q[:, SAFE] - q[:, RISKY]
+
+    def gap_fh(g):  # the same for the first decision of the 20-step problem
+        _, Q, _ = solvers.finite_horizon_value(MODEL.P, MODEL.R, MODEL.terminal, g, HORIZON)
+        q = np.asarray(Q)[:, MODEL.start]
+        return q[:, SAFE] - q[:, RISKY]
+
     V, _, pol = solvers.value_iteration(MODEL.P, MODEL.R, MODEL.terminal, gammas)
     V, pol = np.asarray(V), np.asarray(pol)
-    Vfh, _, pol_fh = solvers.finite_horizon_value(
-        MODEL.P, MODEL.R, MODEL.terminal, gammas, HORIZON)
+    _, _, pol_fh = solvers.finite_horizon_value(MODEL.P, MODEL.R, MODEL.terminal, gammas, HORIZON)
     pol_fh = np.asarray(pol_fh)
-    per_policy = exact_values(gammas)  # (gamma, policy)
 
     def bracket(start_action: np.ndarray) -> list[tuple[float, float]]:
         idx = np.flatnonzero(np.diff(start_action) != 0)
         return [(gammas[i], gammas[i + 1]) for i in idx]
 
-    def bisect(f, lo: float, hi: float, tol: float = 1e-7) -> float:
-        flo = f(lo)
-        while hi - lo > tol:
-            mid = 0.5 * (lo + hi)
-            if np.sign(f(mid)) == np.sign(flo):
-                lo, flo = mid, f(mid)
-            else:
-                hi = mid
-        return 0.5 * (lo + hi)
-
-    risky_first, safe_risky = NAMES.index("Always risky"), NAMES.index("Safe then risky")
-
-    def gap_inf(g: float) -> float:
-        v = exact_values(g)
-        return float(v[safe_risky] - v[risky_first])
-
-    def gap_fh(g: float) -> float:
-        _, Q, _ = solvers.finite_horizon_value(MODEL.P, MODEL.R, MODEL.terminal, g, HORIZON)
-        q = np.asarray(Q)[MODEL.start]
-        return float(q[SAFE] - q[RISKY])
-
     br_inf, br_fh = bracket(pol[:, 0]), bracket(pol_fh[:, 0])
-    refined_inf = [bisect(gap_inf, lo, hi) for lo, hi in br_inf]
-    refined_fh = [bisect(gap_fh, lo, hi) for lo, hi in br_fh]
+    refined_inf = [_zoom(gap_inf, lo, hi, n_grid) for lo, hi in br_inf]
+    refined_fh = [_zoom(gap_fh, lo, hi, n_grid) for lo, hi in br_fh]
     closed = 9.7 - math.sqrt(9.7**2 - 4 * 0.5 * 4.0)
     return {
         "gammas": gammas, "V_star": V[:, MODEL.start], "policy": pol, "policy_fh": pol_fh,
-        "V_star_fh": np.asarray(Vfh)[:, MODEL.start], "per_policy": per_policy,
-        "brackets": br_inf, "switch": refined_inf, "brackets_fh": br_fh,
-        "switch_fh": refined_fh, "closed_form": closed,
+        "per_policy": (exact_at(GAMMA_TUTORIAL), _EXACT["grid"])[1], "brackets": br_inf,
+        "switch": [r[0] for r in refined_inf], "switch_width": [r[1] for r in refined_inf],
+        "brackets_fh": br_fh, "switch_fh": [r[0] for r in refined_fh], "closed_form": closed,
     }
 
 
@@ -215,12 +237,12 @@ def print_switch(sw: dict) -> None:
         print(f"  gamma in [{g[a]:.4f}, {g[b - 1]:.4f}]: actions (state 0, state 1) = "
               f"({labels[act]})")
     for (lo, hi), s in zip(sw["brackets"], sw["switch"], strict=True):
-        print(f"  switch (infinite horizon): grid bracket [{lo:.4f}, {hi:.4f}] -> bisection "
-              f"{s:.6f}; closed form 9.7 - sqrt(86.09) = {sw['closed_form']:.6f} "
+        print(f"  switch (infinite horizon): grid bracket [{lo:.4f}, {hi:.4f}] -> refined "
+              f"{s:.7f}; closed form 9.7 - sqrt(86.09) = {sw['closed_form']:.6f} "
               f"(|diff| = {abs(s - sw['closed_form']):.1e})")
     for (lo, hi), s in zip(sw["brackets_fh"], sw["switch_fh"], strict=True):
         print(f"  switch (20-step horizon, first decision): bracket [{lo:.4f}, {hi:.4f}] -> "
-              f"bisection {s:.6f}")
+              f"refined {s:.7f}")
     ever_safe = np.any((pol[:, 0] == SAFE) & (pol[:, 1] == SAFE))
     print(f"  'Always safe' optimal for any gamma on the grid: {bool(ever_safe)}")
 
@@ -270,7 +292,7 @@ def verdicts(per_seed: dict, sw: dict, report) -> None:
         best = max(means, key=means.get)
         t = stats.welch_t(per_seed[NAMES[best]][gi], per_seed["Always safe"][gi])
         results[gamma] = (best, t)
-        ex = exact_values(gamma, HORIZON)
+        ex = exact_at(gamma, HORIZON)
         print(f"\ngamma={gamma}: best risky-using policy = {NAMES[best]} "
               f"(MC {means[best]:.3f}, exact {ex[best]:.3f}) vs Always safe "
               f"(MC {per_seed['Always safe'][gi].mean():.3f}, exact {ex[safe]:.3f}): "

@@ -98,7 +98,10 @@ def q_learning(q_tm1: Array, a_tm1: Array, r_t: Array, discount_t: Array, q_t: A
 def sarsa(
     q_tm1: Array, a_tm1: Array, r_t: Array, discount_t: Array, q_t: Array, a_t: Array
 ) -> Array:
-    """SARSA TD error (Sutton & Barto 2018, eq. 6.7): ``r_t + discount_t * q_t[a_t] - q_tm1[a_tm1]``."""
+    """SARSA TD error (Rummery & Niranjan 1994; Sutton & Barto 2018, eq. 6.7).
+
+    ``td = r_t + discount_t * q_t[a_t] - q_tm1[a_tm1]``.
+    """
     _check(q_tm1, a_tm1, r_t, discount_t, a_t)
     return r_t + discount_t * take(q_t, a_t) - take(q_tm1, a_tm1)
 

@@ -81,6 +81,7 @@ def block_layout(n_lanes: int, n_devices: int) -> tuple[int, int]:
     block = -(-block // LANE_QUANTUM) * LANE_QUANTUM
     return block, block * n_blocks * n_devices
 
+
 _AGENT, _ACTION, _TIE, _ENV = 0, 1, 2, 3
 
 
@@ -146,9 +147,7 @@ def _row_values(Q: jax.Array, s: int, n_actions: int) -> jax.Array:
     return jnp.stack([Q[s * n_actions + b] for b in range(n_actions)], axis=-1)
 
 
-def _policy(
-    spec: LoopSpec, q: jax.Array, k0, k1, t, eps: jax.Array
-) -> tuple[jax.Array, jax.Array]:
+def _policy(spec: LoopSpec, q: jax.Array, k0, k1, t, eps: jax.Array) -> tuple[jax.Array, jax.Array]:
     """Epsilon-greedy action and whether the epsilon coin chose to explore."""
     n_actions = spec.env.n_actions
     w = random_word(k0, k1, t, _AGENT)
@@ -199,9 +198,7 @@ def run_block(spec: LoopSpec, x: LaneInputs, eps_table: jax.Array, max_steps, on
             a, explore = c["a"], c["explore_next"]
         else:
             a, explore = _policy(spec, behaviour_q(c), k0, k1, t, c["eps"])
-        u = tuple(
-            uniform24(random_word(k0, k1, t, _ENV + j)) for j in range(env.n_uniforms)
-        )
+        u = tuple(uniform24(random_word(k0, k1, t, _ENV + j)) for j in range(env.n_uniforms))
         s2, event = env.transition(s, a, u, p)
         w = random_word(k0, k1, t, _AGENT)
         coin = (w & np.uint32(1)).astype(jnp.int32) if double else jnp.zeros_like(a)

@@ -45,13 +45,11 @@ def linear(start: float, end: float, episodes: int) -> Schedule:
     s = check_in_range("linear schedule start", start, 0.0, 1.0)
     f = check_in_range("linear schedule end", end, 0.0, 1.0)
     n = check_int("linear schedule episodes", episodes, minimum=1)
-    return Schedule(
-        f"linear:{s:g}:{f:g}:{n}", lambda e: s + (f - s) * np.minimum(e / n, 1.0)
-    )
+    return Schedule(f"linear:{s:g}:{f:g}:{n}", lambda e: s + (f - s) * np.minimum(e / n, 1.0))
 
 
 def exponential(start: float, rate: float, floor: float = 0.0) -> Schedule:
-    """``eps_e = max(start * rate**e, floor)`` (the tutorial's ``0.99**episode`` is ``(1, 0.99)``)."""
+    """``eps_e = max(start * rate**e, floor)``; the tutorial's ``0.99**episode`` is ``(1, 0.99)``."""
     s = check_in_range("exponential schedule start", start, 0.0, 1.0)
     r = check_in_range("exponential schedule rate", rate, 0.0, 1.0, lo_open=True)
     lo = check_in_range("exponential schedule floor", floor, 0.0, 1.0)

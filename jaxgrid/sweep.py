@@ -24,6 +24,7 @@ Layout of ``out_dir``::
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import hashlib
 import json
 import os
@@ -89,9 +90,6 @@ class _Plan:
         sweep = Sweep(env, alpha=alpha, gamma=gamma, epsilon=epsilon, n_episodes=n_episodes,
                       env_params=env_params)
         self.env, self.sweep, self.devices = env, sweep, resolve_devices(devices)
-        self.spec = loop.LoopSpec(env=env, algo=algo, n_episodes=n_episodes,
-                                  tie_break=tie_break, learn=bool(_learn),
-                                  discounted=bool(discounted))
         self.n_episodes, self.max_steps, self.n_seeds, self.seed = (
             n_episodes, max_steps, n_seeds, seed)
         self.discounted = bool(discounted)
@@ -100,8 +98,10 @@ class _Plan:
         self.q0_all = _initial_tables(q_init, S, A, n_set * n_seeds)
         self.chunk_seeds = chunk_seeds
         self.n_chunks = -(-n_seeds // chunk_seeds)
-        unit = self.spec.lanes_per_block * len(self.devices)
-        self.lanes = -(-(n_set * chunk_seeds) // unit) * unit
+        block, self.lanes = _layout(n_set * chunk_seeds, len(self.devices))
+        self.spec = loop.LoopSpec(env=env, algo=algo, n_episodes=n_episodes,
+                                  tie_break=tie_break, learn=bool(_learn),
+                                  discounted=bool(discounted), lanes_per_block=block)
         per_lane = n_episodes * (8 + (4 if discounted else 0)) + S * A * 8
         if self.lanes * per_lane > memory_budget:
             raise ValueError(
@@ -158,19 +158,27 @@ class _Plan:
         lo, hi = self.seed_range(index)
         sw, n_set, n = self.sweep, self.sweep.n_settings, hi - lo
         settings = sw.setting_arrays()
-        setting_of_lane = np.repeat(np.arange(n_set), n)
-        seed_of_lane = np.tile(np.arange(lo, hi), n_set)
+        m = n_set * n
+        # Padding lanes repeat the last lane and are marked dead below; indices are padded
+        # here (not by _lane_inputs) so that every chunk, the last one included, hands
+        # lane_keys the same length and nothing is traced twice.
+        pad = np.full(self.lanes - m, m - 1)
+        lane = np.concatenate([np.arange(m), pad])
+        setting_of_lane = np.repeat(np.arange(n_set), n)[lane]
+        seed_of_lane = np.tile(np.arange(lo, hi), n_set)[lane]
         if self.q0_all.shape[0] > 1:
-            q0 = self.q0_all.reshape(n_set, self.n_seeds, -1)[:, lo:hi].reshape(n_set * n, -1)
+            q0 = self.q0_all.reshape(n_set, self.n_seeds, -1)[:, lo:hi].reshape(m, -1)[lane]
         else:
             q0 = self.q0_all
         inputs = _lane_inputs(self.env, settings, setting_of_lane, seed_of_lane, self.seed, q0,
                               self.lanes)
+        live = np.zeros(self.lanes, bool)
+        live[:m] = True
+        inputs = dataclasses.replace(inputs, live=live)
         runner = loop.compiled_runner(self.spec, self.devices)
         import jax.numpy as jnp
 
         out = runner(inputs, jnp.asarray(sw.eps_table), np.int32(self.max_steps), np.int32(1))
-        m = n_set * n
         S, A = self.env.n_states, self.env.n_actions
         E = self.n_episodes
         arrays = {
@@ -192,6 +200,14 @@ class _Plan:
                     "rewards and q_init"
                 )
         return arrays
+
+
+def _layout(n_lanes: int, n_devices: int) -> tuple[int, int]:
+    """``(lanes_per_block, padded_lanes)`` of one chunk's compiled call."""
+    if hasattr(loop, "block_layout"):
+        return loop.block_layout(n_lanes, n_devices)
+    unit = loop.LANES_PER_BLOCK * n_devices
+    return loop.LANES_PER_BLOCK, -(-n_lanes // unit) * unit
 
 
 def _digest(arr: np.ndarray) -> str:

@@ -271,7 +271,11 @@ def train(
             f"n_episodes * max_steps must be below 2**31 per seed, got {n_episodes} * {max_steps}"
         )
     sweep = Sweep(
-        env, alpha=alpha, gamma=gamma, epsilon=epsilon, n_episodes=n_episodes,
+        env,
+        alpha=alpha,
+        gamma=gamma,
+        epsilon=epsilon,
+        n_episodes=n_episodes,
         env_params=env_params,
     )
     devs = resolve_devices(devices)
@@ -330,8 +334,13 @@ def train(
         for lo in starts:
             hi = min(lo + chunk, n_lanes)
             inputs = _lane_inputs(
-                env, settings, setting_of_lane[lo:hi], seed_of_lane[lo:hi], seed,
-                q0_all[lo:hi] if q0_all.shape[0] > 1 else q0_all, chunk,
+                env,
+                settings,
+                setting_of_lane[lo:hi],
+                seed_of_lane[lo:hi],
+                seed,
+                q0_all[lo:hi] if q0_all.shape[0] > 1 else q0_all,
+                chunk,
             )
             out = runner(inputs, eps_table, max_steps_arr, np.int32(1))
             n = hi - lo
@@ -357,7 +366,8 @@ def train(
         "algo": algo,
         "alpha": sweep.values["alpha"] if "alpha" in sweep.axes else sweep.values["alpha"][0],
         "gamma": sweep.values["gamma"] if "gamma" in sweep.axes else sweep.values["gamma"][0],
-        "epsilon": [str(s) for s in sweep.schedules] if "epsilon" in sweep.axes
+        "epsilon": [str(s) for s in sweep.schedules]
+        if "epsilon" in sweep.axes
         else str(sweep.schedules[0]),
         "env_params": {
             k: ([_coord(v) for v in vals] if k in sweep.axes else _coord(vals[0]))
@@ -393,7 +403,9 @@ def _initial_tables(q_init: Any, S: int, A: int, n_lanes: int) -> np.ndarray:
             raise ValueError(f"q_init must be finite, got {q_init!r}")
         return np.full((1, S * A), arr, np.float32)
     if arr.shape[-2:] != (S, A):
-        raise ValueError(f"q_init must be a number or have trailing shape {(S, A)}, got {arr.shape}")
+        raise ValueError(
+            f"q_init must be a number or have trailing shape {(S, A)}, got {arr.shape}"
+        )
     if not np.all(np.isfinite(arr)):
         raise ValueError("q_init must be finite; it contains NaN or inf")
     flat = arr.reshape(-1, S * A)

@@ -69,11 +69,7 @@ def check_in_range(
     v = float(value)
     left = "(" if lo_open else "["
     right = ")" if hi_open else "]"
-    bad = (
-        math.isnan(v)
-        or (v <= lo if lo_open else v < lo)
-        or (v >= hi if hi_open else v > hi)
-    )
+    bad = math.isnan(v) or (v <= lo if lo_open else v < lo) or (v >= hi if hi_open else v > hi)
     if bad:
         raise ValueError(f"{name} must be in {left}{lo:g}, {hi:g}{right}, got {_show(value)}")
     return v
@@ -118,8 +114,7 @@ def check_env_params(env: Any, values: dict[str, Any]) -> Any:
         arr = np.asarray(raw)
         if arr.shape != shape:
             raise ValueError(
-                f"env_params[{key!r}] must have shape {shape}, got shape {arr.shape} "
-                f"({_show(raw)})"
+                f"env_params[{key!r}] must have shape {shape}, got shape {arr.shape} ({_show(raw)})"
             )
         if not np.issubdtype(arr.dtype, np.number) and arr.dtype != bool:
             raise TypeError(f"env_params[{key!r}] must be numeric, got {_show(raw)}")

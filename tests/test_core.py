@@ -44,8 +44,15 @@ def _metrics(result: jaxgrid.Result) -> dict[str, np.ndarray]:
 
 def _train_simple(**kw):
     # 10x the reference's seeds: the comparison's noise is then mostly the reference's.
-    args = dict(alpha=0.1, gamma=0.99, epsilon=0.2, n_episodes=REF_EPISODES, max_steps=100,
-                n_seeds=10 * N_REF_SEEDS, seed=7)
+    args = dict(
+        alpha=0.1,
+        gamma=0.99,
+        epsilon=0.2,
+        n_episodes=REF_EPISODES,
+        max_steps=100,
+        n_seeds=10 * N_REF_SEEDS,
+        seed=7,
+    )
     args.update(kw)
     return jaxgrid.train("simple", **args)
 
@@ -71,8 +78,9 @@ def test_agreement_check_has_power(reference_runs):
 
 def test_epsilon_zero_reproduces_reference_exactly():
     ref = reference.run_q_learning("simple", 200, 100, 0.1, 0.99, 0.0, seed=0)
-    ours = jaxgrid.train("simple", alpha=0.1, gamma=0.99, epsilon=0.0, n_episodes=200,
-                         max_steps=100, n_seeds=3)
+    ours = jaxgrid.train(
+        "simple", alpha=0.1, gamma=0.99, epsilon=0.0, n_episodes=200, max_steps=100, n_seeds=3
+    )
     for i in range(3):
         np.testing.assert_array_equal(ours.lengths[i], ref["lengths"])
         np.testing.assert_allclose(ours.returns[i], ref["returns"], atol=1e-5)
@@ -83,8 +91,9 @@ def test_epsilon_zero_reproduces_reference_exactly():
 
 def test_greedy_policy_is_optimal_and_max_q_approaches_q_star():
     env = jaxgrid.SimpleGridWorld(4)
-    res = jaxgrid.train(env, alpha=0.1, gamma=0.99, epsilon=0.2, n_episodes=1000,
-                        max_steps=100, n_seeds=256)
+    res = jaxgrid.train(
+        env, alpha=0.1, gamma=0.99, epsilon=0.2, n_episodes=1000, max_steps=100, n_seeds=256
+    )
     model = env.model()
     v_star, q_star, _ = solvers.value_iteration(model.P, model.R, model.terminal, 0.99)
     lengths = _greedy_path_lengths(env, res.q, model)
@@ -95,8 +104,9 @@ def test_greedy_policy_is_optimal_and_max_q_approaches_q_star():
 
 def test_windy_greedy_path_is_fifteen_steps():
     env = jaxgrid.WindyGridWorld()
-    res = jaxgrid.train(env, alpha=0.5, gamma=1.0, epsilon=0.1, n_episodes=500,
-                        max_steps=10_000, n_seeds=128)
+    res = jaxgrid.train(
+        env, alpha=0.5, gamma=1.0, epsilon=0.1, n_episodes=500, max_steps=10_000, n_seeds=128
+    )
     model = env.model()
     lengths = _greedy_path_lengths(env, res.q, model)
     assert np.mean(lengths == 15) > 0.95, np.bincount(np.minimum(lengths, 40))
@@ -122,14 +132,19 @@ def test_seed_results_do_not_depend_on_batch_sweep_chunks_or_devices():
     kw = dict(alpha=0.1, gamma=0.99, n_episodes=60, max_steps=50, seed=3)
     env = jaxgrid.StochasticGridWorld()
     alone = jaxgrid.train(env, epsilon=0.3, env_params={"p_success": 0.8}, n_seeds=5, **kw)
-    big = jaxgrid.train(env, epsilon=0.3, env_params={"p_success": [0.5, 0.8]}, n_seeds=700,
-                        **kw)
+    big = jaxgrid.train(env, epsilon=0.3, env_params={"p_success": [0.5, 0.8]}, n_seeds=700, **kw)
     _assert_same(alone, big, (), (1, slice(0, 5)))
-    one_device = jaxgrid.train(env, epsilon=0.3, env_params={"p_success": [0.5, 0.8]},
-                               n_seeds=700, devices=1, chunk_seeds=128, **kw)
+    one_device = jaxgrid.train(
+        env,
+        epsilon=0.3,
+        env_params={"p_success": [0.5, 0.8]},
+        n_seeds=700,
+        devices=1,
+        chunk_seeds=128,
+        **kw,
+    )
     _assert_same(big, one_device)
-    swept = jaxgrid.train(env, epsilon=[0.1, 0.3], env_params={"p_success": 0.8}, n_seeds=5,
-                          **kw)
+    swept = jaxgrid.train(env, epsilon=[0.1, 0.3], env_params={"p_success": 0.8}, n_seeds=5, **kw)
     _assert_same(alone, swept, (), (1,))
 
 
@@ -140,16 +155,23 @@ def test_new_values_of_traced_settings_do_not_recompile():
     before = len(loop._COMPILED)
     runner = next(v for k, v in loop._COMPILED.items() if k[0].env == env)
     size = runner._cache_size()
-    jaxgrid.train(env, alpha=0.3, gamma=0.5, epsilon="exp:1:0.9", env_params={"p_success": 0.6},
-                  **kw)
+    jaxgrid.train(
+        env, alpha=0.3, gamma=0.5, epsilon="exp:1:0.9", env_params={"p_success": 0.6}, **kw
+    )
     assert len(loop._COMPILED) == before
     assert runner._cache_size() == size
 
 
 def test_sweep_axes_follow_argument_order_and_labels():
-    res = jaxgrid.train("stochastic", alpha=[0.1, 0.5], epsilon=[0.1, "linear:1:0.01:20"],
-                        env_params={"p_success": [1.0, 0.5, 0.2]}, n_episodes=20, max_steps=20,
-                        n_seeds=3)
+    res = jaxgrid.train(
+        "stochastic",
+        alpha=[0.1, 0.5],
+        epsilon=[0.1, "linear:1:0.01:20"],
+        env_params={"p_success": [1.0, 0.5, 0.2]},
+        n_episodes=20,
+        max_steps=20,
+        n_seeds=3,
+    )
     assert res.axes == ("alpha", "epsilon", "p_success")
     assert res.returns.shape == (2, 2, 3, 3, 20)
     assert res.q.shape == (2, 2, 3, 3, 16, 4)
@@ -171,8 +193,16 @@ def test_algorithms_learn_the_optimal_policy():
     env = jaxgrid.SimpleGridWorld(4)
     model = env.model()
     for algo in ("sarsa", "expected_sarsa", "double_q_learning"):
-        res = jaxgrid.train(env, algo=algo, alpha=0.2, gamma=0.99, epsilon=0.1,
-                            n_episodes=600, max_steps=100, n_seeds=128)
+        res = jaxgrid.train(
+            env,
+            algo=algo,
+            alpha=0.2,
+            gamma=0.99,
+            epsilon=0.1,
+            n_episodes=600,
+            max_steps=100,
+            n_seeds=128,
+        )
         lengths = _greedy_path_lengths(env, res.q, model)
         assert np.mean(lengths == 6) > 0.9, (algo, np.bincount(np.minimum(lengths, 20)))
 

@@ -210,6 +210,8 @@ def test_sampled_step_from_terminal_is_absorbing(sample_step, env):
 
 
 _STEPPERS: dict = {}
+#: Batch size of every batched ``step`` call (one compile per environment structure).
+STEP_BATCH = 16_384
 
 
 def _batched_step(env):
@@ -231,35 +233,34 @@ def test_gymnax_step_matches_model():
         (StochasticGridWorld(4, "different"), {"p_success": 0.5}, [(0, 1), (5, 2), (10, 3)]),
         (StochasticGridWorld(4, "perpendicular"), {"p_success": 0.8}, [(0, 0), (6, 1)]),
         (FrozenLake("4x4"), {"success_rate": 0.5}, [(0, 2), (9, 1), (14, 2)]),
+        (FrozenLake("8x8"), {}, [(0, 1)]),
         (CliffWalking(is_slippery=True), {}, [(36, 0), (25, 2)]),
         (ExplicitMDP(), {}, [(0, 1), (1, 1)]),
     ]
-    n = N_DRAWS
+    n = STEP_BATCH
     n_pairs = sum(len(c[2]) for c in cases)
     # Bonferroni over all pairs of this test: false-failure rate <= ALPHA for each check.
     z = stats.norm.isf(ALPHA / (2 * n_pairs))
     for env, kw, pairs in cases:
         params = env.make_params(**kw)
         m = env.model(params)
-        s = np.repeat([p[0] for p in pairs], n)
-        a = np.repeat([p[1] for p in pairs], n)
-        keys = jax.random.split(jax.random.PRNGKey(env.n_states), len(s))
-        obs, state, r, term, trunc, info = _batched_step(env)(keys, _states(s), jnp.asarray(a), params)
-        obs, r = np.asarray(obs), np.asarray(r, np.float64)
-        assert info == {}
-        np.testing.assert_array_equal(np.asarray(state.s), obs)
-        np.testing.assert_array_equal(np.asarray(state.time), 1)
-        assert not np.asarray(trunc).any()
-        np.testing.assert_array_equal(np.asarray(term), m.terminal[obs])
-        for i, (si, ai) in enumerate(pairs):
-            o, ri = obs[i * n : (i + 1) * n], r[i * n : (i + 1) * n]
-            counts = np.bincount(o, minlength=env.n_states)
+        for si, ai in pairs:
+            keys = jax.random.split(jax.random.PRNGKey(si * 4 + ai), n)
+            s, a = np.full(n, si), jnp.full(n, ai, jnp.int32)
+            obs, state, r, term, trunc, info = _batched_step(env)(keys, _states(s), a, params)
+            obs, r = np.asarray(obs), np.asarray(r, np.float64)
+            assert info == {}
+            np.testing.assert_array_equal(np.asarray(state.s), obs)
+            np.testing.assert_array_equal(np.asarray(state.time), 1)
+            assert not np.asarray(trunc).any()
+            np.testing.assert_array_equal(np.asarray(term), m.terminal[obs])
+            counts = np.bincount(obs, minlength=env.n_states)
             row = m.P[si, ai]
             assert counts[row == 0].sum() == 0, (env, si, ai)
             sup = row > 0
             chi2 = np.sum((counts[sup] - n * row[sup]) ** 2 / (n * row[sup]))
             assert chi2 < stats.chi2.isf(ALPHA / n_pairs, sup.sum() - 1), (env, si, ai, chi2)
-            assert abs(ri.mean() - m.R[si, ai]) <= z * ri.std(ddof=1) / np.sqrt(n) + 1e-6
+            assert abs(r.mean() - m.R[si, ai]) <= z * r.std(ddof=1) / np.sqrt(n) + 1e-6
 
 
 def test_reset():
@@ -570,7 +571,7 @@ def test_random_policy_episodes_match_gymnasium(gym_id, kwargs, horizon):
         env = CliffWalking(is_slippery=kwargs["is_slippery"])
         params = env.default_params()
     g_ret, g_len = _gym_random_rollouts(genv, 1000, seed=11)
-    j_ret, j_len = _jax_random_rollouts(env, params, 8192, horizon, seed=11)
+    j_ret, j_len = _jax_random_rollouts(env, params, STEP_BATCH, horizon, seed=11)
     assert j_len.max() <= horizon and j_len.min() >= 1
     _assert_same_mean(j_ret, g_ret, f"{gym_id} {kwargs} return")
     _assert_same_mean(j_len, g_len, f"{gym_id} {kwargs} length")

@@ -79,7 +79,7 @@ def test_save_load_bitwise(synthetic, tmp_path):
 
 
 def test_round_trip_of_a_trained_result(tmp_path):
-    res = jaxgrid.train("simple", alpha=[0.1, 0.5], n_episodes=20, max_steps=30, n_seeds=16,
+    res = jaxgrid.train("simple", alpha=[0.1, 0.5], n_episodes=20, max_steps=30, n_seeds=256,
                         chunk_seeds=512, progress=False)
     back = io.load(io.save(res, tmp_path / "t.nc"))
     assert_same(res, back)

@@ -184,6 +184,7 @@ def test_short_training_run_is_well_formed(setup, seed):
         seed=seed,
         env_params=env_params,
         progress=False,
+        devices=1,  # 256 lanes in one block; the sharded path is tested elsewhere
         **hyper,
     )
     S, A = env.n_states, env.n_actions

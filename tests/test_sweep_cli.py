@@ -252,3 +252,12 @@ def test_cli_parsing_of_params_and_schedules(tmp_path):
         "--out", str(tmp_path)])
     wind = _sweep_options(args, extra)["env_params"]["wind"]
     assert len(wind) == 2 and wind[0].dtype == np.int32 and wind[0].tolist()[6] == 2
+
+
+def test_per_lane_q_init_is_sliced_per_chunk(tmp_path):
+    q0 = np.random.default_rng(1).uniform(0, 0.1, (2 * 600, 16, 4)).astype(np.float32)
+    ref = jaxgrid.train(**KW, q_init=q0, chunk_seeds=512, progress=False)
+    res = sweep.run_sweep(tmp_path / "q", chunk_seeds=CHUNK, q_init=q0, progress=False, **KW)
+    assert_bitwise(res, ref)
+    with pytest.raises(ValueError, match="q_init_sha256"):
+        sweep.run_sweep(tmp_path / "q", chunk_seeds=CHUNK, q_init=q0 + 1, progress=False, **KW)

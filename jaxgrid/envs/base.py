@@ -191,8 +191,14 @@ ARROWS = ("^", ">", "v", "<")
 
 def move(row: Array, col: Array, a: Array, rows: int, cols: int) -> tuple[Array, Array]:
     """Move on a grid with the tutorial's action encoding, clipping at the edges."""
-    r2 = jnp.where(a == UP, jnp.maximum(row - 1, 0), jnp.where(a == DOWN, jnp.minimum(row + 1, rows - 1), row))
-    c2 = jnp.where(a == RIGHT, jnp.minimum(col + 1, cols - 1), jnp.where(a == LEFT, jnp.maximum(col - 1, 0), col))
+    r2 = jnp.where(
+        a == UP, jnp.maximum(row - 1, 0), jnp.where(a == DOWN, jnp.minimum(row + 1, rows - 1), row)
+    )
+    c2 = jnp.where(
+        a == RIGHT,
+        jnp.minimum(col + 1, cols - 1),
+        jnp.where(a == LEFT, jnp.maximum(col - 1, 0), col),
+    )
     return r2, c2
 
 

@@ -1,4 +1,4 @@
-"""CliffWalking, with the dynamics of Gymnasium's ``CliffWalking-v1`` (Sutton & Barto, Example 6.6)."""
+"""CliffWalking with the dynamics of Gymnasium's ``CliffWalking-v1`` (S&B 2018, Example 6.6)."""
 
 from __future__ import annotations
 

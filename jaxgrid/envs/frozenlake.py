@@ -39,8 +39,14 @@ class FrozenLakeParams:
 
 
 def _inc(row: Any, col: Any, a: Any, nrow: int, ncol: int) -> tuple[Any, Any]:
-    r2 = jnp.where(a == DOWN, jnp.minimum(row + 1, nrow - 1), jnp.where(a == UP, jnp.maximum(row - 1, 0), row))
-    c2 = jnp.where(a == LEFT, jnp.maximum(col - 1, 0), jnp.where(a == RIGHT, jnp.minimum(col + 1, ncol - 1), col))
+    r2 = jnp.where(
+        a == DOWN, jnp.minimum(row + 1, nrow - 1), jnp.where(a == UP, jnp.maximum(row - 1, 0), row)
+    )
+    c2 = jnp.where(
+        a == LEFT,
+        jnp.maximum(col - 1, 0),
+        jnp.where(a == RIGHT, jnp.minimum(col + 1, ncol - 1), col),
+    )
     return r2, c2
 
 
@@ -108,7 +114,11 @@ class FrozenLake(Environment):
         nrow, ncol = self.grid_shape
         if self.is_slippery:
             fail = (1.0 - params.success_rate) / 2.0
-            b = jnp.where(u[0] < fail, (a + 3) % 4, jnp.where(u[0] < fail + params.success_rate, a, (a + 1) % 4))
+            b = jnp.where(
+                u[0] < fail,
+                (a + 3) % 4,
+                jnp.where(u[0] < fail + params.success_rate, a, (a + 1) % 4),
+            )
         else:
             b = a
         row, col = divmod_state(s, ncol)
@@ -127,7 +137,9 @@ class FrozenLake(Environment):
     def reward(self, s, a, s2, event, params):
         goal = self._mask(s2, self._goal)
         hole = self._mask(s2, self._hole)
-        r = jnp.where(goal, params.goal_reward, jnp.where(hole, params.hole_reward, params.frozen_reward))
+        r = jnp.where(
+            goal, params.goal_reward, jnp.where(hole, params.hole_reward, params.frozen_reward)
+        )
         return jnp.where(self.is_terminal(s, params), 0.0, r).astype(jnp.float32)
 
     def is_terminal(self, s, params):

@@ -83,5 +83,3 @@ class SimpleGridWorld(Environment):
 
     def __repr__(self) -> str:
         return f"SimpleGridWorld(size={self.size})"
-
-

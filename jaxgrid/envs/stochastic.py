@@ -1,4 +1,4 @@
-"""The tutorial's noisy-actuator grid (Exercise 3): actions slip with probability ``1 - p_success``."""
+"""The tutorial's noisy-actuator grid (Exercise 3): actions slip w.p. ``1 - p_success``."""
 
 from __future__ import annotations
 

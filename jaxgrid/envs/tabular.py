@@ -27,7 +27,9 @@ def check_model_arrays(P: np.ndarray, R: np.ndarray, terminal: np.ndarray) -> No
     bad = np.argwhere(np.abs(sums - 1.0) > 1e-6)
     if len(bad):
         s, a = bad[0]
-        raise ValueError(f"each row P[s, a, :] must sum to 1, got sum {sums[s, a]:.6g} at s={s}, a={a}")
+        raise ValueError(
+            f"each row P[s, a, :] must sum to 1, got sum {sums[s, a]:.6g} at s={s}, a={a}"
+        )
     if not np.all(np.isfinite(R)):
         s, a = np.argwhere(~np.isfinite(R))[0]
         raise ValueError(f"R must be finite, got R[{s}, {a}] = {R[s, a]}")
@@ -64,7 +66,9 @@ class TabularMDP(Environment):
             raise ValueError(f"start state {start} is terminal; episodes would be empty")
         self.P, self.R, self.terminal = P, R, terminal
         self.n_states, self.n_actions = S, A
-        self.action_glyphs = tuple(action_glyphs) if action_glyphs else tuple(str(a) for a in range(A))
+        self.action_glyphs = (
+            tuple(action_glyphs) if action_glyphs else tuple(str(a) for a in range(A))
+        )
         cdf = np.cumsum(P, axis=-1)
         # Outcomes past the last non-zero probability can never be drawn.
         for s in range(S):
