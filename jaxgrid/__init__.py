@@ -14,7 +14,7 @@ from jaxgrid._platform import configure_host_devices
 
 configure_host_devices()  # must run before JAX creates its CPU backend
 
-from jaxgrid import envs, learners, schedules  # noqa: E402
+from jaxgrid import envs, learners, schedules, solvers, stats  # noqa: E402
 from jaxgrid.envs import (  # noqa: E402
     CliffWalking,
     Environment,
@@ -26,8 +26,16 @@ from jaxgrid.envs import (  # noqa: E402
     WindyGridWorld,
     make,
 )
+from jaxgrid.io import load, save  # noqa: E402
 from jaxgrid.result import Result  # noqa: E402
 from jaxgrid.trainer import train  # noqa: E402
+
+
+def devices() -> list:
+    """The local JAX devices the seed axis is sharded over by default."""
+    import jax
+
+    return jax.local_devices()
 
 __version__ = "0.1.0"
 
@@ -41,9 +49,14 @@ __all__ = [
     "StochasticGridWorld",
     "TabularMDP",
     "WindyGridWorld",
+    "devices",
     "envs",
     "learners",
+    "load",
     "make",
+    "save",
     "schedules",
+    "solvers",
+    "stats",
     "train",
 ]
