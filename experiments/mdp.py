@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import math
 import sys
+import warnings
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -141,17 +142,27 @@ def mc_table(per_seed: dict, args) -> None:
 
 
 def plot_mc(per_seed: dict, out: Path, report) -> None:
-    fig, axes = plt.subplots(1, 2, figsize=(13, 4.2))
-    for ax, gi, gamma in zip(axes, (0, 1), (GAMMA_TUTORIAL, GAMMA_LOW), strict=True):
-        ex20 = exact_at(gamma, HORIZON)
+    fig, axes = plt.subplots(2, 4, figsize=(16, 6.5), gridspec_kw={"hspace": 0.55})
+    for gi, gamma in enumerate((GAMMA_TUTORIAL, GAMMA_LOW)):
+        ex20, exinf = exact_at(gamma, HORIZON), exact_at(gamma)
         for k, name in enumerate(NAMES):
+            ax = axes[gi, k]
             x = per_seed[name][gi]
-            ax.hist(x, bins=40, alpha=0.55, color=f"C{k}", label=f"{name} (exact {ex20[k]:.2f})")
-            ax.axvline(ex20[k], color=f"C{k}", ls="--", lw=1.2)
-        ax.set_xlabel("average discounted return of one 1000-episode run")
-        ax.set_ylabel("number of seeds")
-        ax.set_title(f"Tutorial's simulation repeated, gamma = {gamma} (dashed: exact)")
-        ax.legend(fontsize=8)
+            if np.ptp(x) < 1e-4:
+                ax.bar([x.mean()], [len(x)], width=0.02, color=f"C{k}")
+                ax.set_xlim(x.mean() - 0.1, x.mean() + 0.1)
+                ax.text(0.78, 0.45, "deterministic:\nevery run gives\n"
+                        f"{x.mean():.3f}", transform=ax.transAxes, ha="center")
+            else:
+                ax.hist(x, bins=40, color=f"C{k}", alpha=0.7)
+            ax.axvline(ex20[k], color="k", ls="--", lw=1.2, label=f"exact 20-step {ex20[k]:.3f}")
+            ax.axvline(exinf[k], color="0.5", ls=":", lw=1.5, label=f"exact infinite {exinf[k]:.3f}")
+            ax.set_title(f"{name}, gamma = {gamma}")
+            ax.set_xlabel("average return of one run")
+            ax.set_ylabel("seeds")
+            ax.legend(fontsize=7, loc="upper left")
+    fig.suptitle(f"The tutorial's simulation (1000 episodes, <= {HORIZON} steps) repeated for "
+                 f"{len(x)} seeds: spread of the printed number", y=0.99)
     save_figure(report, fig, out, "mc_returns")
 
 
@@ -257,12 +268,11 @@ def plot_switch(sw: dict, out: Path, report) -> None:
         ax.plot(g, sw["per_policy"][:, k], color=f"C{k}", ls=styles[name], lw=2, label=label)
     ax.plot(g, sw["V_star"], color="k", ls=":", lw=2.5, label="V* (value iteration)")
     for s in sw["switch"]:
-        ax.axvline(s, color="crimson", lw=1.2)
-        ax.annotate(f"switch gamma = {s:.4f}\n(risky first -> safe first)", (s, 30),
-                    xytext=(s + 0.03, 40), color="crimson",
-                    arrowprops={"arrowstyle": "->", "color": "crimson"})
+        ax.axvline(s, color="crimson", lw=1.5, label=f"infinite-horizon switch = {s:.4f}")
+        ax.text(s + 0.01, 0.05, f"switch at gamma = {s:.4f}:\nbelow, risky first is optimal;\n"
+                "above, safe then risky", transform=ax.get_xaxis_transform(), color="crimson")
     for s in sw["switch_fh"]:
-        ax.axvline(s, color="crimson", lw=1, ls="--", label=f"20-step switch = {s:.4f}")
+        ax.axvline(s, color="k", lw=1, ls=(0, (2, 3)), label=f"20-step switch = {s:.4f}")
     ax.axvline(GAMMA_TUTORIAL, color="0.4", lw=1, ls="-.", label="tutorial's gamma = 0.9")
     ax.set_yscale("log")
     ax.set_xlabel("discount factor gamma")
@@ -290,7 +300,9 @@ def verdicts(per_seed: dict, sw: dict, report) -> None:
     for gi, gamma in enumerate((GAMMA_TUTORIAL, GAMMA_LOW)):
         means = {k: per_seed[NAMES[k]][gi].mean() for k in uses_risky}
         best = max(means, key=means.get)
-        t = stats.welch_t(per_seed[NAMES[best]][gi], per_seed["Always safe"][gi])
+        with warnings.catch_warnings():  # "Always safe" is deterministic: zero variance
+            warnings.simplefilter("ignore", RuntimeWarning)
+            t = stats.welch_t(per_seed[NAMES[best]][gi], per_seed["Always safe"][gi])
         results[gamma] = (best, t)
         ex = exact_at(gamma, HORIZON)
         print(f"\ngamma={gamma}: best risky-using policy = {NAMES[best]} "

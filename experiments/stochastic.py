@@ -51,8 +51,9 @@ from jaxgrid import solvers, stats  # noqa: E402
 
 ALPHA, GAMMA, EPSILON, MAX_STEPS = 0.1, 0.99, 0.1, 100
 P_MAIN = (1.0, 0.8, 0.5)
-N_BOOT = 2000
-CONV_BLOCK = 5  # episodes per point of the mean curve used for the convergence time
+N_BOOT = 1000
+REGRET_TOL = 1e-4  # float32 value solves: smaller regrets count as optimal
+CONV_WINDOW = 10  # trailing moving average of the mean curve for the convergence time
 
 
 def parse(argv: Sequence[str] | None):
@@ -101,24 +102,28 @@ def q_spread(q: np.ndarray, terminal: np.ndarray) -> np.ndarray:
 def convergence(returns: np.ndarray, n_boot: int = N_BOOT, rng: int = 0):
     """Episodes for the mean curve to cover 95% of its rise; point value and bootstrap draws.
 
-    ``returns`` is ``(settings, seeds, episodes)``; bootstrap resamples seeds with the same
-    weights for every setting (paired).
+    ``returns`` is ``(settings, seeds, episodes)``. The mean curve across seeds is smoothed
+    with a trailing ``CONV_WINDOW``-episode moving average (the same lag for every setting);
+    start level = its first value, final level = mean of the last 10% of episodes. The
+    bootstrap resamples seeds with the same weights for every setting (paired).
     """
     k, n, E = returns.shape
-    b = CONV_BLOCK if E >= 20 * CONV_BLOCK else 1
-    blocks = returns[..., : E // b * b].reshape(k, n, -1, b).mean(-1)  # (k, n, nb)
-    tail = max(1, blocks.shape[-1] // 10)
+    win = min(CONV_WINDOW, max(1, E // 20))
+    tail = max(1, E // 10)
 
-    def t95(curves):  # (..., nb) mean curves
-        start, final = curves[..., :1], curves[..., -tail:].mean(-1, keepdims=True)
-        thr = start + 0.95 * (final - start)
-        hit = curves >= thr
-        return (np.argmax(hit, -1) + 1) * b
+    def t95(curves):  # (..., E) mean curves
+        c = np.cumsum(curves, -1, dtype=np.float64)
+        c[..., win:] = c[..., win:] - c[..., :-win]
+        smooth = c[..., win - 1:] / win
+        start = smooth[..., :1]
+        final = curves[..., -tail:].mean(-1, keepdims=True)
+        hit = smooth >= start + 0.95 * (final - start)
+        return np.argmax(hit, -1) + win  # episodes played when first reached
 
-    point = t95(blocks.mean(1))
+    point = t95(returns.mean(1))
     gen = np.random.default_rng(rng)
-    w = gen.multinomial(n, np.full(n, 1.0 / n), size=n_boot) / n  # (B, n)
-    boot = np.stack([t95(w @ blocks[j]) for j in range(k)])  # (k, B)
+    w = (gen.multinomial(n, np.full(n, 1.0 / n), size=n_boot) / n).astype(np.float32)
+    boot = np.stack([t95(w @ returns[j].astype(np.float32)) for j in range(k)])  # (k, B)
     return point, boot
 
 
@@ -250,14 +255,18 @@ def verdicts(res, p_values, ex, conv_point, conv_boot, figs) -> list[dict[str, A
                    "p Mann-Whitney", "d_z", "Q* diff"], rows)
     ok = all(a < C.ALPHA and c["diff"] > 0 for c, a in zip(comps, adj, strict=True))
     exact_ok = all(exact_spread[det] > exact_spread[j] for j in others)
+    nt = ~T
+    gap_min = (ex["Q"].min(-1)[:, None] - res.q.min(-1))[..., nt].mean((-1, -2))
+    gap_max = (ex["Q"].max(-1)[:, None] - res.q.max(-1))[..., nt].mean((-1, -2))
     out.append(C.verdict(
         "the deterministic environment has the highest Q-value spread (stochastic compressed)",
         ok, max(adj), "; ".join(f"spread(1.0) - spread({p_values[j]}) = {c['diff']:+.3f}, "
                                 f"d_z={c['dz']:+.2f}" for j, c in zip(others, comps, strict=True)),
         why=f"exact Q* spreads {', '.join(f'{s:.4f}' for s in exact_spread)} "
-            f"({'same order' if exact_ok else 'different order'}); the learned spreads "
-            f"({', '.join(f'{s:.3f}' for s in spread.mean(-1))}) are mostly the gap to "
-            "rarely tried actions whose values are still near their initial 0",
+            f"({'same order' if exact_ok else 'different order'}); learned spreads "
+            f"{', '.join(f'{s:.3f}' for s in spread.mean(-1))} are mostly under-learning: "
+            f"learned min_a Q lies {', '.join(f'{g:.3f}' for g in gap_min)} below Q*'s, "
+            f"learned max_a Q only {', '.join(f'{g:.3f}' for g in gap_max)} below",
         figure=figs["spread"]))
     return out
 
@@ -302,19 +311,36 @@ def plot_dense(d, out: Path) -> Path:
     axes[1].set_title("Q-value spread")
     m, lo, hi = stats.mean_ci(d["regret"], axis=-1)
     C.band(axes[2], p, m, lo, hi, "mean regret, 95% CI", marker=".")
-    axes[2].plot(p, (d["regret"] > 1e-6).mean(-1) * m.max() if m.max() > 0 else
-                 (d["regret"] > 1e-6).mean(-1), "C3:", lw=1,
-                 label="fraction of seeds not optimal (scaled to max regret)")
+    ax2 = axes[2].twinx()
+    ax2.plot(p, (d["regret"] > REGRET_TOL).mean(-1), "C3.:", lw=1)
+    ax2.set_ylabel(f"fraction of seeds with regret > {REGRET_TOL:g} (red dotted)", color="C3")
+    ax2.set_ylim(0, 1.02)
     axes[2].set_ylabel("V*(start) - V^greedy(start)  (gamma=0.99)")
     axes[2].set_title("regret of the learned greedy policy (exact)")
-    for ax in axes:
+    for ax, loc in zip(axes, ("upper left", "upper left", "center right"), strict=True):
         ax.set_xlabel("p_success")
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
+        ax.legend(fontsize=8, loc=loc)
     n = d["res"]
     fig.suptitle(f"Dense sweep: {len(p)} values of p_success x {n.n_seeds} seeds x "
                  f"{n.n_episodes} episodes, one jaxgrid.train call")
     return C.save_figure(fig, out, "dense_sweep")
+
+
+def dense_verdict(d, figure: Path) -> dict[str, Any]:
+    """Is the learned Q spread highest at p_success=1.0 across the dense sweep?"""
+    m = d["spread"].mean(-1)
+    top = int(np.argmax(m[:-1]))
+    c = C.compare_paired(d["spread"][-1], d["spread"][top])
+    star_mono = bool(np.all(np.diff(d["spread_star"]) > 0))
+    return C.verdict(
+        f"dense sweep ({d['res'].n_episodes} episodes): Q-value spread is highest at "
+        "p_success=1.0", c["diff"] > 0 and c["p_paired"] < C.ALPHA, c["p_paired"],
+        f"spread(1.0) - spread({d['p'][top]:.4f}, the largest below 1.0) = {c['diff']:+.4f} "
+        f"[{c['lo']:+.4f}, {c['hi']:+.4f}], d_z={c['dz']:+.2f}",
+        why=f"learned spread peaks at p_success={d['p'][int(np.argmax(m))]:.4f}; Q* spread "
+            f"{'rises monotonically' if star_mono else 'is not monotone'} in p_success "
+            f"({d['spread_star'][0]:.4f} -> {d['spread_star'][-1]:.4f})", figure=figure)
 
 
 def dense_table(d) -> None:
@@ -322,7 +348,7 @@ def dense_table(d) -> None:
     for j, p in enumerate(d["p"]):
         rows.append([f"{p:.4f}", C.fmt_ci(d["final"][j]), C.fmt_ci(d["spread"][j]),
                      f"{d['spread_star'][j]:.4f}", f"{d['v_star'][j]:.4f}",
-                     C.fmt_ci(d["regret"][j], 4), f"{(d['regret'][j] <= 1e-6).mean():.3f}"])
+                     C.fmt_ci(d["regret"][j], 4), f"{(d['regret'][j] <= REGRET_TOL).mean():.3f}"])
     C.print_table(f"Dense sweep ({d['res'].n_seeds} seeds x {d['res'].n_episodes} episodes)",
                   ["p_success", f"final return (last {d['tail']})", "Q spread (learned)",
                    "Q* spread", "V*(start)", "regret", "frac optimal"], rows)
@@ -376,6 +402,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
           f"{d['res'].n_episodes} episodes in {d['res'].wall_time:.1f} s (one call)")
     dense_table(d)
     figs["dense"] = plot_dense(d, args.out)
+    out.append(dense_verdict(d, figs["dense"]))
     C.save_results(args.out, "stochastic_dense", d["res"], regret=d["regret"],
                    q_spread_star=d["spread_star"], v_star=d["v_star"])
     C.finish(args)

@@ -26,6 +26,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import hashlib
+import inspect
 import json
 import os
 import time
@@ -474,8 +475,16 @@ def run_sweep(
         env = train_kwargs.pop("env")
     if env is None:
         raise TypeError("run_sweep needs env (an Environment or a registered name)")
-    for bad in ("progress", "chunk_seeds"):
-        train_kwargs.pop(bad, None)
+    from jaxgrid.trainer import train
+    from jaxgrid.validation import suggest
+
+    allowed = set(inspect.signature(_Plan.__init__).parameters) - {"self", "env"}
+    accepted = set(inspect.signature(train).parameters)
+    for key in train_kwargs:
+        if key not in allowed:
+            hint = suggest(key, allowed)
+            why = " (not supported by run_sweep)" if key in accepted else ""
+            raise TypeError(f"run_sweep got an unexpected argument {key!r}{why}{hint}")
     out = Path(out_dir)
     jio._require("xarray", "run_sweep")  # fail before training, not at the merge
     jio._require("h5netcdf", "run_sweep")

@@ -217,6 +217,7 @@ def train(
     n_seeds: int = 1000,
     seed: int = 0,
     env_params: dict[str, Any] | None = None,
+    first_seed: int = 0,
     tie_break: str = "first",
     q_init: float | np.ndarray = 0.0,
     discounted: bool = False,
@@ -247,6 +248,8 @@ def train(
       algo: ``"q_learning"``, ``"sarsa"``, ``"expected_sarsa"`` or
         ``"double_q_learning"``.
       alpha: step size in (0, 1]. gamma: discount in [0, 1]. epsilon: in [0, 1].
+      first_seed: index of the first seed, so that ``train(..., first_seed=k, n_seeds=m)``
+        reproduces seeds ``k .. k+m-1`` of a larger run exactly (for sharding by hand).
       tie_break: ``"first"`` (``np.argmax``, the tutorial's) or ``"random"``.
       q_init: initial value of every Q entry, or an array ``[S, A]`` (or
         ``[*sweep, seed, S, A]``-compatible ``[n_lanes, S, A]``) of initial tables.
@@ -266,6 +269,9 @@ def train(
     max_steps = check_int("max_steps", max_steps, minimum=1)
     n_seeds = check_int("n_seeds", n_seeds, minimum=1)
     seed = check_int("seed", seed, minimum=0)
+    first_seed = check_int("first_seed", first_seed, minimum=0)
+    if first_seed + n_seeds > 2**32:
+        raise ValueError(f"seed indices must stay below 2**32, got first_seed={first_seed}")
     if max_steps >= 2**31 - 1 or n_episodes * max_steps >= 2**31:
         raise ValueError(
             f"n_episodes * max_steps must be below 2**31 per seed, got {n_episodes} * {max_steps}"
@@ -315,7 +321,7 @@ def train(
 
     settings = sweep.setting_arrays()
     setting_of_lane = np.repeat(np.arange(sweep.n_settings), n_seeds)
-    seed_of_lane = np.tile(np.arange(n_seeds), sweep.n_settings)
+    seed_of_lane = np.tile(np.arange(first_seed, first_seed + n_seeds), sweep.n_settings)
     runner = loop.compiled_runner(spec, devs)
     eps_table = jax.numpy.asarray(sweep.eps_table)
     max_steps_arr = np.int32(max_steps)
@@ -377,6 +383,7 @@ def train(
         "max_steps": max_steps,
         "n_seeds": n_seeds,
         "seed": seed,
+        "first_seed": first_seed,
         "tie_break": tie_break,
         "q_init": q_init if np.ndim(q_init) == 0 else "array",
         "devices": len(devs),
@@ -428,7 +435,8 @@ def _lane_inputs(env, settings, setting_idx, seed_idx, seed, q0, chunk) -> loop.
             return a
         return np.concatenate([a, np.repeat(a[-1:], pad, axis=0)], axis=0)
 
-    keys = lane_keys(seed, seed_idx)
+    # Keys for the padded length, so every chunk of a run reuses one compiled key function.
+    keys = lane_keys(seed, padded(np.asarray(seed_idx)))
     params = env.default_params()
     leaves = {}
     for name in env.param_names():
@@ -442,8 +450,8 @@ def _lane_inputs(env, settings, setting_idx, seed_idx, seed, q0, chunk) -> loop.
     live[:n] = True
     q0 = np.broadcast_to(q0, (n, q0.shape[-1])) if q0.shape[0] == 1 else q0
     return loop.LaneInputs(
-        k0=padded(keys[:, 0]),
-        k1=padded(keys[:, 1]),
+        k0=keys[:, 0],
+        k1=keys[:, 1],
         alpha=padded(settings["alpha"][setting_idx]),
         gamma=padded(settings["gamma"][setting_idx]),
         eps_row=padded(settings["epsilon"][setting_idx]),

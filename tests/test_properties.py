@@ -193,8 +193,10 @@ def test_short_training_run_is_well_formed(setup, seed):
     assert res.q.shape == (N_SEEDS, S, A)
     assert np.all(np.isfinite(res.returns)) and np.all(np.isfinite(res.q))
     assert np.all((res.lengths >= 1) & (res.lengths <= MAX_STEPS))
-    m = env.model(env.make_params(**env_params))
-    r_max = float(np.abs(m.R).max())
+    params = env.make_params(**env_params)
+    m = env.model(params)
+    # Largest |reward| of a single transition (the model's R is only its expectation).
+    r_max = max(abs(float(getattr(params, f))) for f in env.param_names() if f.endswith("_reward"))
     assert np.all(np.abs(res.returns) <= MAX_STEPS * r_max * (1 + 1e-6) + 1e-6)
     # Each update is a convex combination of Q and r + gamma * max Q' (alpha <= 1, Q0 = 0),
     # so |Q| <= r_max * min(#updates, 1 / (1 - gamma)).

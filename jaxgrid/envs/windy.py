@@ -124,4 +124,6 @@ class WindyGridWorld(Environment):
         return TabularModel(P=P, R=R, terminal=terminal, start=self.start_state)
 
     def __repr__(self) -> str:
-        return f"WindyGridWorld(rows={self.rows}, cols={self.cols})"
+        start = divmod(self.start_state, self.cols)
+        goal = divmod(self.goal_state, self.cols)
+        return f"WindyGridWorld(rows={self.rows}, cols={self.cols}, start={start}, goal={goal})"
