@@ -146,6 +146,19 @@ def test_seed_results_do_not_depend_on_batch_sweep_chunks_or_devices():
     _assert_same(big, one_device)
     swept = jaxgrid.train(env, epsilon=[0.1, 0.3], env_params={"p_success": 0.8}, n_seeds=5, **kw)
     _assert_same(alone, swept, (), (1,))
+    tail = jaxgrid.train(
+        env, epsilon=0.3, env_params={"p_success": 0.8}, n_seeds=3, first_seed=2, **kw
+    )
+    _assert_same(alone, tail, (slice(2, 5),), ())
+
+
+def test_equal_environments_share_code_and_different_ones_do_not():
+    assert jaxgrid.WindyGridWorld() == jaxgrid.WindyGridWorld()
+    assert jaxgrid.WindyGridWorld(goal=(0, 9)) != jaxgrid.WindyGridWorld()
+    kw = dict(alpha=0.5, gamma=1.0, epsilon=0.1, n_episodes=5, max_steps=50, n_seeds=4)
+    far = jaxgrid.train(jaxgrid.WindyGridWorld(goal=(0, 9)), **kw)
+    near = jaxgrid.train(jaxgrid.WindyGridWorld(goal=(3, 1)), **kw)
+    assert near.lengths.mean() < far.lengths.mean()
 
 
 def test_new_values_of_traced_settings_do_not_recompile():
