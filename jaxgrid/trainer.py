@@ -182,7 +182,13 @@ def _schedule_coord(s: Schedule) -> Any:
 
 
 def _coord(v: np.ndarray) -> Any:
-    return v.item() if v.ndim == 0 else tuple(v.tolist())
+    """A label for one setting: float32 values print as the shortest decimal (0.8, not
+    0.800000011920929)."""
+    if v.ndim == 0:
+        if np.issubdtype(v.dtype, np.floating):
+            return float(np.format_float_positional(v, unique=True, trim="-"))
+        return v.item()
+    return tuple(_coord(x) for x in v)
 
 
 def _param_options(key: str, raw: Any, shape: tuple[int, ...]) -> tuple[list[Any], bool]:

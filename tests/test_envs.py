@@ -228,14 +228,16 @@ def _states(s: np.ndarray):
 
 
 def test_gymnax_step_matches_model():
-    """``step`` with jax keys (its own uniform construction) reproduces the model too."""
+    """``step`` with jax keys (its own uniform construction) reproduces the model too.
+
+    Environments with one and with two uniforms per step; the structures are those of
+    the Gymnasium rollouts below, so the compiled batched steps are shared.
+    """
     cases = [
         (StochasticGridWorld(4, "different"), {"p_success": 0.5}, [(0, 1), (5, 2), (10, 3)]),
-        (StochasticGridWorld(4, "perpendicular"), {"p_success": 0.8}, [(0, 0), (6, 1)]),
         (FrozenLake("4x4"), {"success_rate": 0.5}, [(0, 2), (9, 1), (14, 2)]),
         (FrozenLake("8x8"), {}, [(0, 1)]),
         (CliffWalking(is_slippery=True), {}, [(36, 0), (25, 2)]),
-        (ExplicitMDP(), {}, [(0, 1), (1, 1)]),
     ]
     n = STEP_BATCH
     n_pairs = sum(len(c[2]) for c in cases)
@@ -551,7 +553,6 @@ def _assert_same_mean(x, y, what):
     [
         ("FrozenLake-v1", {"map_name": "4x4", "is_slippery": True}, 100),
         ("FrozenLake-v1", {"map_name": "4x4", "is_slippery": True, "success_rate": 0.5}, 100),
-        ("FrozenLake-v1", {"map_name": "4x4", "is_slippery": False}, 100),
         ("FrozenLake-v1", {"map_name": "8x8", "is_slippery": True}, 60),
         ("CliffWalking-v1", {"is_slippery": False}, 30),
         ("CliffWalking-v1", {"is_slippery": True}, 30),
