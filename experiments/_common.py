@@ -214,12 +214,10 @@ def grid_heatmap(
     """Heatmap of a (rows, cols) array with every cell annotated; returns the image."""
     values = np.asarray(values, dtype=float)
     im = ax.imshow(values, cmap=cmap, vmin=vmin, vmax=vmax)
-    lo = np.nanmin(values) if vmin is None else vmin
-    hi = np.nanmax(values) if vmax is None else vmax
-    mid = 0.5 * (lo + hi)
     for (r, c), v in np.ndenumerate(values):
         text = annotate[r][c] if annotate is not None else fmt.format(v)
-        dark = v < mid if cmap in ("viridis", "magma", "inferno", "cividis", "Blues") else False
+        red, green, blue, _ = im.cmap(im.norm(v))
+        dark = 0.299 * red + 0.587 * green + 0.114 * blue < 0.5  # pick a readable text colour
         ax.text(c, r, text, ha="center", va="center", fontsize=8,
                 color="white" if dark else "black")
     ax.set_xticks(range(values.shape[1]))

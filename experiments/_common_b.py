@@ -175,7 +175,8 @@ def compare_paired(x: np.ndarray, y: np.ndarray) -> dict[str, float]:
 
 def save_figure(fig: plt.Figure, out: Path, name: str) -> Path:
     path = out / f"{name}.png"
-    fig.savefig(path, dpi=110, bbox_inches="tight")
+    tight = "tight" if fig.get_layout_engine() is None else None
+    fig.savefig(path, dpi=110, bbox_inches=tight)
     plt.close(fig)
     print(f"figure: {path}")
     return path

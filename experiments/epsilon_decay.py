@@ -166,7 +166,7 @@ def plot_test(res, test_returns, out: Path) -> Path:
 # and the greedy test reward (final policy quality).
 
 # %%
-def verdicts(res, test_returns, figs) -> list[dict[str, Any]]:
+def verdicts(res, test_returns, eps_table, figs) -> list[dict[str, Any]]:
     last = min(100, res.n_episodes)
     metrics = {
         "training reward (all episodes)": (res.returns.mean(-1), figs["training"]),
@@ -198,7 +198,9 @@ def verdicts(res, test_returns, figs) -> list[dict[str, Any]]:
             losers = [f"{NAMES[d2]} vs {NAMES[f2]} (diff {c2['diff']:+.4f}, p={a2:.2g})"
                       for (d2, f2, c2), a2 in zip(comps, adj, strict=True)
                       if not (a2 < C.ALPHA and c2["diff"] > 0)]
-            why = "fails for " + "; ".join(losers)
+            why = ("fails for " + "; ".join(losers) + "; mean epsilon over training: "
+                   + ", ".join(f"{n} {e:.3f}" for n, e in zip(NAMES, eps_table.mean(-1),
+                                                               strict=True)))
         out.append(C.verdict(
             f"linear and exponential decay outperform both fixed schedules [{metric}]",
             ok, float(adj[worst]),
@@ -222,7 +224,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     tables(res, test_returns, eps_table)
     figs = {"training": plot_training(res, eps_table, args.out),
             "comparison": plot_test(res, test_returns, args.out)}
-    out = verdicts(res, test_returns, figs)
+    out = verdicts(res, test_returns, eps_table, figs)
     C.save_results(args.out, "epsilon_decay", res, greedy_test_returns=test_returns,
                    epsilon=eps_table)
     C.finish(args)

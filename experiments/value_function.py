@@ -24,7 +24,9 @@
 #   bias as well; with 5000 episodes it is far below the Monte Carlo noise.)
 #
 # The gap between the two exact answers is the bias that truncation puts into the
-# tutorial's estimate.
+# tutorial's estimate. (The per-state deviations of the MC mean from the target are
+# correlated across states, because every state's estimate comes from the same episodes, so
+# a common sign across cells is expected and is not by itself evidence of bias.)
 #
 # Claims checked: "states closer to the goal have higher values" (Spearman correlation of V
 # with the Manhattan distance to the goal) and "states in the corner opposite the goal have
@@ -76,14 +78,17 @@ WORDS = -(-MAX_STEPS // 16)  # one uint32 word holds 16 uniform actions (2 bits 
 
 # %% [markdown]
 # ## The Monte Carlo estimator in JAX
-# One episode is a `lax.scan` over 100 steps. A finished episode keeps running as a no-op
-# (its state and reward are masked out), which keeps every array rectangular. States of
-# dead steps are mapped to an extra segment `S` that is dropped after the `segment_sum`.
+# One episode is a `lax.scan` over 100 steps, `vmap`-ed over episodes. A finished episode
+# keeps running as a no-op (its states are mapped to an extra segment `S` and its rewards
+# to 0), which keeps every array rectangular. The returns are then computed by a reverse
+# scan over time for all episodes at once, G_t = r_t + gamma G_{t+1}, and each step's
+# returns are `segment_sum`-ed straight into per-(repetition, state) sums and counts, so the
+# [T, episodes] array of returns is never stored (it is the costliest part otherwise).
 
 
 # %%
 def episode(bits: jax.Array):
-    """One random-policy episode from uniform bits [WORDS]: (states [T], returns [T], done)."""
+    """One random-policy episode from uniform bits [WORDS]: (states [T], rewards [T], done)."""
     shifts = 2 * jnp.arange(16, dtype=jnp.uint32)
     actions = ((bits[:, None] >> shifts) & 3).reshape(-1)[:MAX_STEPS].astype(jnp.int32)
 
@@ -98,13 +103,7 @@ def episode(bits: jax.Array):
 
     start = (jnp.int32(ENV.start_state), jnp.bool_(False))
     (_, done), (states, rewards) = lax.scan(step, start, actions)
-
-    def back(g, r):  # G_t = r_t + gamma G_{t+1}, computed backwards
-        g = r + GAMMA * g
-        return g, g
-
-    _, returns = lax.scan(back, jnp.float32(0.0), rewards, reverse=True)
-    return states, returns, done
+    return states, rewards, done
 
 
 def repetitions(keys: jax.Array, n_episodes: int):
@@ -113,11 +112,24 @@ def repetitions(keys: jax.Array, n_episodes: int):
     bits = jax.vmap(lambda k: jax.random.bits(k, (WORDS, n_episodes), jnp.uint32))(keys)
     bits = jnp.moveaxis(bits, 0, 1).reshape(WORDS, c * n_episodes)
     # vmap over episodes, keeping time as the leading axis of every output ([T, episodes]).
-    states, returns, done = jax.vmap(episode, in_axes=1, out_axes=(1, 1, 0))(bits)
-    rep = jnp.arange(c * n_episodes, dtype=jnp.int32) // n_episodes
-    seg = (rep[None, :] * (S + 1) + states).reshape(-1)
-    sums = jax.ops.segment_sum(returns.reshape(-1), seg, c * (S + 1)).reshape(c, S + 1)[:, :S]
-    counts = jax.ops.segment_sum(jnp.ones(seg.shape, jnp.float32), seg, c * (S + 1))
+    states, rewards, done = jax.vmap(episode, in_axes=1, out_axes=(1, 1, 0))(bits)
+    offset = (jnp.arange(c * n_episodes, dtype=jnp.int32) // n_episodes) * (S + 1)
+    n_seg = c * (S + 1)
+    ones = jnp.ones(c * n_episodes, jnp.float32)
+
+    def back(carry, x):
+        g, sums, counts = carry
+        s, r = x
+        g = r + GAMMA * g  # the tutorial's backward pass, all episodes at once
+        seg = offset + s
+        sums = sums + jax.ops.segment_sum(g, seg, n_seg)
+        counts = counts + jax.ops.segment_sum(ones, seg, n_seg)
+        return (g, sums, counts), None
+
+    zeros = jnp.zeros(n_seg, jnp.float32)
+    init = (jnp.zeros(c * n_episodes, jnp.float32), zeros, zeros)
+    (_, sums, counts), _ = lax.scan(back, init, (states, rewards), reverse=True)
+    sums = sums.reshape(c, S + 1)[:, :S]
     counts = counts.reshape(c, S + 1)[:, :S]
     # The tutorial appends (goal, 0.0) to every episode that reached the goal.
     counts = counts.at[:, GOAL].add(done.reshape(c, n_episodes).sum(axis=1))
@@ -195,7 +207,7 @@ def manhattan() -> np.ndarray:
 
 def plot_heatmaps(V_mc, ex, se, out: Path, report) -> None:
     mean = V_mc.mean(0)
-    fig, axes = plt.subplots(2, 3, figsize=(16, 9.5), gridspec_kw={"hspace": 0.35})
+    fig, axes = plt.subplots(2, 3, figsize=(17, 9.5), gridspec_kw={"hspace": 0.35, "wspace": 0.4})
     vmax = max(mean.max(), ex["inf"].max())
     grid_heatmap(axes[0, 0], mean.reshape(SIZE, SIZE), f"Monte Carlo mean of {len(V_mc)} "
                  "repetitions\n(tutorial's estimator, 5000 episodes each)", vmin=0, vmax=vmax,

@@ -128,6 +128,7 @@ class _Plan:
             "max_steps": max_steps,
             "n_seeds": n_seeds,
             "seed": seed,
+            "first_seed": 0,
             "tie_break": tie_break,
             "q_init": q_init if np.ndim(q_init) == 0 else "array",
             "devices": len(self.devices),

@@ -77,11 +77,15 @@ def _cases() -> list:
             )
         env = FrozenLake(map_name, is_slippery=True)
         cases.append(
-            pytest.param(env, env.make_params(success_rate=0.5), False, id=f"frozenlake-{map_name}-sr0.5")
+            pytest.param(
+                env, env.make_params(success_rate=0.5), False, id=f"frozenlake-{map_name}-sr0.5"
+            )
         )
     for slippery in (False, True):
         cases.append(
-            pytest.param(CliffWalking(is_slippery=slippery), None, not slippery, id=f"cliff-slip{slippery}")
+            pytest.param(
+                CliffWalking(is_slippery=slippery), None, not slippery, id=f"cliff-slip{slippery}"
+            )
         )
     return cases
 
@@ -127,11 +131,16 @@ def _check_sampled_against_model(sample_step, env, params, s, a, n, key):
 
     * never a next state of probability 0 (exact);
     * next-state frequencies: Pearson chi-square per pair over the support, at level
-      ``ALPHA / n_pairs`` (Bonferroni: false-failure rate <= ALPHA for the whole call);
+      ``ALPHA / n_pairs`` (Bonferroni: false-failure rate <= ALPHA over all pairs), which
+      catches a bias in a few pairs; and the chi-square statistics summed over all pairs
+      (independent draws, so chi-square with the summed degrees of freedom) at level
+      ``ALPHA``, which catches a small bias common to many pairs;
     * mean reward: a z-bound per pair at two-sided level ``ALPHA / n_pairs`` using the sample
       standard deviation (n >= 10^4 so the normal approximation is accurate), plus float32
       round-off; pairs whose sampled reward is constant must equal ``R`` exactly (to
       float32 precision).
+
+    False-failure rate of one call: <= 3 * ALPHA (three checks at ALPHA each).
     """
     m = env.model(params)
     S = env.n_states
@@ -141,6 +150,7 @@ def _check_sampled_against_model(sample_step, env, params, s, a, n, key):
     r = r.astype(np.float64).reshape(n_pairs, n)
     assert np.all((s2 >= 0) & (s2 < S))
     chi_crit = {}
+    total_chi2, total_df = 0.0, 0
     z = stats.norm.isf(ALPHA / (2 * n_pairs))
     for i in range(n_pairs):
         row = m.P[s[i], a[i]]
@@ -155,6 +165,8 @@ def _check_sampled_against_model(sample_step, env, params, s, a, n, key):
         if df > 0:
             expected = n * row[support]
             chi2 = float(np.sum((counts[support] - expected) ** 2 / expected))
+            total_chi2 += chi2
+            total_df += df
             if df not in chi_crit:
                 chi_crit[df] = stats.chi2.isf(ALPHA / n_pairs, df)
             assert chi2 < chi_crit[df], (
@@ -168,6 +180,9 @@ def _check_sampled_against_model(sample_step, env, params, s, a, n, key):
             f"(s={s[i]}, a={a[i]}) mean reward {mean:.6f} vs R={m.R[s[i], a[i]]:.6f} "
             f"(bound {bound:.2g})"
         )
+    if total_df:
+        crit = stats.chi2.isf(ALPHA, total_df)
+        assert total_chi2 < crit, f"pooled chi2={total_chi2:.1f} >= {crit:.1f} (df={total_df})"
 
 
 def _non_terminal_pairs(env, params):
@@ -545,7 +560,9 @@ def _assert_same_mean(x, y, what):
         assert x.mean() == y.mean(), what
         return
     z = (x.mean() - y.mean()) / se
-    assert abs(z) < stats.norm.isf(ALPHA / 2), f"{what}: {x.mean():.4f} vs {y.mean():.4f}, z={z:.2f}"
+    assert abs(z) < stats.norm.isf(ALPHA / 2), (
+        f"{what}: {x.mean():.4f} vs {y.mean():.4f}, z={z:.2f}"
+    )
 
 
 @pytest.mark.parametrize(
@@ -576,3 +593,27 @@ def test_random_policy_episodes_match_gymnasium(gym_id, kwargs, horizon):
     assert j_len.max() <= horizon and j_len.min() >= 1
     _assert_same_mean(j_ret, g_ret, f"{gym_id} {kwargs} return")
     _assert_same_mean(j_len, g_len, f"{gym_id} {kwargs} length")
+
+
+@pytest.mark.parametrize(
+    "env",
+    [
+        jaxgrid.SimpleGridWorld(4),
+        jaxgrid.WindyGridWorld(),
+        jaxgrid.StochasticGridWorld(slip="perpendicular"),
+        jaxgrid.CliffWalking(is_slippery=True),
+        jaxgrid.FrozenLake(),
+        jaxgrid.ExplicitMDP(),
+    ],
+    ids=repr,
+)
+def test_terminal_states_are_absorbing_in_the_sampler(env):
+    params = env.default_params()
+    model = env.model(params)
+    terminal = np.flatnonzero(model.terminal)
+    s = jnp.repeat(jnp.asarray(terminal, jnp.int32), env.n_actions)
+    a = jnp.tile(jnp.arange(env.n_actions, dtype=jnp.int32), len(terminal))
+    u = tuple(jnp.full(s.shape, 0.3, jnp.float32) for _ in range(env.n_uniforms))
+    s2, event = env.transition(s, a, u, params)
+    np.testing.assert_array_equal(np.asarray(s2), np.asarray(s))
+    np.testing.assert_array_equal(np.asarray(env.reward(s, a, s2, event, params)), 0.0)

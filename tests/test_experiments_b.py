@@ -20,6 +20,8 @@ pytest.importorskip("scipy")
 EXPERIMENTS = Path(__file__).resolve().parent.parent / "experiments"
 VERDICT = re.compile(r"^VERDICT: .+ -> (SUPPORTED|NOT SUPPORTED) \(p=\S+, effect=.+\)$", re.M)
 
+# The stochastic dense sweep uses as many episodes as the main run, so its compiled loop is
+# reused (same episode count and lane block) and the test compiles once.
 CASES = {
     "q_learning_demo": (["--seeds", "16", "--episodes", "120"],
                         {"learning_curve", "policy", "q_values"}, 4),
@@ -27,7 +29,7 @@ CASES = {
     "epsilon_decay": (["--seeds", "16", "--episodes", "120"],
                       {"training_curves", "comparison"}, 3),
     "stochastic": (["--seeds", "16", "--episodes", "120", "--dense-points", "4",
-                    "--dense-episodes", "30"],
+                    "--dense-episodes", "120"],
                    {"learning_curves", "policies", "q_spread", "dense_sweep"}, 3),
 }
 

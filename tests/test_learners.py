@@ -207,7 +207,9 @@ def test_epsilon_greedy_probs_batched_epsilon():
     probs = np.asarray(learners.epsilon_greedy_probs(jnp.asarray(q), jnp.asarray(eps)))
     expected = np.repeat(eps[..., None] / 5, 5, axis=-1)
     greedy = np.argmax(q, -1)
-    np.put_along_axis(expected, greedy[..., None], _take(expected, greedy)[..., None] + 1 - eps[..., None], -1)
+    np.put_along_axis(
+        expected, greedy[..., None], _take(expected, greedy)[..., None] + 1 - eps[..., None], -1
+    )
     np.testing.assert_allclose(probs.sum(-1), 1.0, rtol=0, atol=1e-6)
     np.testing.assert_allclose(probs, expected, rtol=0, atol=1e-6)
     assert np.all(probs >= 0)

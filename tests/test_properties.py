@@ -18,9 +18,7 @@ import jaxgrid
 from jaxgrid.envs import FrozenLake, StochasticGridWorld, TabularMDP, WindyGridWorld
 from jaxgrid.rng import uniform24
 
-SETTINGS = settings(
-    max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow]
-)
+SETTINGS = settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 #: Sampled steps per (s, a) pair in the support checks.
 DRAWS = 128
 
@@ -57,10 +55,9 @@ def check_sampled_support(sample_step, env, params, seed: int = 0) -> None:
     np.testing.assert_array_equal(term, m.terminal[s2])
     live = ~m.terminal[s]
     prob = m.P[s[live], a[live], s2[live]]
-    assert np.all(prob > 0), (
-        "sampled zero-probability transitions (s, a, s2): "
-        f"{sorted(set(zip(s[live][prob == 0], a[live][prob == 0], s2[live][prob == 0], strict=True)))[:5]}"
-    )
+    bad = prob == 0
+    triples = np.stack([s[live][bad], a[live][bad], s2[live][bad]], axis=-1)
+    assert not bad.any(), f"sampled zero-probability (s, a, s2): {np.unique(triples, axis=0)[:5]}"
 
 
 @SETTINGS

@@ -13,8 +13,11 @@ Two views of the same dynamics are provided:
 
 * ``transition`` / ``reward`` / ``is_terminal``: the sampled step, driven by uniforms
   in [0, 1) so the caller controls the random stream.
-* ``model``: the exact tabular model ``P[s, a, s']``, ``r[s, a, s']`` and terminal
-  flags, written independently from the sampler; tests check one against the other.
+* ``model``: the exact tabular model ``P[s, a, s']``, ``R[s, a]`` and terminal flags,
+  written independently from the sampler; tests check one against the other.
+
+In both views terminal states are absorbing: stepping from one stays there with reward 0
+(the training loop never does, it resets first).
 
 The gymnax-style ``reset(key, params)`` / ``step(key, state, action, params)`` API is
 built on top of the sampled step.

@@ -67,10 +67,12 @@ class CliffWalking(Environment):
         r2, c2 = move(row, col, a, self.rows, self.cols)
         fell = self._is_cliff(r2, c2)
         s2 = jnp.where(fell, self.start_state, r2 * self.cols + c2)
-        return s2, fell.astype(jnp.int32) * FELL
+        done = self.is_terminal(s, params)  # terminal states are absorbing
+        return jnp.where(done, s, s2), jnp.where(done, 0, fell.astype(jnp.int32) * FELL)
 
     def reward(self, s, a, s2, event, params):
-        return jnp.where(event == FELL, params.cliff_reward, params.step_reward).astype(jnp.float32)
+        r = jnp.where(event == FELL, params.cliff_reward, params.step_reward)
+        return jnp.where(self.is_terminal(s, params), 0.0, r).astype(jnp.float32)
 
     def is_terminal(self, s, params):
         return s == self.goal_state

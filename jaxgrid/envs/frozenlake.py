@@ -65,7 +65,8 @@ def _inc_np(row: int, col: int, a: int, nrow: int, ncol: int) -> tuple[int, int]
 class FrozenLake(Environment):
     """Cross a frozen lake from S to G without falling into a hole H.
 
-    Identical dynamics to Gymnasium's ``FrozenLake-v1`` (tested against it): actions
+    Identical dynamics to Gymnasium's ``FrozenLake-v1`` (tested against its transition
+    table; ``success_rate`` is a float32 parameter, so the default 1/3 is 0.33333334): actions
     0=left, 1=down, 2=right, 3=up (Gymnasium's encoding); on slippery ice the agent
     moves in the intended direction with probability ``success_rate`` and in each
     perpendicular direction, ``(a - 1) % 4`` and ``(a + 1) % 4``, with

@@ -53,12 +53,12 @@ class SimpleGridWorld(Environment):
     def transition(self, s, a, u, params):
         row, col = divmod_state(s, self.size)
         r2, c2 = move(row, col, a, self.size, self.size)
-        return r2 * self.size + c2, jnp.zeros_like(r2)
+        s2 = jnp.where(self.is_terminal(s, params), s, r2 * self.size + c2)
+        return s2, jnp.zeros_like(r2)
 
     def reward(self, s, a, s2, event, params):
-        return jnp.where(s2 == self.goal_state, params.goal_reward, params.step_reward).astype(
-            jnp.float32
-        )
+        r = jnp.where(s2 == self.goal_state, params.goal_reward, params.step_reward)
+        return jnp.where(self.is_terminal(s, params), 0.0, r).astype(jnp.float32)
 
     def is_terminal(self, s, params):
         return s == self.goal_state

@@ -92,12 +92,12 @@ class WindyGridWorld(Environment):
         push = select_by_index(col, jnp.asarray(params.wind, jnp.int32), self.cols)
         r2, c2 = move(row, col, a, self.rows, self.cols)
         r2 = jnp.maximum(r2 - push, 0)
-        return r2 * self.cols + c2, jnp.zeros_like(r2)
+        s2 = jnp.where(self.is_terminal(s, params), s, r2 * self.cols + c2)
+        return s2, jnp.zeros_like(r2)
 
     def reward(self, s, a, s2, event, params):
-        return jnp.where(s2 == self.goal_state, params.goal_reward, params.step_reward).astype(
-            jnp.float32
-        )
+        r = jnp.where(s2 == self.goal_state, params.goal_reward, params.step_reward)
+        return jnp.where(self.is_terminal(s, params), 0.0, r).astype(jnp.float32)
 
     def is_terminal(self, s, params):
         return s == self.goal_state
