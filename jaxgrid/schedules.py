@@ -49,7 +49,10 @@ def linear(start: float, end: float, episodes: int) -> Schedule:
 
 
 def exponential(start: float, rate: float, floor: float = 0.0) -> Schedule:
-    """``eps_e = max(start * rate**e, floor)``; the tutorial's ``0.99**episode`` is ``(1, 0.99)``."""
+    """``eps_e = max(start * rate**e, floor)``.
+
+    The tutorial's ``0.99**episode`` is ``exponential(1.0, 0.99)``.
+    """
     s = check_in_range("exponential schedule start", start, 0.0, 1.0)
     r = check_in_range("exponential schedule rate", rate, 0.0, 1.0, lo_open=True)
     lo = check_in_range("exponential schedule floor", floor, 0.0, 1.0)
