@@ -197,7 +197,8 @@ def plot(values: np.ndarray, flip: dict, pt: dict, out: Path, report) -> None:
     for i, gt in enumerate(PATIENCE_GAMMAS):
         winner = "A" if pt["rec"][i, 0] > pt["rec"][i, 1] else "B"
         ax.plot([gt, gt], pt["rec"][i], "s", color="0.3", ms=5)
-        ax.annotate(f"gamma={gt}: {winner} wins", (gt, pt["rec"][i].max()), xytext=(-75, 4),
+        ax.annotate(f"gamma={gt}: {winner} wins", (gt, pt["rec"][i].max()),
+                    xytext=(6, 6) if i == 0 else (-75, 4),
                     textcoords="offset points", fontsize=8)
     ins = ax.inset_axes([0.1, 0.3, 0.38, 0.34])
     gz = np.linspace(0.3, 0.6, 200)
@@ -232,7 +233,8 @@ def verdicts(pt: dict, flip: dict, report) -> None:
     verdict(report, "the tutorial's patience-test winners at gamma 0.5/0.9/0.99 "
             f"({'/'.join(winners)}) match closed form, simulation and value iteration",
             agree, "exact (deterministic)",
-            f"smallest |G_A - G_B| = {margin.min():.4f} at gamma={PATIENCE_GAMMAS[int(np.argmin(margin))]}")
+            f"smallest |G_A - G_B| = {margin.min():.4f} at "
+            f"gamma={PATIENCE_GAMMAS[int(np.argmin(margin))]}")
     shows = len(set(winners)) > 1 and winners[0] == "A"
     verdict(report, "the printed patience test shows the crossover (A at low gamma 0.5, B at "
             "high gamma)", shows, "exact (deterministic)",
@@ -248,8 +250,11 @@ def verdicts(pt: dict, flip: dict, report) -> None:
 
 
 # %%
+DESCRIPTION = "Discounted value of delayed rewards and the patience test's crossover gamma."
+
+
 def main(argv: list[str] | None = None) -> dict:
-    args = parse_args(argv, "discounting", __doc__, seeds=1000, episodes=1)
+    args = parse_args(argv, "discounting", DESCRIPTION, seeds=1000, episodes=1)
     out = out_dir(args)
     report = new_report()
     values = delay_table()

@@ -191,13 +191,13 @@ def plot_final(s: dict, optimum: float, out: Path, report) -> None:
 
 
 # %%
-def verdict_sweet_spot(s: dict, report) -> None:
+def verdict_sweet_spot(s: dict, report, label: str = "") -> None:
     final = s["final"]
     i01 = EPSILONS.index(0.1)
     others = [i for i in range(len(EPSILONS)) if i != i01]
     tests = [stats.paired_difference(final[i01], final[i], alternative="greater") for i in others]
     p_adj = holm([t.pvalue for t in tests])
-    print("\nepsilon=0.1 vs others on last-100 reward (paired, one-sided H1: 0.1 better):")
+    print(f"\n{label}epsilon=0.1 vs others on last-100 reward (paired, one-sided H1: 0.1 better):")
     for i, t, pa in zip(others, tests, p_adj, strict=True):
         print(f"  0.1 - {EPSILONS[i]}: diff = {fmt_ci(t.mean_diff, t.lo, t.hi)}, "
               f"p(Holm) = {pa:.3g}, d_z = {t.cohens_dz:.2f}")
@@ -205,7 +205,7 @@ def verdict_sweet_spot(s: dict, report) -> None:
     t_w = tests[worst]
     verdict(
         report,
-        "epsilon=0.1 is the sweet spot (best last-100 reward of {0, 0.1, 0.3, 1.0})",
+        f"{label}epsilon=0.1 is the sweet spot (best last-100 reward of {{0, 0.1, 0.3, 1.0}})",
         bool(np.all(p_adj < 0.05)),
         float(p_adj.max()),
         f"0.1 minus eps={EPSILONS[others[worst]]}: {t_w.mean_diff:+.4f} "
@@ -223,7 +223,7 @@ def verdict_sweet_spot(s: dict, report) -> None:
 
 # %%
 def verdict_greedy(s: dict, report, label: str = "") -> None:
-    i0, i1 = 0, 1  # epsilon 0 and 0.1 (both sweeps list them first)
+    i0, i1 = EPSILONS.index(0.0), EPSILONS.index(0.1)
     final, visited = s["final"], s["visited"]
     t_r = stats.paired_difference(final[i0], final[i1], alternative="less")
     t_s = stats.paired_difference(visited[i0], visited[i1], alternative="less")
@@ -256,14 +256,18 @@ def verdict_greedy(s: dict, report, label: str = "") -> None:
 # run with a pessimistic start (Q = -1 everywhere, the value of standing still forever)
 # removes it: a tried action keeps Q = -0.01 + 0.99 x (-1) = -1, the first-max tie-break
 # picks "up" at the start forever, and epsilon = 0 never leaves the start cell, which is
-# the behaviour the tutorial describes. (With this start the epsilon = 0.1 agent rarely
-# reaches the goal in 500 episodes either, so the control speaks to "never explores", not to
-# final reward.)
+# the behaviour the tutorial describes. (With this start the exploring agents need far
+# longer to find the goal, so within 500 episodes the control speaks mainly to "never
+# explores", i.e. states visited, rather than to final reward.) The control trains all
+# four epsilons with a quarter of the seeds.
 
 
 # %%
+DESCRIPTION = "Epsilon-greedy Q-learning for epsilon in {0, 0.1, 0.3, 1.0} across many seeds."
+
+
 def main(argv: list[str] | None = None) -> dict:
-    args = parse_args(argv, "exploration", __doc__, seeds=1000, episodes=500)
+    args = parse_args(argv, "exploration", DESCRIPTION, seeds=1000, episodes=500)
     out = out_dir(args)
     report = new_report()
     last = min(100, args.episodes)
@@ -276,11 +280,12 @@ def main(argv: list[str] | None = None) -> dict:
     verdict_sweet_spot(s, report)
     verdict_greedy(s, report)
 
-    ctrl = train_all(args, report, q_init=-1.0, epsilons=[0.0, 0.1],
+    ctrl = train_all(args, report, q_init=-1.0, epsilons=EPSILONS,
                      n_seeds=max(2, args.seeds // 4), seed=1,
                      name="exploration_pessimistic_control")
     s_ctrl = summary_table(ctrl, last, optimum)
     verdict_greedy(s_ctrl, report, label="control Q0=-1: ")
+    verdict_sweet_spot(s_ctrl, report, label="control Q0=-1: ")
     return finish(args, report)
 
 

@@ -334,8 +334,14 @@ def plot_visitation(v: dict, out: Path, report) -> None:
 
 
 # %%
+DESCRIPTION = (
+    "Grid-world quick test, rl_demo as a distribution, state visitation of "
+    "random vs trained agents."
+)
+
+
 def main(argv: list[str] | None = None) -> dict:
-    args = parse_args(argv, "intro", __doc__, seeds=1000, episodes=1000)
+    args = parse_args(argv, "intro", DESCRIPTION, seeds=1000, episodes=1000)
     out = out_dir(args)
     report = new_report()
     quick_test(report)

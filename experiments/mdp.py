@@ -35,7 +35,6 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-from scipy.stats import ttest_1samp  # noqa: E402
 from _common import (  # noqa: E402
     finish,
     fmt_ci,
@@ -48,6 +47,7 @@ from _common import (  # noqa: E402
     table,
     verdict,
 )
+from scipy.stats import ttest_1samp  # noqa: E402
 
 import jaxgrid  # noqa: E402
 from jaxgrid import solvers, stats  # noqa: E402
@@ -155,8 +155,10 @@ def plot_mc(per_seed: dict, out: Path, report) -> None:
                         f"{x.mean():.3f}", transform=ax.transAxes, ha="center")
             else:
                 ax.hist(x, bins=40, color=f"C{k}", alpha=0.7)
-            ax.axvline(ex20[k], color="k", ls="--", lw=1.2, label=f"exact 20-step {ex20[k]:.3f}")
-            ax.axvline(exinf[k], color="0.5", ls=":", lw=1.5, label=f"exact infinite {exinf[k]:.3f}")
+            ax.axvline(ex20[k], color="k", ls="--", lw=1.2,
+                       label=f"exact 20-step {ex20[k]:.3f}")
+            ax.axvline(exinf[k], color="0.5", ls=":", lw=1.5,
+                       label=f"exact infinite {exinf[k]:.3f}")
             ax.set_title(f"{name}, gamma = {gamma}")
             ax.set_xlabel("average return of one run")
             ax.set_ylabel("seeds")
@@ -181,10 +183,11 @@ def plot_mc(per_seed: dict, out: Path, report) -> None:
 # is g* = 9.7 - sqrt(86.09) ~ 0.4215.
 #
 # The script does not rely on this algebra: value iteration on a dense gamma grid finds
-# where the optimal action at the start changes, zooming in on the sign change of
-# Q*(start, safe) - Q*(start, risky) (two rounds of a 2001-point grid inside the bracket, an n-ary bisection) refines it, and
-# the closed form is only the cross-check. The 20-step finite-horizon
-# problem (what the simulation plays) gets its own switch point from backward induction.
+# where the optimal action at the start changes; zooming in on the sign change of
+# Q*(start, safe) - Q*(start, risky) (two rounds of a 2001-point grid inside the bracket,
+# an n-ary bisection) refines it, and the closed form is only the cross-check. The 20-step
+# finite-horizon problem (what the simulation plays) gets its own switch point from
+# backward induction.
 
 
 # %%
@@ -332,8 +335,14 @@ def verdicts(per_seed: dict, sw: dict, report) -> None:
 
 
 # %%
+DESCRIPTION = (
+    "ExplicitMDP: Monte Carlo vs exact policy values and the gamma where "
+    "the optimal policy switches."
+)
+
+
 def main(argv: list[str] | None = None) -> dict:
-    args = parse_args(argv, "mdp", __doc__, seeds=1000, episodes=1000)
+    args = parse_args(argv, "mdp", DESCRIPTION, seeds=1000, episodes=1000)
     out = out_dir(args)
     report = new_report()
     per_seed = simulate(args, report)

@@ -327,8 +327,14 @@ def verdicts(V_mc: np.ndarray, ex: dict, report) -> None:
 
 
 # %%
+DESCRIPTION = (
+    "Every-visit Monte Carlo value of the random policy vs exact and "
+    "truncation-aware values."
+)
+
+
 def main(argv: list[str] | None = None) -> dict:
-    args = parse_args(argv, "value_function", __doc__, seeds=1000, episodes=5000)
+    args = parse_args(argv, "value_function", DESCRIPTION, seeds=1000, episodes=5000)
     out = out_dir(args)
     report = new_report()
 

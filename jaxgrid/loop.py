@@ -49,6 +49,7 @@ phases: act (policy + environment), evaluate (TD error), apply (update + bookkee
 from __future__ import annotations
 
 import dataclasses
+import os
 from typing import Any
 
 import jax
@@ -65,6 +66,9 @@ MAX_LANES_PER_BLOCK = 2048
 #: Blocks hold a multiple of this many lanes, so vector loops have no remainder.
 LANE_QUANTUM = 128
 LANES_PER_BLOCK = 256
+#: Tables with more entries than this are read with gathers and updated with scatters;
+#: smaller ones with selects over all rows (measured in experiments/benchmark.py).
+ONE_HOT_MAX_ENTRIES = int(os.environ.get("JAXGRID_ONE_HOT_MAX_ENTRIES", "128"))
 
 
 def block_layout(n_lanes: int, n_devices: int) -> tuple[int, int]:
@@ -134,6 +138,9 @@ def _materialize(x: Any, one: jax.Array) -> Any:
 
 def _gather_rows(Q: jax.Array, s: jax.Array, n_states: int, n_actions: int) -> jax.Array:
     """``Q[s, :]`` for every lane as [L, A], from the lane-major table [S*A, L]."""
+    if n_states * n_actions > ONE_HOT_MAX_ENTRIES:
+        lane = jnp.arange(Q.shape[1], dtype=jnp.int32)
+        return jnp.stack([Q[s * n_actions + b, lane] for b in range(n_actions)], axis=-1)
     cols = []
     for b in range(n_actions):
         v = Q[b]
@@ -141,6 +148,17 @@ def _gather_rows(Q: jax.Array, s: jax.Array, n_states: int, n_actions: int) -> j
             v = jnp.where(s == si, Q[si * n_actions + b], v)
         cols.append(v)
     return jnp.stack(cols, axis=-1)
+
+
+def _add_at(Q: jax.Array, idx: jax.Array, delta: jax.Array, rows, lane) -> jax.Array:
+    """``Q[idx[l], l] += delta[l]`` for every lane ``l``.
+
+    Small tables use a masked add over all rows (elementwise, vectorised); large ones a
+    scatter, whose cost does not grow with the table.
+    """
+    if Q.shape[0] > ONE_HOT_MAX_ENTRIES:
+        return Q.at[idx, lane].add(delta, mode="promise_in_bounds")
+    return jnp.where(rows == idx[None], Q + delta[None], Q)
 
 
 def _row_values(Q: jax.Array, s: int, n_actions: int) -> jax.Array:
@@ -238,17 +256,16 @@ def run_block(spec: LoopSpec, x: LaneInputs, eps_table: jax.Array, max_steps, on
         delta = jnp.where(learn, x.alpha * td, 0.0)
         delta, q_next, extra = _materialize((delta, q_next, extra), one)
         # --- apply: update and bookkeeping --------------------------------------------
-        hit = rows == (s * A + a)[None]
         out = dict(c)
         same = ((s2 == s)[:, None]) & (a[:, None] == jnp.arange(A))
         if double:
             upd1 = coin == 1
-            out["Q"] = jnp.where(hit & upd1[None], c["Q"] + delta[None], c["Q"])
-            out["Q2"] = jnp.where(hit & ~upd1[None], c["Q2"] + delta[None], c["Q2"])
+            out["Q"] = _add_at(c["Q"], s * A + a, jnp.where(upd1, delta, 0.0), rows, lane)
+            out["Q2"] = _add_at(c["Q2"], s * A + a, jnp.where(upd1, 0.0, delta), rows, lane)
             qn1 = q_next + jnp.where(same & upd1[:, None], delta[:, None], 0.0)
             qn2 = extra["q_next2"] + jnp.where(same & ~upd1[:, None], delta[:, None], 0.0)
         else:
-            out["Q"] = jnp.where(hit, c["Q"] + delta[None], c["Q"])
+            out["Q"] = _add_at(c["Q"], s * A + a, delta, rows, lane)
             qn1 = q_next + jnp.where(same, delta[:, None], 0.0)
         ret = c["ret"] + r
         tep = c["tep"] + 1

@@ -224,3 +224,15 @@ def test_result_arrays_convert_with_numpy():
     res = jaxgrid.train("explicit", gamma=0.9, n_episodes=10, max_steps=20, n_seeds=2)
     assert np.asarray(res.returns).shape == (2, 10)
     assert res.lengths.dtype == np.int32 and res.returns.dtype == np.float32
+
+
+def test_select_and_scatter_table_updates_agree_bitwise(monkeypatch):
+    """Small tables are updated with masked selects, large ones with scatters: same numbers."""
+    runs = []
+    for threshold in (128, 16):
+        monkeypatch.setattr(loop, "ONE_HOT_MAX_ENTRIES", threshold)
+        monkeypatch.setattr(loop, "_COMPILED", {})
+        runs.append(
+            jaxgrid.train("stochastic", algo="double_q_learning", n_episodes=50, n_seeds=64)
+        )
+    _assert_same(runs[0], runs[1])

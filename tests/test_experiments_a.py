@@ -34,7 +34,8 @@ FIGURES = {
 def load(name: str):
     if str(EXPERIMENTS) not in sys.path:
         sys.path.insert(0, str(EXPERIMENTS))
-    spec = importlib.util.spec_from_file_location(f"experiments_a_{name}", EXPERIMENTS / f"{name}.py")
+    path = EXPERIMENTS / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(f"experiments_a_{name}", path)
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     return module
