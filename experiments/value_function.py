@@ -136,10 +136,14 @@ def repetitions(keys: jax.Array, n_episodes: int):
     return sums, counts
 
 
-def monte_carlo(n_reps: int, n_episodes: int, seed: int = 0, chunk: int = 10):
-    """Run ``n_reps`` independent estimates, sharding repetitions over the local devices."""
+def monte_carlo(n_reps: int, n_episodes: int, seed: int = 0, chunk: int = 25):
+    """Run ``n_reps`` independent estimates, sharding repetitions over the local devices.
+
+    Each device handles ``chunk`` repetitions per call (about 4 MB per repetition of 5000
+    episodes); larger chunks amortise the per-call overhead."""
     devices = jax.local_devices()
     n_dev = len(devices)
+    chunk = max(1, min(chunk, -(-n_reps // n_dev)))
     per_call = chunk * n_dev
     fn = jax.pmap(partial(repetitions, n_episodes=n_episodes), devices=devices)
     keys = jax.random.split(jax.random.PRNGKey(seed), -(-n_reps // per_call) * per_call)

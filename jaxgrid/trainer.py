@@ -10,7 +10,7 @@ from typing import Any
 import jax
 import numpy as np
 
-from jaxgrid import loop
+from jaxgrid import episodic, loop
 from jaxgrid.envs import REGISTRY, Environment, make
 from jaxgrid.learners import ALGORITHMS
 from jaxgrid.result import Result
@@ -231,6 +231,10 @@ def train(
     chunk_seeds: int | None = None,
     memory_budget: int = DEFAULT_MEMORY_BUDGET,
     progress: bool | None = None,
+    planning_steps: int | list[int] | None = None,
+    temperature: float | list[float] | None = None,
+    alpha_baseline: float | list[float] | None = None,
+    alpha_critic: float | list[float] | None = None,
     _learn: bool = True,
 ) -> Result:
     """Train ``n_seeds`` agents for every setting of a sweep, in one compiled call.
@@ -251,8 +255,11 @@ def train(
       env: an :class:`~jaxgrid.envs.Environment` or a registered name (``"simple"``,
         ``"windy"``, ``"stochastic"``, ``"explicit"``, ``"frozenlake"``,
         ``"cliffwalking"``).
-      algo: ``"q_learning"``, ``"sarsa"``, ``"expected_sarsa"`` or
-        ``"double_q_learning"``.
+      algo: ``"q_learning"``, ``"sarsa"``, ``"expected_sarsa"``, ``"double_q_learning"``
+        (:mod:`jaxgrid.loop`) or ``"dyna_q"``, ``"reinforce"``, ``"actor_critic"``,
+        ``"mc_control"`` (:mod:`jaxgrid.episodic`; for ``reinforce`` and ``actor_critic``
+        ``alpha`` is the policy step size, ``q_init`` the initial logits and ``epsilon``
+        is unused, so it may not be swept).
       alpha: step size in (0, 1]. gamma: discount in [0, 1]. epsilon: in [0, 1].
       first_seed: index of the first seed, so that ``train(..., first_seed=k, n_seeds=m)``
         reproduces seeds ``k .. k+m-1`` of a larger run exactly (for sharding by hand).
@@ -263,13 +270,33 @@ def train(
       devices: number of local devices (or the devices) to shard seeds over.
       chunk_seeds: lanes per compiled call; by default sized from ``memory_budget``.
       progress: show a progress bar over chunks (default: when there is more than one).
+      planning_steps: Dyna-Q planning updates per real step (default 0), an integer >= 0.
+      temperature: softmax temperature of ``reinforce`` and ``actor_critic`` (default 1), > 0.
+      alpha_baseline: ``reinforce``'s baseline step size in [0, 1] (default 0.1).
+      alpha_critic: ``actor_critic``'s critic step size in (0, 1] (default 0.1).
+        Each of these four may be a list (a sweep axis, after the ``env_params`` axes) and
+        is rejected with a ``ValueError`` for an algorithm that does not use it.
 
     Returns:
       A :class:`~jaxgrid.result.Result`.
     """
     t_start = time.perf_counter()
     env = resolve_env(env)
-    algo = check_choice("algorithm", algo, ALGORITHMS)
+    algo = check_choice("algorithm", algo, ALGORITHMS + episodic.ALGORITHMS)
+    extra = episodic.check_extra(
+        algo,
+        {
+            "planning_steps": planning_steps,
+            "temperature": temperature,
+            "alpha_baseline": alpha_baseline,
+            "alpha_critic": alpha_critic,
+        },
+    )
+    if algo in episodic.ALGORITHMS and not _learn:
+        raise ValueError(f"_learn=False is only supported by {', '.join(map(repr, ALGORITHMS))}")
+    softmax = algo in episodic.ALGORITHMS and algo not in episodic.EPSILON_GREEDY
+    if softmax and isinstance(epsilon, list | tuple):
+        raise ValueError(f"epsilon is not used by {algo!r} (a softmax policy); don't sweep it")
     tie_break = check_choice("tie_break", tie_break, ("first", "random"))
     n_episodes = check_int("n_episodes", n_episodes, minimum=1)
     max_steps = check_int("max_steps", max_steps, minimum=1)
@@ -293,7 +320,16 @@ def train(
     devs = resolve_devices(devices)
     S, A = env.n_states, env.n_actions
     n_lanes = sweep.n_settings * n_seeds
-    q0_all = _initial_tables(q_init, S, A, n_lanes)
+    q0_all = _initial_tables(q_init, S, A, n_lanes * episodic.n_extra_settings(extra))
+    config = _config(env, algo, sweep, n_episodes, max_steps, n_seeds, seed, first_seed,
+                     tie_break, q_init, devs)
+    if algo in episodic.ALGORITHMS:
+        return episodic.train_episodic(
+            env, sweep, extra, algo=algo, n_episodes=n_episodes, max_steps=max_steps,
+            n_seeds=n_seeds, seed=seed, first_seed=first_seed, tie_break=tie_break,
+            q0_all=q0_all, discounted=bool(discounted), devices=devs, config=config,
+            t_start=t_start,
+        )
     unit = loop.LANE_QUANTUM * len(devs)
     per_lane = n_episodes * (8 + (4 if discounted else 0)) + S * A * 8
     if chunk_seeds is None:
@@ -372,7 +408,24 @@ def train(
 
     _check_finite(sweep, n_seeds, returns, q)
     shape = (*sweep.shape, n_seeds)
-    config = {
+    return Result(
+        returns=returns.reshape(*shape, n_episodes),
+        lengths=lengths.reshape(*shape, n_episodes),
+        q=q.reshape(*shape, S, A),
+        explore_counts=explore.reshape(shape),
+        states_visited=visited.reshape(shape),
+        discounted_returns=None if disc is None else disc.reshape(*shape, n_episodes),
+        axes=sweep.axes,
+        coords=sweep.coords,
+        config=config,
+        total_steps=int(steps.sum()),
+        wall_time=time.perf_counter() - t_start,
+    )
+
+
+def _config(env, algo, sweep, n_episodes, max_steps, n_seeds, seed, first_seed, tie_break,
+            q_init, devs) -> dict[str, Any]:
+    return {
         "env": repr(env),
         "env_name": env.name,
         "algo": algo,
@@ -394,19 +447,6 @@ def train(
         "q_init": q_init if np.ndim(q_init) == 0 else "array",
         "devices": len(devs),
     }
-    return Result(
-        returns=returns.reshape(*shape, n_episodes),
-        lengths=lengths.reshape(*shape, n_episodes),
-        q=q.reshape(*shape, S, A),
-        explore_counts=explore.reshape(shape),
-        states_visited=visited.reshape(shape),
-        discounted_returns=None if disc is None else disc.reshape(*shape, n_episodes),
-        axes=sweep.axes,
-        coords=sweep.coords,
-        config=config,
-        total_steps=int(steps.sum()),
-        wall_time=time.perf_counter() - t_start,
-    )
 
 
 def _initial_tables(q_init: Any, S: int, A: int, n_lanes: int) -> np.ndarray:

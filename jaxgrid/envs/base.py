@@ -139,9 +139,34 @@ class Environment:
         """Whether ``s`` ends the episode."""
         raise NotImplementedError
 
-    def model(self, params: Any | None = None) -> TabularModel:
-        """Exact tabular model for one setting of the params."""
+    def outcomes(self, s: int, a: int, params: Any) -> list[tuple[float, int, float]]:
+        """``(probability, next state, reward)`` of action ``a`` in non-terminal ``s``.
+
+        A plain-Python statement of the dynamics, written independently of the sampler;
+        :meth:`model` is built from it.
+        """
         raise NotImplementedError
+
+    def terminal_mask(self) -> np.ndarray:
+        """Boolean ``[S]`` array of terminal states."""
+        raise NotImplementedError
+
+    def model(self, params: Any | None = None) -> TabularModel:
+        """Exact tabular model for one setting of the params (terminal states absorbing)."""
+        p = self.default_params() if params is None else params
+        n, n_actions = self.n_states, self.n_actions
+        P = np.zeros((n, n_actions, n))
+        R = np.zeros((n, n_actions))
+        terminal = self.terminal_mask()
+        for s in range(n):
+            for a in range(n_actions):
+                if terminal[s]:
+                    P[s, a, s] = 1.0
+                    continue
+                for prob, s2, reward in self.outcomes(s, a, p):
+                    P[s, a, s2] += prob
+                    R[s, a] += prob * reward
+        return TabularModel(P=P, R=R, terminal=terminal, start=self.start_state)
 
     # --- gymnax-style API ------------------------------------------------------------
     def reset(self, key: Array, params: Any | None = None) -> tuple[Array, EnvState]:

@@ -10,7 +10,6 @@ import numpy as np
 from jaxgrid.envs.base import (
     ARROWS,
     Environment,
-    TabularModel,
     divmod_state,
     move,
     move_np,
@@ -77,29 +76,19 @@ class CliffWalking(Environment):
     def is_terminal(self, s, params):
         return s == self.goal_state
 
-    def model(self, params: CliffParams | None = None) -> TabularModel:
-        p = self.default_params() if params is None else params
-        n = self.n_states
-        P = np.zeros((n, 4, n))
-        R = np.zeros((n, 4))
-        terminal = np.zeros(n, bool)
-        terminal[self.goal_state] = True
-        for s in range(n):
-            for a in range(4):
-                if terminal[s]:
-                    P[s, a, s] = 1.0
-                    continue
-                moves = [(a - 1) % 4, a, (a + 1) % 4] if self.is_slippery else [a]
-                for b in moves:
-                    prob = 1.0 / len(moves)
-                    r2, c2 = move_np(s // 12, s % 12, b, 4, 12)
-                    if r2 == 3 and 1 <= c2 <= 10:
-                        P[s, a, self.start_state] += prob
-                        R[s, a] += prob * float(p.cliff_reward)
-                    else:
-                        P[s, a, r2 * 12 + c2] += prob
-                        R[s, a] += prob * float(p.step_reward)
-        return TabularModel(P=P, R=R, terminal=terminal, start=self.start_state)
+    def terminal_mask(self) -> np.ndarray:
+        return np.arange(self.n_states) == self.goal_state
+
+    def outcomes(self, s, a, params):
+        moves = [(a - 1) % 4, a, (a + 1) % 4] if self.is_slippery else [a]
+        out = []
+        for b in moves:
+            r2, c2 = move_np(s // 12, s % 12, b, 4, 12)
+            if r2 == 3 and 1 <= c2 <= 10:
+                out.append((1.0 / len(moves), self.start_state, float(params.cliff_reward)))
+            else:
+                out.append((1.0 / len(moves), r2 * 12 + c2, float(params.step_reward)))
+        return out
 
     def __repr__(self) -> str:
         return f"CliffWalking(is_slippery={self.is_slippery})"

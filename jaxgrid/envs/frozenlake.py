@@ -8,7 +8,7 @@ from typing import Any
 import jax.numpy as jnp
 import numpy as np
 
-from jaxgrid.envs.base import Environment, TabularModel, divmod_state, params_dataclass
+from jaxgrid.envs.base import Environment, divmod_state, params_dataclass
 from jaxgrid.validation import check_finite_scalar, check_in_range
 
 MAPS = {
@@ -146,31 +146,23 @@ class FrozenLake(Environment):
     def is_terminal(self, s, params):
         return self._mask(s, self._goal | self._hole)
 
-    def model(self, params: FrozenLakeParams | None = None) -> TabularModel:
-        p = self.default_params() if params is None else params
+    def terminal_mask(self) -> np.ndarray:
+        return self._goal | self._hole
+
+    def outcomes(self, s, a, params):
         nrow, ncol = self.grid_shape
-        n = self.n_states
-        sr = float(p.success_rate)
-        P = np.zeros((n, 4, n))
-        R = np.zeros((n, 4))
-        terminal = self._goal | self._hole
-        for s in range(n):
-            for a in range(4):
-                if terminal[s]:
-                    P[s, a, s] = 1.0
-                    continue
-                if self.is_slippery:
-                    outcomes = [((a - 1) % 4, (1 - sr) / 2), (a, sr), ((a + 1) % 4, (1 - sr) / 2)]
-                else:
-                    outcomes = [(a, 1.0)]
-                for b, prob in outcomes:
-                    r2, c2 = _inc_np(s // ncol, s % ncol, b, nrow, ncol)
-                    s2 = r2 * ncol + c2
-                    P[s, a, s2] += prob
-                    letter = self._letters[s2]
-                    rew = {"G": p.goal_reward, "H": p.hole_reward}.get(letter, p.frozen_reward)
-                    R[s, a] += prob * float(rew)
-        return TabularModel(P=P, R=R, terminal=terminal.copy(), start=self.start_state)
+        sr = float(params.success_rate)
+        if self.is_slippery:
+            moves = [((a - 1) % 4, (1 - sr) / 2), (a, sr), ((a + 1) % 4, (1 - sr) / 2)]
+        else:
+            moves = [(a, 1.0)]
+        rewards = {"G": params.goal_reward, "H": params.hole_reward}
+        out = []
+        for b, prob in moves:
+            r2, c2 = _inc_np(s // ncol, s % ncol, b, nrow, ncol)
+            s2 = r2 * ncol + c2
+            out.append((prob, s2, float(rewards.get(self._letters[s2], params.frozen_reward))))
+        return out
 
     def __repr__(self) -> str:
         return f"FrozenLake(desc={self.desc!r}, is_slippery={self.is_slippery})"

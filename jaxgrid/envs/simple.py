@@ -10,7 +10,6 @@ import numpy as np
 from jaxgrid.envs.base import (
     ARROWS,
     Environment,
-    TabularModel,
     divmod_state,
     move,
     move_np,
@@ -63,23 +62,14 @@ class SimpleGridWorld(Environment):
     def is_terminal(self, s, params):
         return s == self.goal_state
 
-    def model(self, params: GridParams | None = None) -> TabularModel:
-        p = self.default_params() if params is None else params
-        n, size = self.n_states, self.size
-        P = np.zeros((n, 4, n))
-        R = np.zeros((n, 4))
-        terminal = np.zeros(n, bool)
-        terminal[self.goal_state] = True
-        for s in range(n):
-            for a in range(4):
-                if terminal[s]:
-                    P[s, a, s] = 1.0
-                    continue
-                r2, c2 = move_np(s // size, s % size, a, size, size)
-                s2 = r2 * size + c2
-                P[s, a, s2] = 1.0
-                R[s, a] = float(p.goal_reward) if s2 == self.goal_state else float(p.step_reward)
-        return TabularModel(P=P, R=R, terminal=terminal, start=self.start_state)
+    def terminal_mask(self) -> np.ndarray:
+        return np.arange(self.n_states) == self.goal_state
+
+    def outcomes(self, s, a, params):
+        r2, c2 = move_np(s // self.size, s % self.size, a, self.size, self.size)
+        s2 = r2 * self.size + c2
+        goal = s2 == self.goal_state
+        return [(1.0, s2, float(params.goal_reward if goal else params.step_reward))]
 
     def __repr__(self) -> str:
         return f"SimpleGridWorld(size={self.size})"

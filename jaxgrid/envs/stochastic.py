@@ -10,7 +10,6 @@ import numpy as np
 from jaxgrid.envs.base import (
     ARROWS,
     Environment,
-    TabularModel,
     divmod_state,
     move,
     move_np,
@@ -102,25 +101,17 @@ class StochasticGridWorld(Environment):
             probs[(a + 3) % 4] += (1.0 - p_success) / 2.0
         return probs
 
-    def model(self, params: StochasticParams | None = None) -> TabularModel:
-        p = self.default_params() if params is None else params
-        n, size = self.n_states, self.size
-        P = np.zeros((n, 4, n))
-        R = np.zeros((n, 4))
-        terminal = np.zeros(n, bool)
-        terminal[self.goal_state] = True
-        for s in range(n):
-            for a in range(4):
-                if terminal[s]:
-                    P[s, a, s] = 1.0
-                    continue
-                for b, prob in enumerate(self.action_distribution(a, float(p.p_success))):
-                    r2, c2 = move_np(s // size, s % size, b, size, size)
-                    s2 = r2 * size + c2
-                    P[s, a, s2] += prob
-                    rew = float(p.goal_reward) if s2 == self.goal_state else float(p.step_reward)
-                    R[s, a] += prob * rew
-        return TabularModel(P=P, R=R, terminal=terminal, start=self.start_state)
+    def terminal_mask(self) -> np.ndarray:
+        return np.arange(self.n_states) == self.goal_state
+
+    def outcomes(self, s, a, params):
+        out = []
+        for b, prob in enumerate(self.action_distribution(a, float(params.p_success))):
+            r2, c2 = move_np(s // self.size, s % self.size, b, self.size, self.size)
+            s2 = r2 * self.size + c2
+            goal = s2 == self.goal_state
+            out.append((prob, s2, float(params.goal_reward if goal else params.step_reward)))
+        return out
 
     def __repr__(self) -> str:
         return f"StochasticGridWorld(size={self.size}, slip={self.slip!r})"

@@ -11,7 +11,6 @@ import numpy as np
 from jaxgrid.envs.base import (
     ARROWS,
     Environment,
-    TabularModel,
     divmod_state,
     move,
     move_np,
@@ -102,26 +101,16 @@ class WindyGridWorld(Environment):
     def is_terminal(self, s, params):
         return s == self.goal_state
 
-    def model(self, params: WindyParams | None = None) -> TabularModel:
-        p = self.default_params() if params is None else params
-        wind = np.asarray(p.wind)
-        n = self.n_states
-        P = np.zeros((n, 4, n))
-        R = np.zeros((n, 4))
-        terminal = np.zeros(n, bool)
-        terminal[self.goal_state] = True
-        for s in range(n):
-            for a in range(4):
-                if terminal[s]:
-                    P[s, a, s] = 1.0
-                    continue
-                row, col = divmod(s, self.cols)
-                r2, c2 = move_np(row, col, a, self.rows, self.cols)
-                r2 = max(r2 - int(wind[col]), 0)
-                s2 = r2 * self.cols + c2
-                P[s, a, s2] = 1.0
-                R[s, a] = float(p.goal_reward) if s2 == self.goal_state else float(p.step_reward)
-        return TabularModel(P=P, R=R, terminal=terminal, start=self.start_state)
+    def terminal_mask(self) -> np.ndarray:
+        return np.arange(self.n_states) == self.goal_state
+
+    def outcomes(self, s, a, params):
+        row, col = divmod(s, self.cols)
+        r2, c2 = move_np(row, col, a, self.rows, self.cols)
+        r2 = max(r2 - int(np.asarray(params.wind)[col]), 0)
+        s2 = r2 * self.cols + c2
+        goal = s2 == self.goal_state
+        return [(1.0, s2, float(params.goal_reward if goal else params.step_reward))]
 
     def __repr__(self) -> str:
         start = divmod(self.start_state, self.cols)
