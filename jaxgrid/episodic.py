@@ -62,7 +62,7 @@ from jax import lax
 
 from jaxgrid import learners
 from jaxgrid.envs.base import Environment
-from jaxgrid.loop import LaneOutputs
+from jaxgrid.loop import LANE_QUANTUM, LaneOutputs
 from jaxgrid.result import Result
 from jaxgrid.rng import lane_keys, random_word, uniform24
 from jaxgrid.validation import as_sweep_list, check_in_range, check_int
@@ -514,8 +514,10 @@ def train_episodic(
     )
     runner = compiled_runner(spec, devices)
     eps_table = jnp.asarray(sweep.eps_table)
-    n_dev = len(devices)
-    chunk = min(CHUNK_LANES, -(-n_lanes // n_dev) * n_dev)
+    # Every call holds a multiple of LANE_QUANTUM lanes per device, so the vector loops
+    # have no remainder and a lane computes bitwise the same whatever the batch size.
+    unit = LANE_QUANTUM * len(devices)
+    chunk = min(CHUNK_LANES, -(-n_lanes // unit) * unit)
 
     returns = np.empty((n_lanes, n_episodes), np.float32)
     lengths = np.empty((n_lanes, n_episodes), np.int32)
