@@ -18,9 +18,18 @@ from typing import Any, NoReturn
 import numpy as np
 
 import jaxgrid
+from jaxgrid import episodic, learners
 from jaxgrid.envs import REGISTRY
-from jaxgrid.learners import ALGORITHMS
 from jaxgrid.validation import suggest
+
+ALGORITHMS = learners.ALGORITHMS + episodic.ALGORITHMS
+#: Learner-specific options: (flag, train() keyword, value type).
+_EXTRA_OPTIONS = (
+    ("--planning-steps", "planning_steps", int),
+    ("--temperature", "temperature", float),
+    ("--alpha-baseline", "alpha_baseline", float),
+    ("--alpha-critic", "alpha_critic", float),
+)
 
 __all__ = ["main"]
 
@@ -104,7 +113,8 @@ _KEY_ALIASES = {
 _TOML_KEYS = {
     "env", "env_args", "algo", "alpha", "gamma", "epsilon", "n_seeds", "chunk_seeds",
     "n_episodes", "max_steps", "seed", "tie_break", "q_init", "discounted", "out", "shard",
-    "summary_only", "env_params",
+    "summary_only", "env_params", "planning_steps", "temperature", "alpha_baseline",
+    "alpha_critic",
 }
 
 
@@ -131,6 +141,12 @@ def _build_parser() -> argparse.ArgumentParser:
     s.add_argument("--gamma", help="discount(s) (default 0.99)")
     s.add_argument("--epsilon", help="epsilon value(s) or schedule(s): 0.1, "
                                      "linear:START:END:EPISODES, exp:START:RATE[:FLOOR]")
+    s.add_argument("--planning-steps", help="dyna_q: planning updates per real step(s), "
+                                            "e.g. 0,5,50 (default 0)")
+    s.add_argument("--temperature", help="reinforce, actor_critic: softmax temperature(s) "
+                                         "(default 1)")
+    s.add_argument("--alpha-baseline", help="reinforce: baseline step size(s) (default 0.1)")
+    s.add_argument("--alpha-critic", help="actor_critic: critic step size(s) (default 0.1)")
     s.add_argument("--param", action="append", default=[], metavar="NAME=V1,V2",
                    help="environment parameter value(s) (repeatable); vector parameters "
                         "take comma-separated components and '/' between settings")
@@ -198,6 +214,14 @@ def _floats(text: Any, what: str) -> Any:
     if not isinstance(text, str):
         return text
     values = [_number(p, float, what) for p in _split(text, what)]
+    return values if len(values) > 1 else values[0]
+
+
+def _numbers(text: Any, kind: type, what: str) -> Any:
+    """``"0,5"`` -> ``[0, 5]`` (a sweep axis), ``"5"`` -> ``5``; TOML values pass through."""
+    if not isinstance(text, str):
+        return text
+    values = [_number(p, kind, what) for p in _split(text, what)]
     return values if len(values) > 1 else values[0]
 
 
@@ -327,6 +351,14 @@ def _sweep_options(args: argparse.Namespace, extra: list[str]) -> dict[str, Any]
         "n_episodes": opts.pop("n_episodes", 1000),
         "max_steps": opts.pop("max_steps", 100),
     }
+    for flag, key, kind in _EXTRA_OPTIONS:
+        value = getattr(args, key)
+        if value is None:
+            value = opts.pop(key, None)
+        else:
+            opts.pop(key, None)
+        if value is not None:
+            kwargs[key] = _numbers(value, kind, flag)
     kwargs["chunk_seeds"] = opts.pop("chunk_seeds", min(1024, int(kwargs["n_seeds"])))
     kwargs.update(opts)
     kwargs["out_dir"] = out
@@ -340,6 +372,10 @@ def _cmd_sweep(args: argparse.Namespace, extra: list[str]) -> int:
     kwargs = _sweep_options(args, extra)
     out = kwargs.pop("out_dir")
     shard = kwargs.get("shard")
+    algo = kwargs.get("algo", "q_learning")
+    episodic.check_extra(algo, {key: kwargs.get(key) for _, key, _ in _EXTRA_OPTIONS})
+    if algo in episodic.ALGORITHMS:
+        return _train_episodic(out, kwargs, progress=not args.no_progress)
     result = sweep.run_sweep(out, progress=not args.no_progress, **kwargs)
     if shard is not None:
         status = sweep.sweep_status(out)
@@ -353,6 +389,23 @@ def _cmd_sweep(args: argparse.Namespace, extra: list[str]) -> int:
         return 0
     print(result.summary(last=min(100, result.n_episodes)))
     print(f"wrote {Path(out) / sweep.RESULT}")
+    return 0
+
+
+def _train_episodic(out: str, kwargs: dict[str, Any], *, progress: bool) -> int:
+    """The episodic learners in one :func:`jaxgrid.train` call (not chunked to disk)."""
+    from jaxgrid import io, sweep
+
+    for key in ("shard", "summary_only"):
+        if kwargs.pop(key, None):
+            raise CLIError(f"--{key.replace('_', '-')} is not supported for algorithm "
+                           f"{kwargs['algo']!r} (its sweeps run in one call, not resumable)")
+    result = jaxgrid.train(progress=progress, **kwargs)
+    path = Path(out)
+    path.mkdir(parents=True, exist_ok=True)
+    io.save(result, path / sweep.RESULT)
+    print(result.summary(last=min(100, result.n_episodes)))
+    print(f"wrote {path / sweep.RESULT}")
     return 0
 
 

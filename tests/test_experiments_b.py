@@ -31,6 +31,10 @@ CASES = {
     "stochastic": (["--seeds", "16", "--episodes", "120", "--dense-points", "4",
                     "--dense-episodes", "120"],
                    {"learning_curves", "policies", "q_spread", "dense_sweep"}, 3),
+    # three learners (both verdicts need Q-learning, Dyna-Q and a policy-gradient learner)
+    # on the 4x4 grid only: three compilations
+    "landscape": (["--seeds", "16", "--episodes", "40", "--envs", "simple", "--learners",
+                   "q_learning,dyna_q,actor_critic"], {"curves_simple", "final_gaps"}, 2),
 }
 
 

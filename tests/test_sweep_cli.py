@@ -261,3 +261,20 @@ def test_per_lane_q_init_is_sliced_per_chunk(tmp_path):
     assert_bitwise(res, ref)
     with pytest.raises(ValueError, match="q_init_sha256"):
         sweep.run_sweep(tmp_path / "q", chunk_seeds=CHUNK, q_init=q0 + 1, progress=False, **KW)
+
+
+def test_two_processes_share_a_sweep(tmp_path, reference):
+    """Two CLI processes run the shards of one sweep at the same time (as a job array would)."""
+    out = tmp_path / "array"
+    argv = [sys.executable, "-m", "jaxgrid.cli", "sweep", "--env", "simple", "--alpha", "0.1,0.5",
+            "--episodes", "20", "--max-steps", "30", "--seeds", "600", "--chunk-seeds", "256",
+            "--no-progress", "--out", str(out)]
+    env = dict(os.environ, JAXGRID_CPU_DEVICES="1")
+    procs = [subprocess.Popen([*argv, "--shard", f"{i}/2"], cwd=ROOT, env=env,
+                              stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+             for i in range(2)]
+    for p in procs:
+        _, err = p.communicate(timeout=300)
+        assert p.returncode == 0, err.decode()
+    assert main(["merge", str(out)]) == 0
+    assert_bitwise(io.load(out), reference)
