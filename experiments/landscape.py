@@ -174,8 +174,8 @@ def train_all(args) -> tuple[dict[str, dict[str, Any]], dict[str, dict[str, floa
             runs["windy"][algo] = (res.returns, pol)
         else:
             for i, e in enumerate(grid):
-                runs[e][algo] = (res.returns[i], pol[i]) if len(grid) > 1 else (
-                    res.returns, pol)
+                # p_success is a sweep axis (a list), even with a single grid.
+                runs[e][algo] = (res.returns[i], pol[i])
     return runs, wall, size
 
 
@@ -205,7 +205,7 @@ def metrics(runs, args) -> dict[str, dict[str, dict[str, Any]]]:
             ggap = 1.0 - greedy_scores(model, pol, MAX_STEPS[name], g_opt, g_rand)
             out[name][algo] = {"score": score, "reach": reach, "episodes": censored,
                                "gap": gap, "greedy_gap": ggap,
-                               "gap_ci": stats.bootstrap_ci(gap, n_resamples=1000)}
+                               "gap_ci": tuple(float(v) for v in stats.bootstrap_ci(gap, n_resamples=1000))}
     return out
 
 

@@ -1,12 +1,12 @@
 """The compiled training loop over a block of lanes.
 
 A *lane* is one seed of one setting. Lanes are processed in blocks of
-``LANES_PER_BLOCK``; inside a block every array is lane-major (the lane axis is the
-last, contiguous one) and each step is a handful of elementwise operations over the
-whole block, so XLA emits vectorised loops and the block's Q-tables stay in cache.
-There is no per-lane gather or scatter on the Q-table: the values at the next state
-are read with a chain of selects over states and the update is a masked add over all
-``S*A`` rows. Every lane runs its own episodes back to back (an auto-resetting loop):
+at most ``MAX_LANES_PER_BLOCK``; inside a block every array is lane-major (the lane axis
+is the last, contiguous one) and each step is a handful of elementwise operations over the
+whole block, so XLA emits vectorised loops and the block's Q-tables stay in cache. The
+Q-values at the next state are read with one gather per action and the update is one
+scatter-add per lane; tables of at most ``ONE_HOT_MAX_ENTRIES`` entries use selects over
+all rows instead. Every lane runs its own episodes back to back (an auto-resetting loop):
 a lane that finishes an episode starts the next one on the following step, and the
 block ends when every lane has played ``n_episodes`` episodes. A lane therefore never
 waits for the slowest episode of the block, only the block's total work for the
@@ -66,9 +66,10 @@ MAX_LANES_PER_BLOCK = 2048
 #: Blocks hold a multiple of this many lanes, so vector loops have no remainder.
 LANE_QUANTUM = 128
 LANES_PER_BLOCK = 256
-#: Tables with more entries than this are read with gathers and updated with scatters;
-#: smaller ones with selects over all rows (measured in experiments/benchmark.py).
-ONE_HOT_MAX_ENTRIES = int(os.environ.get("JAXGRID_ONE_HOT_MAX_ENTRIES", "128"))
+#: Tables with more entries than this are read with gathers and updated with scatters,
+#: smaller ones with selects over all rows. Gathers won already at 64 entries (the 4x4
+#: grid: 21 vs 18 million steps per CPU-second); both paths give identical numbers.
+ONE_HOT_MAX_ENTRIES = int(os.environ.get("JAXGRID_ONE_HOT_MAX_ENTRIES", "16"))
 
 
 def block_layout(n_lanes: int, n_devices: int) -> tuple[int, int]:

@@ -229,7 +229,7 @@ def test_result_arrays_convert_with_numpy():
 def test_select_and_scatter_table_updates_agree_bitwise(monkeypatch):
     """Small tables are updated with masked selects, large ones with scatters: same numbers."""
     runs = []
-    for threshold in (128, 16):
+    for threshold in (128, 1):
         monkeypatch.setattr(loop, "ONE_HOT_MAX_ENTRIES", threshold)
         monkeypatch.setattr(loop, "_COMPILED", {})
         runs.append(
