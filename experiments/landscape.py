@@ -205,7 +205,8 @@ def metrics(runs, args) -> dict[str, dict[str, dict[str, Any]]]:
             ggap = 1.0 - greedy_scores(model, pol, MAX_STEPS[name], g_opt, g_rand)
             out[name][algo] = {"score": score, "reach": reach, "episodes": censored,
                                "gap": gap, "greedy_gap": ggap,
-                               "gap_ci": tuple(float(v) for v in stats.bootstrap_ci(gap, n_resamples=1000))}
+                               "gap_ci": tuple(
+                                   float(v) for v in stats.bootstrap_ci(gap, n_resamples=1000))}
     return out
 
 
