@@ -386,7 +386,14 @@ def _write_chunk(out_dir: Path, index: int, arrays: dict[str, np.ndarray],
         record["sha256"] = _file_sha256(Path(tmp))
         record["bytes"] = os.path.getsize(tmp)
 
-    jio.atomic_write(path, write)
+    try:
+        jio.atomic_write(path, write)
+    except OSError as err:
+        raise OSError(
+            err.errno,
+            f"could not write chunk {index} to {path}: {err.strerror or err}; the chunks "
+            "finished so far are kept, rerun the same command to resume",
+        ) from err
     entry = {"file": str(path.relative_to(out_dir)), **meta, **record}
     with _locked(out_dir):
         manifest = _read_manifest(out_dir)

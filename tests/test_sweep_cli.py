@@ -278,3 +278,25 @@ def test_two_processes_share_a_sweep(tmp_path, reference):
         assert p.returncode == 0, err.decode()
     assert main(["merge", str(out)]) == 0
     assert_bitwise(io.load(out), reference)
+
+
+def test_full_disk_keeps_finished_chunks_and_resumes(tmp_path, reference, monkeypatch):
+    import errno
+
+    out = tmp_path / "full"
+    real_savez = np.savez
+    calls = {"n": 0}
+
+    def savez_then_full(*args, **kwargs):
+        calls["n"] += 1
+        if calls["n"] == 2:  # the disk fills up while writing the second chunk
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return real_savez(*args, **kwargs)
+
+    monkeypatch.setattr(np, "savez", savez_then_full)
+    with pytest.raises(OSError, match="could not write chunk 1 .*No space left.*rerun"):
+        sweep.run_sweep(out, chunk_seeds=CHUNK, progress=False, **KW)
+    assert sweep.sweep_status(out)["done"] == [0]
+    assert not list(out.rglob("*.tmp")), "no partial files may be left behind"
+    monkeypatch.setattr(np, "savez", real_savez)
+    assert_bitwise(sweep.run_sweep(out, chunk_seeds=CHUNK, progress=False, **KW), reference)
