@@ -186,7 +186,7 @@ def _coord(v: np.ndarray) -> Any:
     0.800000011920929)."""
     if v.ndim == 0:
         if np.issubdtype(v.dtype, np.floating):
-            return float(np.format_float_positional(v, unique=True, trim="-"))
+            return float(np.format_float_positional(v[()], unique=True, trim="-"))
         return v.item()
     return tuple(_coord(x) for x in v)
 
