@@ -230,9 +230,7 @@ def save(result: Result, path: str | os.PathLike, *, compress: bool = True) -> P
             enc.update(zlib=True, complevel=4, shuffle=True)
         encoding[name] = enc
     path = Path(path)
-    if not path.parent.is_dir():
-        raise FileNotFoundError(f"cannot save to {str(path)!r}: folder {str(path.parent)!r} "
-                                "does not exist")
+    path.parent.mkdir(parents=True, exist_ok=True)  # like the CLI's --out folders
     return atomic_write(
         path, lambda tmp: ds.to_netcdf(tmp, engine="h5netcdf", encoding=encoding)
     )

@@ -86,9 +86,15 @@ def test_round_trip_of_a_trained_result(tmp_path):
     assert np.array_equal(back.sel(alpha=0.5).returns, res.sel(alpha=0.5).returns)
 
 
-def test_save_into_missing_folder(synthetic, tmp_path):
-    with pytest.raises(FileNotFoundError, match="does not exist"):
-        io.save(synthetic, tmp_path / "nope" / "r.nc")
+def test_save_creates_missing_folders(synthetic, tmp_path):
+    path = io.save(synthetic, tmp_path / "runs" / "new" / "r.nc")
+    assert_same(synthetic, io.load(path))
+
+
+def test_save_into_a_file_path_fails_clearly(synthetic, tmp_path):
+    (tmp_path / "blocker").write_text("not a folder")
+    with pytest.raises(OSError):
+        io.save(synthetic, tmp_path / "blocker" / "r.nc")
 
 
 def test_dataframe_long_format(synthetic):
