@@ -62,7 +62,7 @@ from jax import lax
 
 from jaxgrid import learners
 from jaxgrid.envs.base import Environment
-from jaxgrid.loop import LANE_QUANTUM, LaneOutputs
+from jaxgrid.loop import LANE_QUANTUM, LaneOutputs, lane_env_params, pad_lanes
 from jaxgrid.result import Result
 from jaxgrid.rng import lane_keys, random_word, uniform24
 from jaxgrid.validation import as_sweep_list, check_in_range, check_int
@@ -572,23 +572,11 @@ def train_episodic(
 
 def _inputs(env, settings, setting_idx, seed_idx, seed, q0, chunk) -> EpisodicInputs:
     n = len(setting_idx)
-    pad = chunk - n
 
     def padded(a: np.ndarray) -> np.ndarray:
-        a = np.asarray(a)
-        if pad == 0:
-            return a
-        return np.concatenate([a, np.repeat(a[-1:], pad, axis=0)], axis=0)
+        return pad_lanes(a, chunk)
 
-    keys = lane_keys(seed, padded(np.asarray(seed_idx)))
-    params = env.default_params()
-    leaves = {}
-    for name in env.param_names():
-        if name in settings:
-            leaves[name] = padded(settings[name][setting_idx])
-        else:
-            base = np.asarray(getattr(params, name))
-            leaves[name] = np.broadcast_to(base, (chunk, *base.shape)).copy()
+    keys = lane_keys(seed, padded(seed_idx))
 
     def col(name: str, dtype) -> np.ndarray:
         if name in settings:
@@ -607,5 +595,5 @@ def _inputs(env, settings, setting_idx, seed_idx, seed, q0, chunk) -> EpisodicIn
         alpha_baseline=col("alpha_baseline", np.float32),
         alpha_critic=col("alpha_critic", np.float32),
         q0=padded(np.ascontiguousarray(q0, np.float32)),
-        env_params=type(params)(**leaves),
+        env_params=lane_env_params(env, settings, setting_idx, chunk),
     )

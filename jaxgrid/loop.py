@@ -130,6 +130,28 @@ class LaneOutputs:
     steps: jax.Array  # int32 [L]
 
 
+def pad_lanes(a: Any, n_lanes: int) -> np.ndarray:
+    """``a`` along its first axis, padded to ``n_lanes`` by repeating its last entry."""
+    a = np.asarray(a)
+    pad = n_lanes - a.shape[0]
+    if pad == 0:
+        return a
+    return np.concatenate([a, np.repeat(a[-1:], pad, axis=0)], axis=0)
+
+
+def lane_env_params(env: Environment, settings: dict, setting_idx: np.ndarray, n_lanes: int):
+    """Per-lane env params ``[n_lanes, ...]``: swept fields from ``settings``, others default."""
+    params = env.default_params()
+    leaves = {}
+    for name in env.param_names():
+        if name in settings:
+            leaves[name] = pad_lanes(settings[name][setting_idx], n_lanes)
+        else:
+            base = np.asarray(getattr(params, name))
+            leaves[name] = np.broadcast_to(base, (n_lanes, *base.shape)).copy()
+    return type(params)(**leaves)
+
+
 def _materialize(x: Any, one: jax.Array) -> Any:
     """Identity that XLA cannot fuse across (see the module docstring)."""
     if jax.default_backend() != "cpu":

@@ -474,24 +474,12 @@ def _initial_tables(q_init: Any, S: int, A: int, n_lanes: int) -> np.ndarray:
 
 def _lane_inputs(env, settings, setting_idx, seed_idx, seed, q0, chunk) -> loop.LaneInputs:
     n = len(setting_idx)
-    pad = chunk - n
 
     def padded(a: np.ndarray) -> np.ndarray:
-        if pad == 0:
-            return a
-        return np.concatenate([a, np.repeat(a[-1:], pad, axis=0)], axis=0)
+        return loop.pad_lanes(a, chunk)
 
     # Keys for the padded length, so every chunk of a run reuses one compiled key function.
-    keys = lane_keys(seed, padded(np.asarray(seed_idx)))
-    params = env.default_params()
-    leaves = {}
-    for name in env.param_names():
-        if name in settings:
-            leaves[name] = padded(settings[name][setting_idx])
-        else:
-            base = np.asarray(getattr(params, name))
-            leaves[name] = np.broadcast_to(base, (chunk, *base.shape)).copy()
-    env_params = type(params)(**leaves)
+    keys = lane_keys(seed, padded(seed_idx))
     live = np.zeros(chunk, bool)
     live[:n] = True
     q0 = np.broadcast_to(q0, (n, q0.shape[-1])) if q0.shape[0] == 1 else q0
@@ -503,7 +491,7 @@ def _lane_inputs(env, settings, setting_idx, seed_idx, seed, q0, chunk) -> loop.
         eps_row=padded(settings["epsilon"][setting_idx]),
         live=live,
         q0=padded(np.ascontiguousarray(q0, np.float32)),
-        env_params=env_params,
+        env_params=loop.lane_env_params(env, settings, setting_idx, chunk),
     )
 
 
