@@ -62,7 +62,13 @@ from jax import lax
 
 from jaxgrid import learners
 from jaxgrid.envs.base import Environment
-from jaxgrid.loop import LANE_QUANTUM, LaneOutputs, lane_env_params, pad_lanes
+from jaxgrid.loop import (
+    LANE_QUANTUM,
+    LaneOutputs,
+    epsilon_greedy_action,
+    lane_env_params,
+    pad_lanes,
+)
 from jaxgrid.result import Result
 from jaxgrid.rng import lane_keys, random_word, uniform24
 from jaxgrid.validation import as_sweep_list, check_in_range, check_int
@@ -206,22 +212,6 @@ def _set2(M, i, j, value):
     return jnp.where(_mask2(M, i, j), value, M)
 
 
-def _epsilon_greedy(spec: EpisodicSpec, q_row, k0, k1, t, eps):
-    A = spec.env.n_actions
-    w = random_word(k0, k1, t, _AGENT)
-    explore = uniform24(w) < eps
-    if 256 % A == 0:
-        rand_a = ((w & np.uint32(0xFF)) * np.uint32(A) >> np.uint32(8)).astype(jnp.int32)
-    else:
-        u = uniform24(random_word(k0, k1, t, _ACTION))
-        rand_a = jnp.minimum(jnp.floor(u * A).astype(jnp.int32), A - 1)
-    if spec.tie_break == "random":
-        greedy = learners.argmax_random(q_row, uniform24(random_word(k0, k1, t, _TIE)))
-    else:
-        greedy = learners.argmax_first(q_row)
-    return jnp.where(explore, rand_a, greedy), explore
-
-
 def _softmax(theta_row, temperature):
     return jax.nn.softmax(theta_row / temperature)
 
@@ -275,7 +265,7 @@ def run_lane(spec: EpisodicSpec, x: EpisodicInputs, eps_table: jax.Array) -> Lan
     def step(c):
         s, t, L = c["s"], c["t"], c["L"]
         if greedy_policy:
-            a, explore = _epsilon_greedy(spec, _get(L["Q"], s), k0, k1, t, c["eps"])
+            a, explore = epsilon_greedy_action(spec, _get(L["Q"], s), k0, k1, t, c["eps"])
         else:
             a, explore = _sample_softmax(spec, _get(L["theta"], s), x.temperature, k0, k1, t)
         u = tuple(uniform24(random_word(k0, k1, t, _ENV + j)) for j in range(env.n_uniforms))

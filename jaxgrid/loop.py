@@ -188,8 +188,13 @@ def _row_values(Q: jax.Array, s: int, n_actions: int) -> jax.Array:
     return jnp.stack([Q[s * n_actions + b] for b in range(n_actions)], axis=-1)
 
 
-def _policy(spec: LoopSpec, q: jax.Array, k0, k1, t, eps: jax.Array) -> tuple[jax.Array, jax.Array]:
-    """Epsilon-greedy action and whether the epsilon coin chose to explore."""
+def epsilon_greedy_action(
+    spec: Any, q: jax.Array, k0, k1, t, eps: jax.Array
+) -> tuple[jax.Array, jax.Array]:
+    """Epsilon-greedy action and whether the epsilon coin chose to explore.
+
+    ``spec`` supplies ``env.n_actions`` and ``tie_break``; both training loops use this.
+    """
     n_actions = spec.env.n_actions
     w = random_word(k0, k1, t, _AGENT)
     explore = uniform24(w) < eps
@@ -238,7 +243,7 @@ def run_block(spec: LoopSpec, x: LaneInputs, eps_table: jax.Array, max_steps, on
         if sarsa:
             a, explore = c["a"], c["explore_next"]
         else:
-            a, explore = _policy(spec, behaviour_q(c), k0, k1, t, c["eps"])
+            a, explore = epsilon_greedy_action(spec, behaviour_q(c), k0, k1, t, c["eps"])
         u = tuple(uniform24(random_word(k0, k1, t, _ENV + j)) for j in range(env.n_uniforms))
         s2, event = env.transition(s, a, u, p)
         w = random_word(k0, k1, t, _AGENT)
@@ -262,7 +267,7 @@ def run_block(spec: LoopSpec, x: LaneInputs, eps_table: jax.Array, max_steps, on
         if spec.algo == "q_learning":
             td = learners.q_learning(c["qs"], a, r, discount, q_next)
         elif sarsa:
-            a_next, explore_next = _policy(spec, q_next, k0, k1, t + 1, c["eps"])
+            a_next, explore_next = epsilon_greedy_action(spec, q_next, k0, k1, t + 1, c["eps"])
             td = learners.sarsa(c["qs"], a, r, discount, q_next, a_next)
             extra = {"a": a_next, "explore_next": explore_next}
         elif spec.algo == "expected_sarsa":
@@ -316,7 +321,7 @@ def run_block(spec: LoopSpec, x: LaneInputs, eps_table: jax.Array, max_steps, on
             out["qs2"] = jnp.where(done[:, None], _row_values(out["Q2"], start, A), qn2)
         if sarsa:
             # A new episode's first action is chosen from the updated Q-table.
-            a0, e0 = _policy(spec, out["qs"], k0, k1, t + 1, out["eps"])
+            a0, e0 = epsilon_greedy_action(spec, out["qs"], k0, k1, t + 1, out["eps"])
             out["a"] = jnp.where(done, a0, extra["a"])
             out["explore_next"] = jnp.where(done, e0, extra["explore_next"])
         out["t"] = t + jnp.uint32(1)
@@ -348,7 +353,7 @@ def run_block(spec: LoopSpec, x: LaneInputs, eps_table: jax.Array, max_steps, on
         c["Q2"] = q0
         c["qs2"] = c["qs"]
     if sarsa:
-        a0, e0 = _policy(spec, c["qs"], k0, k1, jnp.uint32(0), c["eps"])
+        a0, e0 = epsilon_greedy_action(spec, c["qs"], k0, k1, jnp.uint32(0), c["eps"])
         c["a"], c["explore_next"] = a0, e0
 
     c = lax.while_loop(lambda c: jnp.any(c["ep"] < E), step, c)
