@@ -18,11 +18,10 @@ from typing import Any, NoReturn
 import numpy as np
 
 import jaxgrid
-from jaxgrid import episodic, learners
+from jaxgrid.algorithms import ALGORITHMS, check_extra
 from jaxgrid.envs import REGISTRY
 from jaxgrid.validation import suggest
 
-ALGORITHMS = learners.ALGORITHMS + episodic.ALGORITHMS
 #: Learner-specific options: (flag, train() keyword, value type).
 _EXTRA_OPTIONS = (
     ("--planning-steps", "planning_steps", int),
@@ -373,9 +372,7 @@ def _cmd_sweep(args: argparse.Namespace, extra: list[str]) -> int:
     out = kwargs.pop("out_dir")
     shard = kwargs.get("shard")
     algo = kwargs.get("algo", "q_learning")
-    episodic.check_extra(algo, {key: kwargs.get(key) for _, key, _ in _EXTRA_OPTIONS})
-    if algo in episodic.ALGORITHMS:
-        return _train_episodic(out, kwargs, progress=not args.no_progress)
+    check_extra(algo, {key: kwargs.get(key) for _, key, _ in _EXTRA_OPTIONS})
     result = sweep.run_sweep(out, progress=not args.no_progress, **kwargs)
     if shard is not None:
         status = sweep.sweep_status(out)
@@ -389,23 +386,6 @@ def _cmd_sweep(args: argparse.Namespace, extra: list[str]) -> int:
         return 0
     print(result.summary(last=min(100, result.n_episodes)))
     print(f"wrote {Path(out) / sweep.RESULT}")
-    return 0
-
-
-def _train_episodic(out: str, kwargs: dict[str, Any], *, progress: bool) -> int:
-    """The episodic learners in one :func:`jaxgrid.train` call (not chunked to disk)."""
-    from jaxgrid import io, sweep
-
-    for key in ("shard", "summary_only"):
-        if kwargs.pop(key, None):
-            raise CLIError(f"--{key.replace('_', '-')} is not supported for algorithm "
-                           f"{kwargs['algo']!r} (its sweeps run in one call, not resumable)")
-    result = jaxgrid.train(progress=progress, **kwargs)
-    path = Path(out)
-    path.mkdir(parents=True, exist_ok=True)
-    io.save(result, path / sweep.RESULT)
-    print(result.summary(last=min(100, result.n_episodes)))
-    print(f"wrote {path / sweep.RESULT}")
     return 0
 
 

@@ -1,4 +1,4 @@
-"""Episode-structured tabular learners: Dyna-Q, REINFORCE, actor-critic, Monte Carlo control.
+"""Episode-structured tabular learners: REINFORCE, actor-critic, Monte Carlo control.
 
 Each learner is a small pure function over ONE lane (one seed of one setting); lanes are
 batched with ``jax.vmap`` and sharded over devices outside. A lane plays ``n_episodes``
@@ -6,22 +6,19 @@ episodes one after another (``lax.scan`` over episodes); inside an episode the s
 a ``lax.while_loop`` that stops at termination or after ``max_steps`` steps. Under
 ``vmap`` a batch of lanes steps until its slowest lane has finished the episode, and the
 lanes that are done keep their state unchanged (the batched loop selects per lane), so
-the padded steps after termination change nothing.
+the padded steps after termination change nothing. (The one-step learners, Dyna-Q
+included, run in the faster auto-resetting :mod:`jaxgrid.loop`; these three need the
+whole episode, or a second table, and stay simple here.)
 
 Random numbers come from :mod:`jaxgrid.rng` as in :mod:`jaxgrid.loop`: at its global step
 ``t`` (real environment steps taken so far, over all episodes) a lane draws
 ``threefry2x32(key, (t, stream))``. Streams: 0 the agent (epsilon coin and random action,
 or the softmax sample), 1 the random action when ``n_actions`` does not divide 256, 2
-tie-breaking, 3 and up the environment's uniforms, ``PLANNING_STREAM + j`` the ``j``-th
-Dyna-Q planning sample. A lane's result depends only on its key and its setting, never
-on the other lanes (tested bitwise).
+tie-breaking, 3 and up the environment's uniforms. A lane's result depends only on its
+key and its setting, never on the other lanes (tested bitwise).
 
 Learners (Sutton & Barto 2018):
 
-* ``dyna_q`` (Sec. 8.2): epsilon-greedy Q-learning; after each real step the deterministic
-  model entry ``(s, a) -> (r, s', terminal)`` is overwritten with the last transition and
-  ``planning_steps`` Q-learning updates are made on pairs drawn uniformly from the pairs
-  observed so far. ``planning_steps=0`` is Q-learning.
 * ``mc_control`` (Sec. 5.4): on-policy first-visit Monte Carlo control with an
   epsilon-greedy policy; at episode end ``Q(s, a) += alpha * (G - Q(s, a))`` for every
   pair visited, with ``G`` the discounted return from its first visit (a constant step
@@ -41,7 +38,7 @@ uses ``epsilon``. Truncation at ``max_steps`` is not a terminal state: Monte Car
 of a truncated episode are the rewards seen, and the one-step updates are unchanged.
 
 Outputs follow :class:`jaxgrid.loop.LaneOutputs`. ``q`` is the final Q-table for
-``dyna_q`` and ``mc_control`` and the final logits ``theta`` for ``reinforce`` and
+``mc_control`` and the final logits ``theta`` for ``reinforce`` and
 ``actor_critic`` (so ``Result.greedy_policy()`` is the most probable action).
 ``explore`` counts epsilon-coin explorations, or for softmax policies the steps whose
 sampled action differs from ``argmax theta[s]`` (first maximum).
@@ -50,9 +47,6 @@ sampled action differs from ``argmax theta[s]`` (first maximum).
 from __future__ import annotations
 
 import dataclasses
-import itertools
-import math
-import time
 from typing import Any
 
 import jax
@@ -61,40 +55,14 @@ import numpy as np
 from jax import lax
 
 from jaxgrid import learners
+from jaxgrid.algorithms import DEFAULTS
 from jaxgrid.envs.base import Environment
-from jaxgrid.loop import (
-    LANE_QUANTUM,
-    LaneOutputs,
-    epsilon_greedy_action,
-    lane_env_params,
-    pad_lanes,
-)
-from jaxgrid.result import Result
+from jaxgrid.loop import LaneOutputs, _materialize, epsilon_greedy_action, lane_env_params
 from jaxgrid.rng import lane_keys, random_word, uniform24
-from jaxgrid.validation import as_sweep_list, check_in_range, check_int
 
-ALGORITHMS = ("dyna_q", "reinforce", "actor_critic", "mc_control")
-
-#: Hyperparameters of each learner beyond alpha and gamma (in sweep-axis order).
-EXTRA_PARAMS: dict[str, tuple[str, ...]] = {
-    "dyna_q": ("planning_steps",),
-    "reinforce": ("temperature", "alpha_baseline"),
-    "actor_critic": ("temperature", "alpha_critic"),
-    "mc_control": (),
-}
-DEFAULTS: dict[str, Any] = {
-    "planning_steps": 0,
-    "temperature": 1.0,
-    "alpha_baseline": 0.1,
-    "alpha_critic": 0.1,
-}
 #: Learners that act epsilon-greedily (the others sample a softmax policy).
-EPSILON_GREEDY = ("dyna_q", "mc_control")
-MAX_PLANNING_STEPS = 100_000
-PLANNING_STREAM = 16
+EPSILON_GREEDY = ("mc_control",)
 _AGENT, _ACTION, _TIE, _ENV = 0, 1, 2, 3
-#: Lanes per compiled call (bounds the memory of per-episode records).
-CHUNK_LANES = 16384
 
 
 @dataclasses.dataclass(frozen=True)
@@ -119,57 +87,11 @@ class EpisodicInputs:
     alpha: jax.Array  # float32
     gamma: jax.Array  # float32
     eps_row: jax.Array  # int32, row of the epsilon table
-    planning_steps: jax.Array  # int32
     temperature: jax.Array  # float32
     alpha_baseline: jax.Array  # float32
     alpha_critic: jax.Array  # float32
     q0: jax.Array  # float32 [S*A], initial Q-table or logits
     env_params: Any
-
-
-# --------------------------------------------------------------------------- validation
-
-
-def check_extra(algo: str, given: dict[str, Any]) -> dict[str, tuple[list[Any], bool]]:
-    """Validate the learner-specific arguments (``None`` = not given).
-
-    Returns ``{name: (values, swept)}`` for the parameters ``algo`` uses, defaults filled
-    in. Raises ``ValueError`` for an argument ``algo`` does not use or a bad value.
-    """
-    uses = EXTRA_PARAMS.get(algo, ())
-    for name, value in given.items():
-        if value is not None and name not in uses:
-            users = [a for a, names in EXTRA_PARAMS.items() if name in names]
-            raise ValueError(
-                f"{name} is not used by algorithm {algo!r}; it applies to "
-                f"{', '.join(map(repr, users))}"
-            )
-    out: dict[str, tuple[list[Any], bool]] = {}
-    for name in uses:
-        raw = given.get(name)
-        values, swept = as_sweep_list(name, DEFAULTS[name] if raw is None else raw)
-        checked: list[Any] = []
-        for i, v in enumerate(values):
-            item = f"{name}[{i}]" if swept else name
-            if name == "planning_steps":
-                n = check_int(item, v, minimum=0)
-                if n > MAX_PLANNING_STEPS:
-                    raise ValueError(f"{item} must be at most {MAX_PLANNING_STEPS}, got {n}")
-                checked.append(n)
-            elif name == "temperature":
-                t = check_in_range(item, v, 0.0, math.inf, lo_open=True, hi_open=True)
-                checked.append(t)
-            elif name == "alpha_baseline":
-                checked.append(check_in_range(item, v, 0.0, 1.0))
-            else:  # alpha_critic
-                checked.append(check_in_range(item, v, 0.0, 1.0, lo_open=True))
-        out[name] = (checked, swept)
-    return out
-
-
-def n_extra_settings(extra: dict[str, tuple[list[Any], bool]]) -> int:
-    """Number of settings the swept learner-specific arguments add (1 if none is swept)."""
-    return math.prod(len(v) for v, swept in extra.values() if swept)
 
 
 # --------------------------------------------------------------------------- one lane
@@ -229,31 +151,13 @@ def _grad_log_pi(theta_row, a, temperature):
     return (onehot - _softmax(theta_row, temperature)) / temperature
 
 
-def _plan(spec: EpisodicSpec, x: EpisodicInputs, Q, model, t):
-    """``x.planning_steps`` Q-learning updates on uniformly drawn observed pairs."""
-    A = spec.env.n_actions
-    seen, m_r, m_s2, m_term = model
-    flat_seen = seen.reshape(-1)
-    cum = jnp.cumsum(flat_seen.astype(jnp.int32))
-    n_seen = cum[-1]
+def run_lane(spec: EpisodicSpec, x: EpisodicInputs, eps_table: jax.Array, one) -> LaneOutputs:
+    """Train one lane for ``spec.n_episodes`` episodes; unbatched scalars and tables.
 
-    def body(c):
-        j, Q = c
-        stream = (PLANNING_STREAM + j).astype(jnp.uint32)
-        u = uniform24(random_word(x.k0, x.k1, t, stream))
-        k = jnp.minimum(jnp.floor(u * n_seen).astype(jnp.int32), n_seen - 1)
-        idx = jnp.sum(cum <= k).astype(jnp.int32)
-        s, a = idx // A, idx % A
-        disc = x.gamma * (1.0 - m_term[s, a].astype(jnp.float32))
-        td = m_r[s, a] + disc * jnp.max(Q[m_s2[s, a]]) - Q[s, a]
-        return j + 1, Q.at[s, a].add(x.alpha * td)
-
-    _, Q = lax.while_loop(lambda c: c[0] < x.planning_steps, body, (jnp.int32(0), Q))
-    return Q
-
-
-def run_lane(spec: EpisodicSpec, x: EpisodicInputs, eps_table: jax.Array) -> LaneOutputs:
-    """Train one lane for ``spec.n_episodes`` episodes; unbatched scalars and tables."""
+    ``one`` is an unbatched runtime 1 for the fusion barrier of :func:`jaxgrid.loop._materialize`
+    (without it XLA recomputes the random numbers and the move in every table update; the
+    barrier halved actor-critic's run time).
+    """
     env, algo = spec.env, spec.algo
     S, A, T = env.n_states, env.n_actions, spec.max_steps
     p = x.env_params
@@ -270,23 +174,12 @@ def run_lane(spec: EpisodicSpec, x: EpisodicInputs, eps_table: jax.Array) -> Lan
             a, explore = _sample_softmax(spec, _get(L["theta"], s), x.temperature, k0, k1, t)
         u = tuple(uniform24(random_word(k0, k1, t, _ENV + j)) for j in range(env.n_uniforms))
         s2, event = env.transition(s, a, u, p)
+        a, s2, event, explore = _materialize((a, s2, event, explore), one)
         r = env.reward(s, a, s2, event, p).astype(jnp.float32)
         term = env.is_terminal(s2, p)
         disc = x.gamma * (1.0 - term.astype(jnp.float32))
         L = dict(L)
-        if algo == "dyna_q":
-            Q = L["Q"]
-            Q = _add2(Q, s, a, x.alpha * (r + disc * jnp.max(_get(Q, s2)) - _get2(Q, s, a)))
-            seen, m_r, m_s2, m_term = L["model"]
-            model = (
-                _set2(seen, s, a, True),
-                _set2(m_r, s, a, r),
-                _set2(m_s2, s, a, s2),
-                _set2(m_term, s, a, term),
-            )
-            L["model"] = model
-            L["Q"] = _plan(spec, x, Q, model, t)
-        elif algo == "actor_critic":
+        if algo == "actor_critic":
             V, theta = L["V"], L["theta"]
             delta = r + disc * _get(V, s2) - _get(V, s)
             L["V"] = _add(V, s, x.alpha_critic * delta)
@@ -381,13 +274,6 @@ def run_lane(spec: EpisodicSpec, x: EpisodicInputs, eps_table: jax.Array) -> Lan
         L0: dict[str, Any] = {"Q": q0}
     else:
         L0 = {"theta": q0, "V": jnp.zeros((S,), jnp.float32)}
-    if algo == "dyna_q":
-        L0["model"] = (
-            jnp.zeros((S, A), bool),
-            jnp.zeros((S, A), jnp.float32),
-            jnp.zeros((S, A), jnp.int32),
-            jnp.zeros((S, A), bool),
-        )
     g0 = {
         "L": L0,
         "t": jnp.uint32(0),
@@ -413,7 +299,7 @@ _COMPILED: dict[tuple, Any] = {}
 
 
 def compiled_runner(spec: EpisodicSpec, devices: tuple[jax.Device, ...]):
-    """A jitted ``f(inputs, eps_table) -> LaneOutputs`` over a lane-first batch.
+    """A jitted ``f(inputs, eps_table, one) -> LaneOutputs`` over a lane-first batch.
 
     The lane axis (a multiple of ``len(devices)``) is sharded across ``devices``.
     """
@@ -421,8 +307,8 @@ def compiled_runner(spec: EpisodicSpec, devices: tuple[jax.Device, ...]):
     if key in _COMPILED:
         return _COMPILED[key]
 
-    def local(x: EpisodicInputs, eps_table):
-        return jax.vmap(lambda xi: run_lane(spec, xi, eps_table))(x)
+    def local(x: EpisodicInputs, eps_table, one):
+        return jax.vmap(lambda xi: run_lane(spec, xi, eps_table, one))(x)
 
     if len(devices) > 1:
         from jax.sharding import PartitionSpec as P
@@ -430,14 +316,14 @@ def compiled_runner(spec: EpisodicSpec, devices: tuple[jax.Device, ...]):
         mesh = jax.sharding.Mesh(np.asarray(devices), ("lanes",))
         lanes = P("lanes")
 
-        def fn(x, eps_table):
+        def fn(x, eps_table, one):
             return jax.shard_map(
                 local,
                 mesh=mesh,
-                in_specs=(jax.tree.map(lambda _: lanes, x), P()),
+                in_specs=(jax.tree.map(lambda _: lanes, x), P(), P()),
                 out_specs=lanes,
                 check_vma=False,
-            )(x, eps_table)
+            )(x, eps_table, one)
     else:
         fn = local
     runner = jax.jit(fn)
@@ -445,145 +331,40 @@ def compiled_runner(spec: EpisodicSpec, devices: tuple[jax.Device, ...]):
     return runner
 
 
-# --------------------------------------------------------------------------- train
+# --------------------------------------------------------------------------- inputs
 
 
-def train_episodic(
+def lane_inputs(
     env: Environment,
-    sweep: Any,
-    extra: dict[str, tuple[list[Any], bool]],
-    *,
-    algo: str,
-    n_episodes: int,
-    max_steps: int,
-    n_seeds: int,
+    settings: dict[str, np.ndarray],
+    setting_idx: np.ndarray,
+    seed_idx: np.ndarray,
     seed: int,
-    first_seed: int,
-    tie_break: str,
-    q0_all: np.ndarray,
-    discounted: bool,
-    devices: tuple[jax.Device, ...],
-    config: dict[str, Any],
-    t_start: float,
-) -> Result:
-    """The episodic branch of :func:`jaxgrid.train` (arguments already validated).
+    q0: np.ndarray,
+) -> EpisodicInputs:
+    """Host-side inputs of one call (indices already padded to the call's lane count).
 
-    Sweep axes are those of ``sweep`` followed by the swept learner-specific arguments
-    (``planning_steps``, ``temperature``, ``alpha_baseline``, ``alpha_critic``).
+    ``settings`` holds per-setting values (``Sweep.setting_arrays``); hyperparameters a
+    learner does not use take their defaults.
     """
-    S, A = env.n_states, env.n_actions
-    names = list(extra)
-    axes = list(sweep.axes)
-    coords = dict(sweep.coords)
-    for name in names:
-        values, swept = extra[name]
-        if swept:
-            axes.append(name)
-            coords[name] = list(values)
-    extra_choices = [range(len(extra[n][0])) if extra[n][1] else [0] for n in names]
-    extra_combos = list(itertools.product(*extra_choices))
-    n_extra = len(extra_combos)
-    base = sweep.setting_arrays()
-    n_base = sweep.n_settings
-    settings = {k: np.repeat(v, n_extra, axis=0) for k, v in base.items()}
-    for j, n in enumerate(names):
-        col = [extra[n][0][combo[j]] for combo in extra_combos]
-        settings[n] = np.tile(np.asarray(col), n_base)
-    n_settings = n_base * n_extra
-    n_lanes = n_settings * n_seeds
-    setting_of_lane = np.repeat(np.arange(n_settings), n_seeds)
-    seed_of_lane = np.tile(np.arange(first_seed, first_seed + n_seeds), n_settings)
-
-    spec = EpisodicSpec(
-        env=env,
-        algo=algo,
-        n_episodes=n_episodes,
-        max_steps=max_steps,
-        tie_break=tie_break,
-        discounted=discounted,
-    )
-    runner = compiled_runner(spec, devices)
-    eps_table = jnp.asarray(sweep.eps_table)
-    # Every call holds a multiple of LANE_QUANTUM lanes per device, so the vector loops
-    # have no remainder and a lane computes bitwise the same whatever the batch size.
-    unit = LANE_QUANTUM * len(devices)
-    chunk = min(CHUNK_LANES, -(-n_lanes // unit) * unit)
-
-    returns = np.empty((n_lanes, n_episodes), np.float32)
-    lengths = np.empty((n_lanes, n_episodes), np.int32)
-    disc = np.empty((n_lanes, n_episodes), np.float32) if discounted else None
-    q = np.empty((n_lanes, S * A), np.float32)
-    explore = np.empty(n_lanes, np.int64)
-    visited = np.empty(n_lanes, np.int32)
-    steps = np.zeros(n_lanes, np.int64)
-    for lo in range(0, n_lanes, chunk):
-        hi = min(lo + chunk, n_lanes)
-        q0 = q0_all[lo:hi] if q0_all.shape[0] > 1 else q0_all
-        inputs = _inputs(env, settings, setting_of_lane[lo:hi], seed_of_lane[lo:hi], seed, q0,
-                         chunk)
-        out = runner(inputs, eps_table)
-        n = hi - lo
-        returns[lo:hi] = np.asarray(out.returns)[:n]
-        lengths[lo:hi] = np.asarray(out.lengths)[:n]
-        if disc is not None:
-            disc[lo:hi] = np.asarray(out.discounted)[:n]
-        q[lo:hi] = np.asarray(out.q)[:n]
-        explore[lo:hi] = np.asarray(out.explore)[:n]
-        visited[lo:hi] = np.asarray(out.visited)[:n]
-        steps[lo:hi] = np.asarray(out.steps)[:n]
-
-    for what, arr in (("returns", returns), ("values", q)):
-        bad = ~np.isfinite(arr)
-        if bad.any():
-            lane = int(np.argwhere(bad)[0][0])
-            raise FloatingPointError(
-                f"non-finite {what} for setting {lane // n_seeds}, seed {lane % n_seeds}; "
-                "check the step sizes, temperature and rewards"
-            )
-    shape = (*(len(coords[a]) for a in axes), n_seeds)
-    config = dict(config)
-    for name in names:
-        values, swept = extra[name]
-        config[name] = list(values) if swept else values[0]
-    return Result(
-        returns=returns.reshape(*shape, n_episodes),
-        lengths=lengths.reshape(*shape, n_episodes),
-        q=q.reshape(*shape, S, A),
-        explore_counts=explore.reshape(shape),
-        states_visited=visited.reshape(shape),
-        discounted_returns=None if disc is None else disc.reshape(*shape, n_episodes),
-        axes=tuple(axes),
-        coords=coords,
-        config=config,
-        total_steps=int(steps.sum()),
-        wall_time=time.perf_counter() - t_start,
-    )
-
-
-def _inputs(env, settings, setting_idx, seed_idx, seed, q0, chunk) -> EpisodicInputs:
     n = len(setting_idx)
+    keys = lane_keys(seed, seed_idx)
 
-    def padded(a: np.ndarray) -> np.ndarray:
-        return pad_lanes(a, chunk)
-
-    keys = lane_keys(seed, padded(seed_idx))
-
-    def col(name: str, dtype) -> np.ndarray:
+    def col(name: str) -> np.ndarray:
         if name in settings:
-            return padded(settings[name][setting_idx].astype(dtype))
-        return np.full(chunk, DEFAULTS[name], dtype)
+            return settings[name][setting_idx].astype(np.float32)
+        return np.full(n, DEFAULTS[name], np.float32)
 
     q0 = np.broadcast_to(q0, (n, q0.shape[-1])) if q0.shape[0] == 1 else q0
     return EpisodicInputs(
         k0=keys[:, 0],
         k1=keys[:, 1],
-        alpha=padded(settings["alpha"][setting_idx]),
-        gamma=padded(settings["gamma"][setting_idx]),
-        eps_row=padded(settings["epsilon"][setting_idx]),
-        planning_steps=col("planning_steps", np.int32),
-        temperature=col("temperature", np.float32),
-        alpha_baseline=col("alpha_baseline", np.float32),
-        alpha_critic=col("alpha_critic", np.float32),
-        q0=padded(np.ascontiguousarray(q0, np.float32)),
-        env_params=lane_env_params(env, settings, setting_idx, chunk),
+        alpha=settings["alpha"][setting_idx],
+        gamma=settings["gamma"][setting_idx],
+        eps_row=settings["epsilon"][setting_idx],
+        temperature=col("temperature"),
+        alpha_baseline=col("alpha_baseline"),
+        alpha_critic=col("alpha_critic"),
+        q0=np.ascontiguousarray(q0, np.float32),
+        env_params=lane_env_params(env, settings, setting_idx, n),
     )

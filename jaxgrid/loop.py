@@ -32,12 +32,20 @@ Step semantics, as the tutorial's agent:
   ``sum_k gamma^k r_k`` of each episode is recorded too.
 * ``states_visited`` counts distinct states seen (the start state and every ``s'``),
   which is what the tutorial's ``len(agent.q_values)`` measures.
+* ``dyna_q`` (Sutton & Barto 2018, Sec. 8.2, tabular Dyna-Q) is Q-learning plus, after
+  each real step: the model entry of ``(s, a)`` is overwritten with the last transition
+  ``(r, s', terminated)`` (a deterministic model; on a stochastic environment it holds
+  the most recent outcome), then ``planning_steps`` Q-learning updates are made on pairs
+  drawn uniformly from the pairs observed so far, ``s'`` and ``r`` read from the model.
+  Truncation is not stored as termination. With ``planning_steps=0`` it is bitwise
+  Q-learning (tested).
 
 Random numbers come from :mod:`jaxgrid.rng`: lane ``i`` consumes
 ``threefry2x32(key_i, (t, stream))`` at its global step ``t``. Streams: 0 agent (bits
 31..8: the epsilon coin; bits 7..0: the random action when ``n_actions`` divides 256;
 bit 0: Double Q-learning's table coin), 1 the random action otherwise, 2 tie-breaking,
-3 and up the environment's uniforms.
+3 and up the environment's uniforms, ``PLANNING_STREAM + j`` Dyna-Q's ``j``-th planning
+draw of the step.
 
 Why ``_materialize``: XLA's CPU fusion happily duplicates cheap elementwise producers
 into every consumer. Without a boundary, the random-number and environment chain of a
@@ -59,7 +67,7 @@ from jax import lax
 
 from jaxgrid import learners
 from jaxgrid.envs.base import Environment
-from jaxgrid.rng import random_word, uniform24
+from jaxgrid.rng import lane_keys, random_word, uniform24
 
 #: Largest block; its Q-tables (S*A*B floats) should stay in the core's L2 cache.
 MAX_LANES_PER_BLOCK = 2048
@@ -88,6 +96,8 @@ def block_layout(n_lanes: int, n_devices: int) -> tuple[int, int]:
 
 
 _AGENT, _ACTION, _TIE, _ENV = 0, 1, 2, 3
+#: Dyna-Q's j-th planning update of a step draws from stream PLANNING_STREAM + j.
+PLANNING_STREAM = 16
 
 
 @dataclasses.dataclass(frozen=True)
@@ -114,6 +124,7 @@ class LaneInputs:
     gamma: jax.Array  # float32 [L]
     eps_row: jax.Array  # int32 [L], row of the epsilon table
     live: jax.Array  # bool [L], False for padding lanes
+    planning_steps: jax.Array  # int32 [L], Dyna-Q planning updates per real step
     q0: jax.Array  # float32 [L, S*A], initial Q-table
     env_params: Any  # pytree; scalar fields [L], vector fields [L, k]
 
@@ -152,6 +163,38 @@ def lane_env_params(env: Environment, settings: dict, setting_idx: np.ndarray, n
     return type(params)(**leaves)
 
 
+def lane_inputs(
+    env: Environment,
+    settings: dict[str, np.ndarray],
+    setting_idx: np.ndarray,
+    seed_idx: np.ndarray,
+    seed: int,
+    q0: np.ndarray,
+    live: np.ndarray,
+) -> LaneInputs:
+    """Host-side inputs of one call: lane ``l`` trains seed ``seed_idx[l]`` of setting
+    ``setting_idx[l]`` (both already padded to the call's lane count).
+
+    ``settings`` holds per-setting values (``Sweep.setting_arrays``); ``q0`` is one table
+    ``[1, S*A]`` for every lane or one per lane.
+    """
+    n = len(setting_idx)
+    keys = lane_keys(seed, seed_idx)
+    q0 = np.broadcast_to(q0, (n, q0.shape[-1])) if q0.shape[0] == 1 else q0
+    planning = settings.get("planning_steps")
+    return LaneInputs(
+        k0=keys[:, 0],
+        k1=keys[:, 1],
+        alpha=settings["alpha"][setting_idx],
+        gamma=settings["gamma"][setting_idx],
+        eps_row=settings["epsilon"][setting_idx],
+        live=np.asarray(live, bool),
+        planning_steps=np.zeros(n, np.int32) if planning is None else planning[setting_idx],
+        q0=np.ascontiguousarray(q0, np.float32),
+        env_params=lane_env_params(env, settings, setting_idx, n),
+    )
+
+
 def _materialize(x: Any, one: jax.Array) -> Any:
     """Identity that XLA cannot fuse across (see the module docstring)."""
     if jax.default_backend() != "cpu":
@@ -182,6 +225,24 @@ def _add_at(Q: jax.Array, idx: jax.Array, delta: jax.Array, rows, lane) -> jax.A
     if Q.shape[0] > ONE_HOT_MAX_ENTRIES:
         return Q.at[idx, lane].add(delta, mode="promise_in_bounds")
     return jnp.where(rows == idx[None], Q + delta[None], Q)
+
+
+def _take(M: jax.Array, idx: jax.Array, lane: jax.Array) -> jax.Array:
+    """``M[idx[l], l]`` for every lane ``l`` of a lane-major table ``[K, L]``."""
+    if M.shape[0] > ONE_HOT_MAX_ENTRIES:
+        return M[idx, lane]
+    v = M[0]
+    for i in range(1, M.shape[0]):
+        v = jnp.where(idx == i, M[i], v)
+    return v
+
+
+def _set_at(M: jax.Array, idx: jax.Array, value: jax.Array, mask: jax.Array, rows, lane):
+    """``M[idx[l], l] = value[l]`` for every lane ``l`` where ``mask[l]``."""
+    if M.shape[0] > ONE_HOT_MAX_ENTRIES:
+        target = jnp.where(mask, idx, M.shape[0])
+        return M.at[target, lane].set(value.astype(M.dtype), mode="drop")
+    return jnp.where((rows == idx[None]) & mask[None], value[None].astype(M.dtype), M)
 
 
 def _row_values(Q: jax.Array, s: int, n_actions: int) -> jax.Array:
@@ -217,6 +278,7 @@ def run_block(spec: LoopSpec, x: LaneInputs, eps_table: jax.Array, max_steps, on
     B = x.k0.shape[0]
     double = spec.algo == "double_q_learning"
     sarsa = spec.algo == "sarsa"
+    dyna = spec.algo == "dyna_q"
     start = env.start_state
     n_words = (S + 31) // 32
     lane = jnp.arange(B, dtype=jnp.int32)
@@ -231,6 +293,29 @@ def run_block(spec: LoopSpec, x: LaneInputs, eps_table: jax.Array, max_steps, on
         word = s >> 5
         bit = jnp.left_shift(jnp.uint32(1), (s & 31).astype(jnp.uint32))
         return jnp.stack([jnp.where(word == w, bit, jnp.uint32(0)) for w in range(n_words)])
+
+    def plan(Q, model, learn, t):
+        """Dyna-Q planning: ``x.planning_steps`` Q-learning updates per learning lane, on
+        pairs drawn uniformly from the lane's observed pairs (Sutton & Barto, Sec. 8.2)."""
+        obs, n_obs, m_r, m_next = model
+        n_plan = jnp.where(learn, x.planning_steps, 0)
+        last = jnp.maximum(n_obs - 1, 0)
+
+        def body(pc):
+            j, Q = pc
+            u = uniform24(random_word(k0, k1, t, PLANNING_STREAM + j.astype(jnp.uint32)))
+            k = jnp.minimum((u * n_obs.astype(jnp.float32)).astype(jnp.int32), last)
+            idx = _materialize(_take(obs, k, lane), one)
+            nxt = _take(m_next, idx, lane)
+            q_next = _gather_rows(Q, nxt >> 1, S, A)
+            discount = x.gamma * (1.0 - (nxt & 1).astype(jnp.float32))
+            # The Q-learning TD error of learners.q_learning, read from the model.
+            td = _take(m_r, idx, lane) + discount * jnp.max(q_next, -1) - _take(Q, idx, lane)
+            delta = _materialize(jnp.where(j < n_plan, x.alpha * td, 0.0), one)
+            return j + 1, _add_at(Q, idx, delta, rows, lane)
+
+        n_max = jnp.max(n_plan)
+        return lax.while_loop(lambda pc: pc[0] < n_max, body, (jnp.int32(0), Q))[1]
 
     def behaviour_q(c):
         return c["qs"] + c["qs2"] if double else c["qs"]
@@ -264,7 +349,7 @@ def run_block(spec: LoopSpec, x: LaneInputs, eps_table: jax.Array, max_steps, on
         # Materialise the gathered rows once, or each consumer re-gathers them.
         q_next, q_next2 = _materialize((q_next, q_next2), one)
         extra = {}
-        if spec.algo == "q_learning":
+        if spec.algo in ("q_learning", "dyna_q"):
             td = learners.q_learning(c["qs"], a, r, discount, q_next)
         elif sarsa:
             a_next, explore_next = epsilon_greedy_action(spec, q_next, k0, k1, t + 1, c["eps"])
@@ -319,6 +404,18 @@ def run_block(spec: LoopSpec, x: LaneInputs, eps_table: jax.Array, max_steps, on
         out["qs"] = jnp.where(done[:, None], _row_values(out["Q"], start, A), qn1)
         if double:
             out["qs2"] = jnp.where(done[:, None], _row_values(out["Q2"], start, A), qn2)
+        if dyna:
+            # Model: the last transition seen from (s, a); a pair seen for the first time
+            # is appended to the lane's list of observed pairs, which planning samples.
+            idx = s * A + a
+            new = learn & (_take(c["M_next"], idx, lane) < 0)
+            obs = _set_at(c["obs"], c["n_obs"], idx, new, rows, lane)
+            n_obs = c["n_obs"] + new.astype(jnp.int32)
+            m_r = _set_at(c["M_r"], idx, r, learn, rows, lane)
+            m_next = _set_at(c["M_next"], idx, s2 * 2 + term.astype(jnp.int32), learn, rows, lane)
+            out["obs"], out["n_obs"], out["M_r"], out["M_next"] = obs, n_obs, m_r, m_next
+            out["Q"] = plan(out["Q"], (obs, n_obs, m_r, m_next), learn, t)
+            out["qs"] = _gather_rows(out["Q"], out["s"], S, A)
         if sarsa:
             # A new episode's first action is chosen from the updated Q-table.
             a0, e0 = epsilon_greedy_action(spec, out["qs"], k0, k1, t + 1, out["eps"])
@@ -352,6 +449,11 @@ def run_block(spec: LoopSpec, x: LaneInputs, eps_table: jax.Array, max_steps, on
     if double:
         c["Q2"] = q0
         c["qs2"] = c["qs"]
+    if dyna:
+        c["obs"] = jnp.zeros((S * A, B), jnp.int32)
+        c["n_obs"] = jnp.zeros((B,), jnp.int32)
+        c["M_r"] = jnp.zeros((S * A, B), jnp.float32)
+        c["M_next"] = jnp.full((S * A, B), -1, jnp.int32)  # s' * 2 + terminal; -1 unseen
     if sarsa:
         a0, e0 = epsilon_greedy_action(spec, c["qs"], k0, k1, jnp.uint32(0), c["eps"])
         c["a"], c["explore_next"] = a0, e0

@@ -24,7 +24,6 @@ Layout of ``out_dir``::
 from __future__ import annotations
 
 import contextlib
-import dataclasses
 import hashlib
 import inspect
 import json
@@ -38,19 +37,9 @@ from typing import Any
 import numpy as np
 
 from jaxgrid import io as jio
-from jaxgrid import loop
-from jaxgrid.learners import ALGORITHMS
 from jaxgrid.result import Result
-from jaxgrid.trainer import (
-    DEFAULT_MEMORY_BUDGET,
-    Sweep,
-    _coord,
-    _initial_tables,
-    _lane_inputs,
-    resolve_devices,
-    resolve_env,
-)
-from jaxgrid.validation import check_choice, check_int
+from jaxgrid.trainer import DEFAULT_MEMORY_BUDGET, Plan
+from jaxgrid.validation import check_int
 
 __all__ = ["merge", "run_sweep", "sweep_status"]
 
@@ -66,77 +55,28 @@ _ARRAYS = ("returns", "lengths", "q", "explore_counts", "states_visited", "disco
 
 # --- the plan: train()'s validation, for one chunk of seeds at a time ---------------------
 class _Plan:
-    """Everything :func:`jaxgrid.train` derives from its arguments, plus the chunk layout."""
+    """A :class:`jaxgrid.trainer.Plan` plus the chunk layout over the seed axis."""
 
     def __init__(self, env: Any, *, chunk_seeds: int, summary_only: bool, final_last: int,
-                 algo: str = "q_learning", alpha: Any = 0.1, gamma: Any = 0.99,
-                 epsilon: Any = 0.1, n_episodes: int = 1000, max_steps: int = 100,
-                 n_seeds: int = 1000, seed: int = 0, env_params: dict[str, Any] | None = None,
-                 tie_break: str = "first", q_init: Any = 0.0, discounted: bool = False,
-                 devices: Any = None, memory_budget: int = DEFAULT_MEMORY_BUDGET,
-                 _learn: bool = True) -> None:
-        env = resolve_env(env)
-        algo = check_choice("algorithm", algo, ALGORITHMS)
-        tie_break = check_choice("tie_break", tie_break, ("first", "random"))
-        n_episodes = check_int("n_episodes", n_episodes, minimum=1)
-        max_steps = check_int("max_steps", max_steps, minimum=1)
-        n_seeds = check_int("n_seeds", n_seeds, minimum=1)
-        seed = check_int("seed", seed, minimum=0)
-        chunk_seeds = min(check_int("chunk_seeds", chunk_seeds, minimum=1), n_seeds)
-        if max_steps >= 2**31 - 1 or n_episodes * max_steps >= 2**31:
+                 memory_budget: int = DEFAULT_MEMORY_BUDGET, **train_kwargs: Any) -> None:
+        plan = Plan(env, **train_kwargs)
+        self.plan, self.env, self.sweep = plan, plan.env, plan.sweep
+        self.n_seeds, self.n_episodes = plan.n_seeds, plan.n_episodes
+        self.config, self.q0_all = plan.config, plan.q0_all
+        self.chunk_seeds = min(check_int("chunk_seeds", chunk_seeds, minimum=1), plan.n_seeds)
+        self.n_chunks = -(-plan.n_seeds // self.chunk_seeds)
+        n_set = plan.sweep.n_settings
+        # Every chunk, the last one included, is one call of this many lanes (padded), so
+        # nothing is compiled twice.
+        self.lanes = plan.call_size(n_set * self.chunk_seeds)
+        if self.lanes * plan.lane_bytes > memory_budget:
             raise ValueError(
-                f"n_episodes * max_steps must be below 2**31 per seed, got {n_episodes} * "
-                f"{max_steps}"
-            )
-        sweep = Sweep(env, alpha=alpha, gamma=gamma, epsilon=epsilon, n_episodes=n_episodes,
-                      env_params=env_params)
-        self.env, self.sweep, self.devices = env, sweep, resolve_devices(devices)
-        self.n_episodes, self.max_steps, self.n_seeds, self.seed = (
-            n_episodes, max_steps, n_seeds, seed)
-        self.discounted = bool(discounted)
-        S, A = env.n_states, env.n_actions
-        n_set = sweep.n_settings
-        self.q0_all = _initial_tables(q_init, S, A, n_set * n_seeds)
-        self.chunk_seeds = chunk_seeds
-        self.n_chunks = -(-n_seeds // chunk_seeds)
-        block, self.lanes = _layout(n_set * chunk_seeds, len(self.devices))
-        self.spec = loop.LoopSpec(env=env, algo=algo, n_episodes=n_episodes,
-                                  tie_break=tie_break, learn=bool(_learn),
-                                  discounted=bool(discounted), lanes_per_block=block)
-        per_lane = n_episodes * (8 + (4 if discounted else 0)) + S * A * 8
-        if self.lanes * per_lane > memory_budget:
-            raise ValueError(
-                f"one chunk ({n_set} settings x {chunk_seeds} seeds = {self.lanes} lanes) needs "
-                f"about {self.lanes * per_lane / 2**20:.0f} MiB, over memory_budget="
-                f"{memory_budget} bytes; lower chunk_seeds"
+                f"one chunk ({n_set} settings x {self.chunk_seeds} seeds = {self.lanes} lanes) "
+                f"needs about {self.lanes * plan.lane_bytes / 2**20:.0f} MiB, over "
+                f"memory_budget={memory_budget} bytes; lower chunk_seeds"
             )
         self.summary_only = bool(summary_only)
         self.final_last = check_int("final_last", final_last, minimum=1)
-        self.config = {
-            "env": repr(env),
-            "env_name": env.name,
-            "algo": algo,
-            "alpha": sweep.values["alpha"] if "alpha" in sweep.axes else sweep.values["alpha"][0],
-            "gamma": sweep.values["gamma"] if "gamma" in sweep.axes else sweep.values["gamma"][0],
-            "epsilon": [str(s) for s in sweep.schedules] if "epsilon" in sweep.axes
-            else str(sweep.schedules[0]),
-            "env_params": {
-                k: ([_coord(v) for v in vals] if k in sweep.axes else _coord(vals[0]))
-                for k, vals in sweep.param_settings.items()
-            },
-            "n_episodes": n_episodes,
-            "max_steps": max_steps,
-            "n_seeds": n_seeds,
-            "seed": seed,
-            "first_seed": 0,
-            "tie_break": tie_break,
-            "q_init": q_init if np.ndim(q_init) == 0 else "array",
-            "devices": len(self.devices),
-        }
-        if discounted:
-            self.config["discounted"] = True
-        if not _learn:
-            self.config["learn"] = False
 
     def identity(self) -> dict[str, Any]:
         """What a resumed run must agree on: config, exact inputs and chunk layout."""
@@ -158,58 +98,21 @@ class _Plan:
     def train_chunk(self, index: int) -> dict[str, np.ndarray]:
         """Train every setting for the seeds of chunk ``index``; arrays ``(setting, seed, ...)``."""
         lo, hi = self.seed_range(index)
-        sw, n_set, n = self.sweep, self.sweep.n_settings, hi - lo
-        settings = sw.setting_arrays()
-        m = n_set * n
-        # Padding lanes repeat the last lane and are marked dead below; indices are padded
-        # here (not by _lane_inputs) so that every chunk, the last one included, hands
-        # lane_keys the same length and nothing is traced twice.
-        pad = np.full(self.lanes - m, m - 1)
-        lane = np.concatenate([np.arange(m), pad])
-        setting_of_lane = np.repeat(np.arange(n_set), n)[lane]
-        seed_of_lane = np.tile(np.arange(lo, hi), n_set)[lane]
-        if self.q0_all.shape[0] > 1:
-            q0 = self.q0_all.reshape(n_set, self.n_seeds, -1)[:, lo:hi].reshape(m, -1)[lane]
-        else:
-            q0 = self.q0_all
-        inputs = _lane_inputs(self.env, settings, setting_of_lane, seed_of_lane, self.seed, q0,
-                              self.lanes)
-        live = np.zeros(self.lanes, bool)
-        live[:m] = True
-        inputs = dataclasses.replace(inputs, live=live)
-        runner = loop.compiled_runner(self.spec, self.devices)
-        import jax.numpy as jnp
-
-        out = runner(inputs, jnp.asarray(sw.eps_table), np.int32(self.max_steps), np.int32(1))
+        n_set, n = self.sweep.n_settings, hi - lo
+        lanes = (np.arange(n_set)[:, None] * self.n_seeds + np.arange(lo, hi)[None]).ravel()
+        out = self.plan.run_lanes(lanes, self.lanes)
         S, A = self.env.n_states, self.env.n_actions
-        E = self.n_episodes
         arrays = {
-            "returns": np.asarray(out.returns)[:m].reshape(n_set, n, E),
-            "lengths": np.asarray(out.lengths)[:m].reshape(n_set, n, E),
-            "q": np.asarray(out.q)[:m].reshape(n_set, n, S, A),
-            "explore_counts": np.asarray(out.explore)[:m].astype(np.int64).reshape(n_set, n),
-            "states_visited": np.asarray(out.visited)[:m].reshape(n_set, n),
-            "steps": np.asarray(out.steps)[:m].astype(np.int64).reshape(n_set, n),
+            "returns": out["returns"].reshape(n_set, n, self.n_episodes),
+            "lengths": out["lengths"].reshape(n_set, n, self.n_episodes),
+            "q": out["q"].reshape(n_set, n, S, A),
+            "explore_counts": out["explore"].reshape(n_set, n),
+            "states_visited": out["visited"].reshape(n_set, n),
+            "steps": out["steps"].reshape(n_set, n),
         }
-        if self.discounted:
-            arrays["discounted_returns"] = np.asarray(out.discounted)[:m].reshape(n_set, n, E)
-        for name, key in (("returns", "returns"), ("Q-values", "q")):
-            bad = ~np.isfinite(arrays[key])
-            if bad.any():
-                s, i = (int(v) for v in np.argwhere(bad)[0][:2])
-                raise FloatingPointError(
-                    f"non-finite {name} for setting {sw.describe(s)}, seed {lo + i}; check the "
-                    "rewards and q_init"
-                )
+        if "discounted" in out:
+            arrays["discounted_returns"] = out["discounted"].reshape(n_set, n, self.n_episodes)
         return arrays
-
-
-def _layout(n_lanes: int, n_devices: int) -> tuple[int, int]:
-    """``(lanes_per_block, padded_lanes)`` of one chunk's compiled call."""
-    if hasattr(loop, "block_layout"):
-        return loop.block_layout(n_lanes, n_devices)
-    unit = loop.LANES_PER_BLOCK * n_devices
-    return loop.LANES_PER_BLOCK, -(-n_lanes // unit) * unit
 
 
 def _digest(arr: np.ndarray) -> str:
@@ -486,7 +389,8 @@ def run_sweep(
     from jaxgrid.trainer import train
     from jaxgrid.validation import suggest
 
-    allowed = set(inspect.signature(_Plan.__init__).parameters) - {"self", "env"}
+    allowed = (set(inspect.signature(Plan.__init__).parameters) - {"self", "env"}) | {
+        "memory_budget"}
     accepted = set(inspect.signature(train).parameters)
     for key in train_kwargs:
         if key not in allowed:

@@ -10,11 +10,9 @@ from typing import Any
 import jax
 import numpy as np
 
-from jaxgrid import episodic, loop
+from jaxgrid import algorithms, episodic, loop
 from jaxgrid.envs import REGISTRY, Environment, make
-from jaxgrid.learners import ALGORITHMS
 from jaxgrid.result import Result
-from jaxgrid.rng import lane_keys
 from jaxgrid.schedules import Schedule, as_schedule
 from jaxgrid.validation import (
     as_sweep_list,
@@ -68,6 +66,7 @@ class Sweep:
         epsilon: Any,
         n_episodes: int,
         env_params: dict[str, Any] | None,
+        extra: dict[str, tuple[list[Any], bool]] | None = None,
     ) -> None:
         self.env = env
         axes: list[str] = []
@@ -117,6 +116,10 @@ class Sweep:
             self._add(key, checked, swept, axes, coords)
             if swept:
                 coords[key] = [_coord(v) for v in checked]
+        # Learner-specific hyperparameters (validated by algorithms.check_extra) come last.
+        self.extra = dict(extra or {})
+        for name, (values, swept) in self.extra.items():
+            self._add(name, list(values), swept, axes, coords)
         self.axes = tuple(axes)
         self.coords = coords
         self.shape = tuple(len(coords[a]) for a in axes)
@@ -133,7 +136,7 @@ class Sweep:
 
     def setting_arrays(self) -> dict[str, np.ndarray]:
         """Per-setting values (flattened sweep grid, C order) of every argument."""
-        names = ["alpha", "gamma", "epsilon", *self.param_settings]
+        names = ["alpha", "gamma", "epsilon", *self.param_settings, *self.extra]
         choices = []
         for n in names:
             if n in self.axes:
@@ -146,8 +149,11 @@ class Sweep:
             idx = [c[j] for c in combos]
             if n in ("alpha", "gamma"):
                 out[n] = np.asarray([self.values[n][i] for i in idx], np.float32)
-            elif n == "epsilon":
-                out[n] = np.asarray(idx, np.int32)
+            elif n in ("epsilon", "planning_steps"):
+                vals = idx if n == "epsilon" else [self.values[n][i] for i in idx]
+                out[n] = np.asarray(vals, np.int32)
+            elif n in self.extra:
+                out[n] = np.asarray([self.values[n][i] for i in idx], np.float32)
             else:
                 out[n] = np.stack([self.param_settings[n][i] for i in idx])
         return out
@@ -211,6 +217,184 @@ def _param_options(key: str, raw: Any, shape: tuple[int, ...]) -> tuple[list[Any
     )
 
 
+#: Bytes of per-episode records and tables held on the host per lane (returns, lengths).
+def _lane_bytes(n_episodes: int, n_entries: int, discounted: bool) -> int:
+    return n_episodes * (8 + (4 if discounted else 0)) + n_entries * 8
+
+
+class Plan:
+    """Everything :func:`train` derives from its arguments, validated on the host.
+
+    The sweep grid (with the learner's extra hyperparameters as its last axes), the
+    initial tables, the run's configuration record, and :meth:`run_lanes`, which trains
+    any subset of lanes in one compiled call. A *lane* is one seed of one setting;
+    global lane ``k`` is seed ``k % n_seeds`` of setting ``k // n_seeds`` (C order over
+    the sweep axes). :func:`train` and :func:`jaxgrid.sweep.run_sweep` both use it, so a
+    lane's numbers never depend on how the lanes are chunked.
+    """
+
+    def __init__(
+        self,
+        env: Environment | str,
+        *,
+        algo: str = "q_learning",
+        alpha: Any = 0.1,
+        gamma: Any = 0.99,
+        epsilon: Any = 0.1,
+        n_episodes: int = 1000,
+        max_steps: int = 100,
+        n_seeds: int = 1000,
+        seed: int = 0,
+        env_params: dict[str, Any] | None = None,
+        first_seed: int = 0,
+        tie_break: str = "first",
+        q_init: float | np.ndarray = 0.0,
+        discounted: bool = False,
+        devices: int | Sequence[jax.Device] | None = None,
+        planning_steps: int | list[int] | None = None,
+        temperature: float | list[float] | None = None,
+        alpha_baseline: float | list[float] | None = None,
+        alpha_critic: float | list[float] | None = None,
+        _learn: bool = True,
+    ) -> None:
+        env = resolve_env(env)
+        algo = check_choice("algorithm", algo, algorithms.ALGORITHMS)
+        extra = algorithms.check_extra(
+            algo,
+            {
+                "planning_steps": planning_steps,
+                "temperature": temperature,
+                "alpha_baseline": alpha_baseline,
+                "alpha_critic": alpha_critic,
+            },
+        )
+        self.episodic = algo in algorithms.EPISODIC_ALGORITHMS
+        if self.episodic and not _learn:
+            raise ValueError(
+                "_learn=False is only supported by "
+                f"{', '.join(map(repr, algorithms.LOOP_ALGORITHMS))}"
+            )
+        if algo in algorithms.SOFTMAX and isinstance(epsilon, list | tuple):
+            raise ValueError(f"epsilon is not used by {algo!r} (a softmax policy); don't sweep it")
+        tie_break = check_choice("tie_break", tie_break, ("first", "random"))
+        n_episodes = check_int("n_episodes", n_episodes, minimum=1)
+        max_steps = check_int("max_steps", max_steps, minimum=1)
+        n_seeds = check_int("n_seeds", n_seeds, minimum=1)
+        seed = check_int("seed", seed, minimum=0)
+        first_seed = check_int("first_seed", first_seed, minimum=0)
+        if first_seed + n_seeds > 2**32:
+            raise ValueError(f"seed indices must stay below 2**32, got first_seed={first_seed}")
+        if max_steps >= 2**31 - 1 or n_episodes * max_steps >= 2**31:
+            raise ValueError(
+                f"n_episodes * max_steps must be below 2**31 per seed, got {n_episodes} * "
+                f"{max_steps}"
+            )
+        self.sweep = Sweep(
+            env,
+            alpha=alpha,
+            gamma=gamma,
+            epsilon=epsilon,
+            n_episodes=n_episodes,
+            env_params=env_params,
+            extra=extra,
+        )
+        self.env, self.algo, self.devices = env, algo, resolve_devices(devices)
+        self.n_episodes, self.max_steps = n_episodes, max_steps
+        self.n_seeds, self.seed, self.first_seed = n_seeds, seed, first_seed
+        self.tie_break, self.discounted, self.learn = tie_break, bool(discounted), bool(_learn)
+        S, A = env.n_states, env.n_actions
+        self.n_lanes = self.sweep.n_settings * n_seeds
+        self.q0_all = _initial_tables(q_init, S, A, self.n_lanes)
+        self.lane_bytes = _lane_bytes(n_episodes, S * A, self.discounted)
+        self.config = _config(self, q_init)
+        self._settings = self.sweep.setting_arrays()
+
+    @property
+    def lane_unit(self) -> int:
+        """Lanes per call are a multiple of this (one vector quantum per device)."""
+        return loop.LANE_QUANTUM * len(self.devices)
+
+    def call_size(self, n_lanes: int) -> int:
+        """Padded lane count of a compiled call that trains ``n_lanes`` lanes."""
+        if self.episodic:
+            return -(-n_lanes // self.lane_unit) * self.lane_unit
+        return loop.block_layout(n_lanes, len(self.devices))[1]
+
+    def run_lanes(self, lanes: np.ndarray, call_size: int) -> dict[str, np.ndarray]:
+        """Train the global lanes ``lanes`` in one compiled call of ``call_size`` lanes.
+
+        Returns host arrays with a leading axis ``len(lanes)``: ``returns``, ``lengths``,
+        ``discounted`` (if recorded), ``q`` ``[n, S*A]``, ``explore``, ``visited``,
+        ``steps``. Calls with the same ``call_size`` reuse one compilation.
+        """
+        n = len(lanes)
+        pad = np.concatenate([lanes, np.full(call_size - n, lanes[-1])])
+        setting_idx = pad // self.n_seeds
+        seed_idx = self.first_seed + pad % self.n_seeds
+        q0 = self.q0_all[pad] if self.q0_all.shape[0] > 1 else self.q0_all
+        s = self._settings
+        eps_table = jax.numpy.asarray(self.sweep.eps_table)
+        if self.episodic:
+            spec = episodic.EpisodicSpec(
+                env=self.env, algo=self.algo, n_episodes=self.n_episodes,
+                max_steps=self.max_steps, tie_break=self.tie_break, discounted=self.discounted,
+            )
+            x = episodic.lane_inputs(self.env, s, setting_idx, seed_idx, self.seed, q0)
+            out = episodic.compiled_runner(spec, self.devices)(x, eps_table, np.int32(1))
+        else:
+            block, size = loop.block_layout(call_size, len(self.devices))
+            if size != call_size:
+                raise ValueError(f"call_size {call_size} is not a block layout ({size})")
+            spec = loop.LoopSpec(
+                env=self.env, algo=self.algo, n_episodes=self.n_episodes,
+                tie_break=self.tie_break, learn=self.learn, discounted=self.discounted,
+                lanes_per_block=block,
+            )
+            live = np.arange(call_size) < n
+            x = loop.lane_inputs(self.env, s, setting_idx, seed_idx, self.seed, q0, live)
+            runner = loop.compiled_runner(spec, self.devices)
+            out = runner(x, eps_table, np.int32(self.max_steps), np.int32(1))
+        arrays = {
+            "returns": np.asarray(out.returns)[:n],
+            "lengths": np.asarray(out.lengths)[:n],
+            "q": np.asarray(out.q)[:n],
+            "explore": np.asarray(out.explore)[:n].astype(np.int64),
+            "visited": np.asarray(out.visited)[:n],
+            "steps": np.asarray(out.steps)[:n].astype(np.int64),
+        }
+        if self.discounted:
+            arrays["discounted"] = np.asarray(out.discounted)[:n]
+        for what, key in (("returns", "returns"), ("values", "q")):
+            bad = ~np.isfinite(arrays[key])
+            if bad.any():
+                k = int(lanes[int(np.argwhere(bad)[0][0])])
+                raise FloatingPointError(
+                    f"non-finite {what} for setting {self.sweep.describe(k // self.n_seeds)}, "
+                    f"seed {self.first_seed + k % self.n_seeds}; check the step sizes, "
+                    "rewards and q_init"
+                )
+        return arrays
+
+    def result(self, arrays: dict[str, np.ndarray], n_seeds: int, wall_time: float) -> Result:
+        """A :class:`Result` from lane-first arrays over every setting x ``n_seeds`` seeds."""
+        S, A = self.env.n_states, self.env.n_actions
+        shape = (*self.sweep.shape, n_seeds)
+        disc = arrays.get("discounted")
+        return Result(
+            returns=arrays["returns"].reshape(*shape, self.n_episodes),
+            lengths=arrays["lengths"].reshape(*shape, self.n_episodes),
+            q=arrays["q"].reshape(*shape, S, A),
+            explore_counts=arrays["explore"].reshape(shape),
+            states_visited=arrays["visited"].reshape(shape),
+            discounted_returns=None if disc is None else disc.reshape(*shape, self.n_episodes),
+            axes=self.sweep.axes,
+            coords=self.sweep.coords,
+            config=self.config,
+            total_steps=int(arrays["steps"].sum()),
+            wall_time=wall_time,
+        )
+
+
 def train(
     env: Environment | str,
     *,
@@ -239,10 +423,10 @@ def train(
 ) -> Result:
     """Train ``n_seeds`` agents for every setting of a sweep, in one compiled call.
 
-    Any of ``alpha``, ``gamma``, ``epsilon`` and each ``env_params`` value may be a list;
-    lists become sweep axes (in that argument order) and every setting trains
-    ``n_seeds`` independent agents. ``epsilon`` is a number, a
-    :class:`~jaxgrid.schedules.Schedule`, a schedule string such as
+    Any of ``alpha``, ``gamma``, ``epsilon``, each ``env_params`` value and each
+    learner-specific hyperparameter may be a list; lists become sweep axes (in that
+    argument order) and every setting trains ``n_seeds`` independent agents. ``epsilon``
+    is a number, a :class:`~jaxgrid.schedules.Schedule`, a schedule string such as
     ``"linear:1.0:0.01:1000"`` or ``"exp:1.0:0.99"``, a 1-D NumPy array of
     ``n_episodes`` per-episode values, or a list of these.
 
@@ -255,8 +439,8 @@ def train(
       env: an :class:`~jaxgrid.envs.Environment` or a registered name (``"simple"``,
         ``"windy"``, ``"stochastic"``, ``"explicit"``, ``"frozenlake"``,
         ``"cliffwalking"``).
-      algo: ``"q_learning"``, ``"sarsa"``, ``"expected_sarsa"``, ``"double_q_learning"``
-        (:mod:`jaxgrid.loop`) or ``"dyna_q"``, ``"reinforce"``, ``"actor_critic"``,
+      algo: ``"q_learning"``, ``"sarsa"``, ``"expected_sarsa"``, ``"double_q_learning"``,
+        ``"dyna_q"`` (:mod:`jaxgrid.loop`) or ``"reinforce"``, ``"actor_critic"``,
         ``"mc_control"`` (:mod:`jaxgrid.episodic`; for ``reinforce`` and ``actor_critic``
         ``alpha`` is the policy step size, ``q_init`` the initial logits and ``epsilon``
         is unused, so it may not be swept).
@@ -275,63 +459,26 @@ def train(
       alpha_baseline: ``reinforce``'s baseline step size in [0, 1] (default 0.1).
       alpha_critic: ``actor_critic``'s critic step size in (0, 1] (default 0.1).
         Each of these four may be a list (a sweep axis, after the ``env_params`` axes) and
-        is rejected with a ``ValueError`` for an algorithm that does not use it.
+        is rejected with a ``ValueError`` for an algorithm that does not use it
+        (:mod:`jaxgrid.algorithms`).
 
     Returns:
       A :class:`~jaxgrid.result.Result`.
     """
     t_start = time.perf_counter()
-    env = resolve_env(env)
-    algo = check_choice("algorithm", algo, ALGORITHMS + episodic.ALGORITHMS)
-    extra = episodic.check_extra(
-        algo,
-        {
-            "planning_steps": planning_steps,
-            "temperature": temperature,
-            "alpha_baseline": alpha_baseline,
-            "alpha_critic": alpha_critic,
-        },
+    plan = Plan(
+        env, algo=algo, alpha=alpha, gamma=gamma, epsilon=epsilon, n_episodes=n_episodes,
+        max_steps=max_steps, n_seeds=n_seeds, seed=seed, env_params=env_params,
+        first_seed=first_seed, tie_break=tie_break, q_init=q_init, discounted=discounted,
+        devices=devices, planning_steps=planning_steps, temperature=temperature,
+        alpha_baseline=alpha_baseline, alpha_critic=alpha_critic, _learn=_learn,
     )
-    if algo in episodic.ALGORITHMS and not _learn:
-        raise ValueError(f"_learn=False is only supported by {', '.join(map(repr, ALGORITHMS))}")
-    softmax = algo in episodic.ALGORITHMS and algo not in episodic.EPSILON_GREEDY
-    if softmax and isinstance(epsilon, list | tuple):
-        raise ValueError(f"epsilon is not used by {algo!r} (a softmax policy); don't sweep it")
-    tie_break = check_choice("tie_break", tie_break, ("first", "random"))
-    n_episodes = check_int("n_episodes", n_episodes, minimum=1)
-    max_steps = check_int("max_steps", max_steps, minimum=1)
-    n_seeds = check_int("n_seeds", n_seeds, minimum=1)
-    seed = check_int("seed", seed, minimum=0)
-    first_seed = check_int("first_seed", first_seed, minimum=0)
-    if first_seed + n_seeds > 2**32:
-        raise ValueError(f"seed indices must stay below 2**32, got first_seed={first_seed}")
-    if max_steps >= 2**31 - 1 or n_episodes * max_steps >= 2**31:
+    unit, per_lane = plan.lane_unit, plan.lane_bytes
+    if unit * per_lane > memory_budget:
         raise ValueError(
-            f"n_episodes * max_steps must be below 2**31 per seed, got {n_episodes} * {max_steps}"
+            f"memory_budget={memory_budget} bytes is too small for one chunk of {unit} lanes "
+            f"(about {unit * per_lane} bytes); raise memory_budget"
         )
-    sweep = Sweep(
-        env,
-        alpha=alpha,
-        gamma=gamma,
-        epsilon=epsilon,
-        n_episodes=n_episodes,
-        env_params=env_params,
-    )
-    devs = resolve_devices(devices)
-    S, A = env.n_states, env.n_actions
-    n_lanes = sweep.n_settings * n_seeds
-    q0_all = _initial_tables(q_init, S, A, n_lanes * episodic.n_extra_settings(extra))
-    config = _config(env, algo, sweep, n_episodes, max_steps, n_seeds, seed, first_seed,
-                     tie_break, q_init, devs)
-    if algo in episodic.ALGORITHMS:
-        return episodic.train_episodic(
-            env, sweep, extra, algo=algo, n_episodes=n_episodes, max_steps=max_steps,
-            n_seeds=n_seeds, seed=seed, first_seed=first_seed, tie_break=tie_break,
-            q0_all=q0_all, discounted=bool(discounted), devices=devs, config=config,
-            t_start=t_start,
-        )
-    unit = loop.LANE_QUANTUM * len(devs)
-    per_lane = n_episodes * (8 + (4 if discounted else 0)) + S * A * 8
     if chunk_seeds is None:
         chunk = max(unit, (memory_budget // per_lane) // unit * unit)
     else:
@@ -343,94 +490,38 @@ def train(
                 f"memory_budget={memory_budget} bytes; at least {need} bytes are needed for "
                 f"one block of {unit} lanes"
             )
-        chunk = -(-chunk // unit) * unit
-    if unit * per_lane > memory_budget:
-        raise ValueError(
-            f"memory_budget={memory_budget} bytes is too small for one chunk of {unit} lanes "
-            f"(about {unit * per_lane} bytes); raise memory_budget"
-        )
-    chunk = min(chunk, -(-n_lanes // unit) * unit)
-    block, chunk = loop.block_layout(chunk, len(devs))
-    spec = loop.LoopSpec(
-        env=env,
-        algo=algo,
-        n_episodes=n_episodes,
-        tie_break=tie_break,
-        learn=_learn,
-        discounted=bool(discounted),
-        lanes_per_block=block,
-    )
+    chunk = plan.call_size(min(chunk, plan.n_lanes))
 
-    settings = sweep.setting_arrays()
-    setting_of_lane = np.repeat(np.arange(sweep.n_settings), n_seeds)
-    seed_of_lane = np.tile(np.arange(first_seed, first_seed + n_seeds), sweep.n_settings)
-    runner = loop.compiled_runner(spec, devs)
-    eps_table = jax.numpy.asarray(sweep.eps_table)
-    max_steps_arr = np.int32(max_steps)
-
-    returns = np.empty((n_lanes, n_episodes), np.float32)
-    lengths = np.empty((n_lanes, n_episodes), np.int32)
-    disc = np.empty((n_lanes, n_episodes), np.float32) if discounted else None
-    q = np.empty((n_lanes, S * A), np.float32)
-    explore = np.empty(n_lanes, np.int64)
-    visited = np.empty(n_lanes, np.int32)
-    steps = np.zeros(n_lanes, np.int64)
-
+    n_lanes = plan.n_lanes
+    parts: dict[str, list[np.ndarray]] = {}
     starts = list(range(0, n_lanes, chunk))
     bar = _progress_bar(len(starts), progress, n_lanes)
     try:
         for lo in starts:
-            hi = min(lo + chunk, n_lanes)
-            inputs = _lane_inputs(
-                env,
-                settings,
-                setting_of_lane[lo:hi],
-                seed_of_lane[lo:hi],
-                seed,
-                q0_all[lo:hi] if q0_all.shape[0] > 1 else q0_all,
-                chunk,
-            )
-            out = runner(inputs, eps_table, max_steps_arr, np.int32(1))
-            n = hi - lo
-            returns[lo:hi] = np.asarray(out.returns)[:n]
-            lengths[lo:hi] = np.asarray(out.lengths)[:n]
-            if disc is not None:
-                disc[lo:hi] = np.asarray(out.discounted)[:n]
-            q[lo:hi] = np.asarray(out.q)[:n]
-            explore[lo:hi] = np.asarray(out.explore)[:n]
-            visited[lo:hi] = np.asarray(out.visited)[:n]
-            steps[lo:hi] = np.asarray(out.steps)[:n]
+            out = plan.run_lanes(np.arange(lo, min(lo + chunk, n_lanes)), chunk)
+            for k, v in out.items():
+                parts.setdefault(k, []).append(v)
             if bar is not None:
                 bar.update(1)
     finally:
         if bar is not None:
             bar.close()
-
-    _check_finite(sweep, n_seeds, returns, q)
-    shape = (*sweep.shape, n_seeds)
-    return Result(
-        returns=returns.reshape(*shape, n_episodes),
-        lengths=lengths.reshape(*shape, n_episodes),
-        q=q.reshape(*shape, S, A),
-        explore_counts=explore.reshape(shape),
-        states_visited=visited.reshape(shape),
-        discounted_returns=None if disc is None else disc.reshape(*shape, n_episodes),
-        axes=sweep.axes,
-        coords=sweep.coords,
-        config=config,
-        total_steps=int(steps.sum()),
-        wall_time=time.perf_counter() - t_start,
-    )
+    arrays = {k: np.concatenate(v) if len(v) > 1 else v[0] for k, v in parts.items()}
+    return plan.result(arrays, plan.n_seeds, time.perf_counter() - t_start)
 
 
-def _config(env, algo, sweep, n_episodes, max_steps, n_seeds, seed, first_seed, tie_break,
-            q_init, devs) -> dict[str, Any]:
-    return {
-        "env": repr(env),
-        "env_name": env.name,
-        "algo": algo,
-        "alpha": sweep.values["alpha"] if "alpha" in sweep.axes else sweep.values["alpha"][0],
-        "gamma": sweep.values["gamma"] if "gamma" in sweep.axes else sweep.values["gamma"][0],
+def _config(plan: Plan, q_init: Any) -> dict[str, Any]:
+    sweep = plan.sweep
+
+    def value(name: str) -> Any:
+        return sweep.values[name] if name in sweep.axes else sweep.values[name][0]
+
+    config = {
+        "env": repr(plan.env),
+        "env_name": plan.env.name,
+        "algo": plan.algo,
+        "alpha": value("alpha"),
+        "gamma": value("gamma"),
         "epsilon": [str(s) for s in sweep.schedules]
         if "epsilon" in sweep.axes
         else str(sweep.schedules[0]),
@@ -438,15 +529,22 @@ def _config(env, algo, sweep, n_episodes, max_steps, n_seeds, seed, first_seed, 
             k: ([_coord(v) for v in vals] if k in sweep.axes else _coord(vals[0]))
             for k, vals in sweep.param_settings.items()
         },
-        "n_episodes": n_episodes,
-        "max_steps": max_steps,
-        "n_seeds": n_seeds,
-        "seed": seed,
-        "first_seed": first_seed,
-        "tie_break": tie_break,
+        "n_episodes": plan.n_episodes,
+        "max_steps": plan.max_steps,
+        "n_seeds": plan.n_seeds,
+        "seed": plan.seed,
+        "first_seed": plan.first_seed,
+        "tie_break": plan.tie_break,
         "q_init": q_init if np.ndim(q_init) == 0 else "array",
-        "devices": len(devs),
+        "devices": len(plan.devices),
     }
+    for name in sweep.extra:
+        config[name] = value(name)
+    if plan.discounted:
+        config["discounted"] = True
+    if not plan.learn:
+        config["learn"] = False
+    return config
 
 
 def _initial_tables(q_init: Any, S: int, A: int, n_lanes: int) -> np.ndarray:
@@ -470,40 +568,6 @@ def _initial_tables(q_init: Any, S: int, A: int, n_lanes: int) -> np.ndarray:
             "(settings x seeds)"
         )
     return flat
-
-
-def _lane_inputs(env, settings, setting_idx, seed_idx, seed, q0, chunk) -> loop.LaneInputs:
-    n = len(setting_idx)
-
-    def padded(a: np.ndarray) -> np.ndarray:
-        return loop.pad_lanes(a, chunk)
-
-    # Keys for the padded length, so every chunk of a run reuses one compiled key function.
-    keys = lane_keys(seed, padded(seed_idx))
-    live = np.zeros(chunk, bool)
-    live[:n] = True
-    q0 = np.broadcast_to(q0, (n, q0.shape[-1])) if q0.shape[0] == 1 else q0
-    return loop.LaneInputs(
-        k0=keys[:, 0],
-        k1=keys[:, 1],
-        alpha=padded(settings["alpha"][setting_idx]),
-        gamma=padded(settings["gamma"][setting_idx]),
-        eps_row=padded(settings["epsilon"][setting_idx]),
-        live=live,
-        q0=padded(np.ascontiguousarray(q0, np.float32)),
-        env_params=loop.lane_env_params(env, settings, setting_idx, chunk),
-    )
-
-
-def _check_finite(sweep: Sweep, n_seeds: int, returns: np.ndarray, q: np.ndarray) -> None:
-    for name, arr in (("returns", returns), ("Q-values", q)):
-        bad = ~np.isfinite(arr)
-        if bad.any():
-            lane = int(np.argwhere(bad)[0][0])
-            raise FloatingPointError(
-                f"non-finite {name} for setting {sweep.describe(lane // n_seeds)}, seed "
-                f"{lane % n_seeds}; check the rewards and q_init"
-            )
 
 
 def _progress_bar(total: int, progress: bool | None, n_lanes: int):

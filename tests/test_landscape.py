@@ -1,4 +1,4 @@
-"""The episodic learners of jaxgrid.episodic: Dyna-Q, REINFORCE, actor-critic, MC control."""
+"""The learner landscape beyond the TD family: Dyna-Q, REINFORCE, actor-critic, MC control."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import jaxgrid
-from jaxgrid import episodic, stats
+from jaxgrid import algorithms, stats
 
 ENV = jaxgrid.make("simple")
 #: (algorithm, keyword arguments) that learn the 4x4 grid within 300 episodes.
@@ -37,7 +37,8 @@ def test_algorithm_lists():
     assert jaxgrid.learners.ALGORITHMS == (
         "q_learning", "sarsa", "expected_sarsa", "double_q_learning"
     )
-    assert episodic.ALGORITHMS == ("dyna_q", "reinforce", "actor_critic", "mc_control")
+    assert algorithms.LOOP_ALGORITHMS == jaxgrid.learners.ALGORITHMS + ("dyna_q",)
+    assert algorithms.EPISODIC_ALGORITHMS == ("reinforce", "actor_critic", "mc_control")
 
 
 @pytest.mark.parametrize(("algo", "kw"), LEARNERS, ids=[a for a, _ in LEARNERS])
