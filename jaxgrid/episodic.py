@@ -97,41 +97,35 @@ class EpisodicInputs:
 # --------------------------------------------------------------------------- one lane
 
 
-def _oh(i, n: int):
-    return jnp.arange(n, dtype=jnp.int32) == i
-
-
+# Indexed reads and updates of one lane's tables and buffers. Under ``vmap`` they become
+# gathers and scatters, whose cost does not grow with the table (masked selects over every
+# entry were 1.5-2.4x slower on the 280-entry windy grid and no faster on the 4x4 grid).
 def _get(M, i):
-    """``M[i]`` as a masked sum over the first axis (no gather under ``vmap``)."""
-    mask = _oh(i, M.shape[0]).reshape((-1,) + (1,) * (M.ndim - 1))
-    return jnp.sum(jnp.where(mask, M, jnp.zeros((), M.dtype)), axis=0)
+    return M[i]
 
 
 def _get2(M, i, j):
-    return _get(_get(M, i), j)
+    return M[i, j]
 
 
 def _set(M, i, value):
-    """``M.at[i].set(value)`` as a select (no scatter under ``vmap``)."""
-    mask = _oh(i, M.shape[0]).reshape((-1,) + (1,) * (M.ndim - 1))
-    return jnp.where(mask, value, M)
-
-
-def _mask2(M, i, j):
-    return _oh(i, M.shape[0])[:, None] & _oh(j, M.shape[1])[None, :]
+    return M.at[i].set(value, mode="promise_in_bounds")
 
 
 def _add(M, i, delta):
-    mask = _oh(i, M.shape[0]).reshape((-1,) + (1,) * (M.ndim - 1))
-    return jnp.where(mask, M + delta, M)
+    return M.at[i].add(delta, mode="promise_in_bounds")
 
 
 def _add2(M, i, j, delta):
-    return jnp.where(_mask2(M, i, j), M + delta, M)
+    return M.at[i, j].add(delta, mode="promise_in_bounds")
 
 
 def _set2(M, i, j, value):
-    return jnp.where(_mask2(M, i, j), value, M)
+    return M.at[i, j].set(value, mode="promise_in_bounds")
+
+
+def _oh(i, n: int):
+    return jnp.arange(n, dtype=jnp.int32) == i
 
 
 def _softmax(theta_row, temperature):
@@ -188,9 +182,9 @@ def run_lane(spec: EpisodicSpec, x: EpisodicInputs, eps_table: jax.Array, one) -
         out = dict(c)
         i = c["i"]
         if buffered:
-            out["buf_s"] = _set(c["buf_s"], i, s)
-            out["buf_a"] = _set(c["buf_a"], i, a)
-            out["buf_r"] = _set(c["buf_r"], i, r)
+            out["buf_s"] = c["buf_s"].at[i].set(s, mode="promise_in_bounds")
+            out["buf_a"] = c["buf_a"].at[i].set(a, mode="promise_in_bounds")
+            out["buf_r"] = c["buf_r"].at[i].set(r, mode="promise_in_bounds")
         out["L"] = L
         out["s"] = s2
         out["i"] = i + 1
@@ -213,8 +207,8 @@ def run_lane(spec: EpisodicSpec, x: EpisodicInputs, eps_table: jax.Array, one) -
             def back(bc):
                 k, G, target, hit = bc
                 k = k - 1
-                G = x.gamma * G + _get(buf_r, k)
-                s, a = _get(buf_s, k), _get(buf_a, k)
+                G = x.gamma * G + buf_r[k]
+                s, a = buf_s[k], buf_a[k]
                 return k, G, _set2(target, s, a, G), _set2(hit, s, a, True)
 
             init = (n, jnp.float32(0.0), jnp.zeros((S, A), jnp.float32), jnp.zeros((S, A), bool))
@@ -225,16 +219,16 @@ def run_lane(spec: EpisodicSpec, x: EpisodicInputs, eps_table: jax.Array, one) -
             def returns(bc):
                 k, G, out = bc
                 k = k - 1
-                G = x.gamma * G + _get(buf_r, k)
-                return k, G, _set(out, k, G)
+                G = x.gamma * G + buf_r[k]
+                return k, G, out.at[k].set(G, mode="promise_in_bounds")
 
             init = (n, jnp.float32(0.0), jnp.zeros((T,), jnp.float32))
             _, _, G_buf = lax.while_loop(lambda bc: bc[0] > 0, returns, init)
 
             def forward(fc):
                 k, V, theta = fc
-                s, a = _get(buf_s, k), _get(buf_a, k)
-                delta = _get(G_buf, k) - _get(V, s)
+                s, a = buf_s[k], buf_a[k]
+                delta = G_buf[k] - _get(V, s)
                 V = _add(V, s, x.alpha_baseline * delta)
                 g = _grad_log_pi(_get(theta, s), a, x.temperature)
                 return k + 1, V, _add(theta, s, x.alpha * delta * g)
