@@ -31,6 +31,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+import jaxgrid  # noqa: E402
+
 plt.rcParams.update(
     {
         "figure.dpi": 110,
@@ -78,6 +80,9 @@ def parse_args(
         if value is not None and value < (2 if key == "seeds" else 1):
             parser.error(f"--{key} must be at least {2 if key == 'seeds' else 1}, got {value}")
     args.name = name
+    # Compiled loops are kept on disk (JAXGRID_CACHE_DIR=0 turns this off): reruns skip
+    # most compilation.
+    args.compile_cache = jaxgrid.enable_compilation_cache()
     args.t0 = time.perf_counter()
     return args
 

@@ -21,6 +21,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from scipy import stats as sst  # noqa: E402
 
+import jaxgrid  # noqa: E402
 from jaxgrid import stats  # noqa: E402
 
 #: Significance level of every verdict.
@@ -54,6 +55,9 @@ def parse_args(
     if args.episodes < 1:
         parser.error("--episodes must be positive")
     args.out.mkdir(parents=True, exist_ok=True)
+    # Compiled loops are kept on disk (JAXGRID_CACHE_DIR=0 turns this off): reruns skip
+    # most compilation.
+    args.compile_cache = jaxgrid.enable_compilation_cache()
     args.t0 = time.perf_counter()
     return args
 

@@ -10,7 +10,7 @@ parameter of a sweep train together in one compiled call::
     print(result.summary())
 """
 
-from jaxgrid._platform import configure_host_devices
+from jaxgrid._platform import configure_host_devices, enable_compilation_cache
 
 configure_host_devices()  # must run before JAX creates its CPU backend
 
@@ -50,6 +50,7 @@ __all__ = [
     "TabularMDP",
     "WindyGridWorld",
     "devices",
+    "enable_compilation_cache",
     "envs",
     "learners",
     "load",

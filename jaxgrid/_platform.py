@@ -51,3 +51,36 @@ def configure_host_devices() -> None:
     if os.environ.get("JAXGRID_XLA_TUNING", "1") != "0" and _YNN_FLAG not in flags:
         flags = f"{flags} {_YNN_FLAG}="
     os.environ["XLA_FLAGS"] = flags.strip()
+
+
+def enable_compilation_cache(path: str | os.PathLike | None = None) -> str | None:
+    """Keep compiled XLA programs on disk, so a rerun skips most compilation.
+
+    Every distinct shape of a training loop takes one to three seconds to compile on a
+    CPU; with the cache, a rerun of the same experiment loads them instead (the learner
+    landscape: 22 s warm instead of 39 s cold on 2 cores). The cache is JAX's own
+    persistent compilation cache, keyed by program, jax version and XLA flags.
+
+    ``path`` defaults to ``$JAXGRID_CACHE_DIR``, else ``$XDG_CACHE_HOME/jaxgrid/xla``, else
+    ``~/.cache/jaxgrid/xla``. ``JAXGRID_CACHE_DIR=0`` turns it off (returns ``None``).
+    Returns the folder used. The experiments and the ``jaxgrid`` command call this;
+    library calls such as :func:`jaxgrid.train` never write to disk on their own.
+    """
+    import jax
+
+    env = os.environ.get("JAXGRID_CACHE_DIR", "").strip()
+    if path is None and env == "0":
+        return None
+    if path is None and env:
+        path = env
+    if path is None:
+        base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+        path = os.path.join(base, "jaxgrid", "xla")
+    path = os.fspath(path)
+    try:
+        os.makedirs(path, exist_ok=True)
+    except OSError:
+        return None  # an unwritable cache only costs time
+    jax.config.update("jax_compilation_cache_dir", path)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
+    return path

@@ -603,6 +603,8 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     if extra and args.command != "sweep":
         parser.error(f"unrecognized arguments: {' '.join(extra)}")
+    if args.command == "sweep":
+        jaxgrid.enable_compilation_cache()  # JAXGRID_CACHE_DIR=0 turns it off
     old_show = warnings.showwarning
 
     def show(message, category, filename, lineno, file=None, line=None):

@@ -2,17 +2,23 @@
 
 from __future__ import annotations
 
+import os
+import tempfile
 from collections.abc import Callable
 from typing import Any
 
-import jax
-import jax.numpy as jnp
-import numpy as np
-import pytest
+import jax  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
 
-import jaxgrid  # noqa: F401  (configures the host devices before JAX starts)
-from jaxgrid.envs.base import Environment
-from jaxgrid.rng import uniform24
+# The experiments and the CLI keep compiled programs on disk; in tests, in a fresh
+# temporary folder shared by the test processes (never the user's cache).
+os.environ.setdefault("JAXGRID_CACHE_DIR", tempfile.mkdtemp(prefix="jaxgrid-test-xla-"))
+
+import jaxgrid  # noqa: E402, F401  (configures the host devices before JAX starts)
+from jaxgrid.envs.base import Environment  # noqa: E402
+from jaxgrid.rng import uniform24  # noqa: E402
 
 _SAMPLERS: dict[Environment, Callable] = {}
 
