@@ -27,7 +27,18 @@
 # * final gap: `1 - ` mean normalized return over the last 50 episodes (online: includes
 #   the exploration of epsilon-greedy learners), with a bootstrap CI of the mean; and the
 #   greedy gap of the final greedy policy (its exact value from the start state);
-# * wall time per learner (one `jaxgrid.train` call each, JAX compilation included).
+# * wall time per learner (one `jaxgrid.train` call each, JAX compilation included, or
+#   its loading from the compilation cache on a rerun; two calls run at once).
+#
+# Sizes: the TD learners, Dyna-Q and actor-critic 1024 seeds x 300 episodes (windy 256 x
+# 150); Monte Carlo control and REINFORCE, which replay each episode at its end, 256 x 300
+# (windy 128 x 150). About 40 s on 2 cores, about 22 s on a rerun, which loads the
+# compiled loops from jaxgrid's compilation cache (`JAXGRID_CACHE_DIR=0` turns it off).
+#
+# What to expect on the windy grid: Monte Carlo control and REINFORCE do not learn it in
+# these 150 episodes (nor in 500; the NumPy reference in the tests agrees). Rewards are -1
+# per step and a poor policy never terminates, so every truncated return looks alike --
+# the reason Sutton & Barto (Example 6.5) give for not using Monte Carlo methods there.
 #
 # The 4x4 grid and the stochastic grid train in ONE call per learner: the stochastic grid
 # with `p_success` in {1.0, 0.8} as a sweep axis (p_success=1.0 has exactly the model of
@@ -53,7 +64,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent if "__file__" in globals(
 import _common_b as C  # noqa: E402
 
 import jaxgrid  # noqa: E402
-from jaxgrid import solvers, stats  # noqa: E402
+from jaxgrid import algorithms, solvers, stats  # noqa: E402
 
 GAMMA, EPSILON = 0.99, 0.1
 #: (learner, train() keywords, family). One setting per learner, known to learn the 4x4 grid.
@@ -67,11 +78,14 @@ LEARNERS: list[tuple[str, dict[str, Any], str]] = [
     ("reinforce", {"alpha": 0.5}, "policy"),
     ("actor_critic", {"alpha": 0.5, "alpha_critic": 0.5}, "policy"),
 ]
-#: Learners whose lanes cost several times a TD step; they get fewer seeds.
-SLOW = ("dyna_q", "mc_control", "reinforce")
+#: Learners whose lanes cost several times a TD step (they replay each episode at its
+#: end); they get fewer seeds.
+SLOW = ("mc_control", "reinforce")
 SLOW_SEED_FACTOR = 4
-#: Windy: fewer seeds and episodes (its first episodes are hundreds of steps long).
-WINDY_SEED_FACTOR, WINDY_EPISODE_FACTOR = 4, 2
+#: Windy: fewer seeds and episodes (its first episodes are hundreds of steps long); the
+#: slow learners keep half as many seeds as on the grids (a call pads to 128 lanes per
+#: device anyway).
+WINDY_SEED_FACTOR, WINDY_SLOW_SEED_FACTOR, WINDY_EPISODE_FACTOR = 4, 2, 2
 MAX_STEPS = {"simple": 100, "stochastic": 100, "windy": 200}
 ENVS = ("simple", "stochastic", "windy")
 TARGET, WINDOW, LAST = 0.95, 20, 50
@@ -95,11 +109,17 @@ def references(env: Any, params: Any, max_steps: int) -> tuple[float, float, Any
 
 def greedy_scores(model: Any, policies: np.ndarray, max_steps: int, g_opt: float,
                   g_rand: float) -> np.ndarray:
-    """Normalized exact return of each seed's greedy policy ``policies [n, S]``."""
-    onehot = np.eye(model.P.shape[1])[policies]
+    """Normalized exact return of each greedy policy in ``policies [n, S]``.
+
+    Each distinct policy is evaluated once (most seeds end with the same few), in one
+    batched call, so the solver compiles once per environment.
+    """
+    unique, inverse = np.unique(policies, axis=0, return_inverse=True)
+    onehot = np.eye(model.P.shape[1])[unique]
     V = solvers.finite_horizon_evaluation(model.P, model.R, model.terminal, onehot, 1.0,
                                           max_steps)
-    return (np.asarray(V)[:, model.start] - g_rand) / (g_opt - g_rand)
+    score = (np.asarray(V)[:, model.start] - g_rand) / (g_opt - g_rand)
+    return score[inverse.reshape(-1)]
 
 
 # %% [markdown]
@@ -124,9 +144,10 @@ def sizes(args) -> dict[str, dict[str, tuple[int, int]]]:
     """``{group: {learner: (seeds, episodes)}}``."""
     out: dict[str, dict[str, tuple[int, int]]] = {"grid": {}, "windy": {}}
     for algo, _, _ in learners(args):
-        s = args.seeds // (SLOW_SEED_FACTOR if algo in SLOW else 1)
+        slow = algo in SLOW
+        s = args.seeds // (SLOW_SEED_FACTOR if slow else 1)
         out["grid"][algo] = (max(2, s), args.episodes)
-        out["windy"][algo] = (max(2, s // WINDY_SEED_FACTOR),
+        out["windy"][algo] = (max(2, s // (WINDY_SLOW_SEED_FACTOR if slow else WINDY_SEED_FACTOR)),
                               max(1, args.episodes // WINDY_EPISODE_FACTOR))
     return out
 
@@ -163,6 +184,8 @@ def train_all(args) -> tuple[dict[str, dict[str, Any]], dict[str, dict[str, floa
 
     jobs = [(g, a, kw) for a, kw, _ in learners(args)
             for g in (("grid",) if grid else ()) + (("windy",) if "windy" in args.envs else ())]
+    # Longest first, so that the two workers finish together.
+    jobs.sort(key=lambda j: j[1] not in algorithms.EPISODIC_ALGORITHMS)
     runs: dict[str, dict[str, Any]] = {e: {} for e in args.envs}
     wall: dict[str, dict[str, float]] = {"grid": {}, "windy": {}}
     with ThreadPoolExecutor(max(1, args.jobs)) as pool:
@@ -193,8 +216,13 @@ def metrics(runs, args) -> dict[str, dict[str, dict[str, Any]]]:
         env, params = envs[name]
         g_opt, g_rand, model = references(env, params, MAX_STEPS[name])
         out[name] = {"_ref": {"opt": g_opt, "rand": g_rand}}
-        for algo, _, _ in learners(args):
-            returns, pol = runs[name][algo]
+        algos = [a for a, _, _ in learners(args)]
+        # All learners' greedy policies of this environment in one exact evaluation.
+        pols = [runs[name][a][1] for a in algos]
+        scores = greedy_scores(model, np.concatenate(pols), MAX_STEPS[name], g_opt, g_rand)
+        ggaps = np.split(1.0 - scores, np.cumsum([len(p) for p in pols])[:-1])
+        for algo, ggap in zip(algos, ggaps, strict=True):
+            returns, _ = runs[name][algo]
             score = (np.asarray(returns, float) - g_rand) / (g_opt - g_rand)
             n_ep = score.shape[-1]
             w = min(WINDOW, n_ep)
@@ -202,7 +230,6 @@ def metrics(runs, args) -> dict[str, dict[str, dict[str, Any]]]:
             censored = np.where(reach < 0, n_ep, reach)
             last = min(LAST, n_ep)
             gap = 1.0 - score[:, -last:].mean(-1)
-            ggap = 1.0 - greedy_scores(model, pol, MAX_STEPS[name], g_opt, g_rand)
             out[name][algo] = {"score": score, "reach": reach, "episodes": censored,
                                "gap": gap, "greedy_gap": ggap,
                                "gap_ci": tuple(
@@ -358,7 +385,7 @@ def options(parser) -> None:
 
 def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     args = C.parse_args(argv, "landscape", "eight tabular learners on three grid worlds",
-                        seeds=1000, episodes=300, extra=options)
+                        seeds=1024, episodes=300, extra=options)
     size = sizes(args)
     print("Sizes (seeds x episodes): simple and stochastic "
           + ", ".join(f"{a} {n}x{e}" for a, (n, e) in size["grid"].items())
