@@ -1,4 +1,4 @@
-"""Sequential NumPy reference for epsilon-greedy tabular Q-learning on small grid worlds.
+"""Sequential NumPy reference for the tabular learners on small grid worlds.
 
 This module is a plain, loop-based implementation of the agent and environments that the
 vectorized trainers reproduce. It handles one agent and one seed at a time, with a single
@@ -182,6 +182,163 @@ def run_q_learning(
         "explore": explore,
         "visited": int(seen.sum()),
     }
+
+
+def _epsilon_greedy(
+    q_row: np.ndarray, epsilon: float, rng: np.random.RandomState
+) -> tuple[int, bool]:
+    if rng.random() < epsilon:
+        return int(rng.randint(N_ACTIONS)), True
+    return int(np.argmax(q_row)), False
+
+
+def _softmax(theta_row: np.ndarray, temperature: float) -> np.ndarray:
+    z = theta_row / temperature
+    e = np.exp(z - z.max())
+    return e / e.sum()
+
+
+def run_dyna_q(
+    env: str, n_episodes: int, max_steps: int, alpha: float, gamma: float, epsilon: float,
+    planning_steps: int, seed: int, p_success: float = 1.0,
+) -> dict[str, np.ndarray]:
+    """Tabular Dyna-Q (Sutton & Barto 2018, Sec. 8.2), one agent.
+
+    After each real Q-learning update the model stores the last ``(r, s', done)`` seen
+    from ``(s, a)`` and ``planning_steps`` Q-learning updates are made on pairs drawn
+    uniformly from those observed so far.
+    """
+    rng = np.random.RandomState(seed)
+    n_states, start = env_layout(env)
+    step = make_step(env, 4, p_success, rng)
+    q = np.zeros((n_states, N_ACTIONS))
+    model: dict[tuple[int, int], tuple[float, int, bool]] = {}
+    observed: list[tuple[int, int]] = []
+    returns, lengths = np.zeros(n_episodes), np.zeros(n_episodes, np.int64)
+    for episode in range(n_episodes):
+        state, total, steps = start, 0.0, 0
+        for _ in range(max_steps):
+            action, _ = _epsilon_greedy(q[state], epsilon, rng)
+            nxt, reward, done = step(state, action)
+            target = reward + (0.0 if done else gamma * np.max(q[nxt]))
+            q[state, action] += alpha * (target - q[state, action])
+            if (state, action) not in model:
+                observed.append((state, action))
+            model[(state, action)] = (reward, nxt, done)
+            for _ in range(planning_steps):
+                ps, pa = observed[rng.randint(len(observed))]
+                pr, pn, pd = model[(ps, pa)]
+                target = pr + (0.0 if pd else gamma * np.max(q[pn]))
+                q[ps, pa] += alpha * (target - q[ps, pa])
+            total += reward
+            state = nxt
+            steps += 1
+            if done:
+                break
+        returns[episode], lengths[episode] = total, steps
+    return {"returns": returns, "lengths": lengths, "q": q}
+
+
+def _episode(policy, state: int, step: StepFn, max_steps: int):
+    """Play one episode; ``policy(s) -> a``. Returns the lists of s, a, r."""
+    ss, aa, rr = [], [], []
+    for _ in range(max_steps):
+        action = policy(state)
+        nxt, reward, done = step(state, action)
+        ss.append(state)
+        aa.append(action)
+        rr.append(reward)
+        state = nxt
+        if done:
+            break
+    return ss, aa, rr
+
+
+def _returns_to_go(rewards: list[float], gamma: float) -> np.ndarray:
+    g, out = 0.0, np.zeros(len(rewards))
+    for t in range(len(rewards) - 1, -1, -1):
+        g = gamma * g + rewards[t]
+        out[t] = g
+    return out
+
+
+def run_mc_control(
+    env: str, n_episodes: int, max_steps: int, alpha: float, gamma: float, epsilon: float,
+    seed: int, p_success: float = 1.0,
+) -> dict[str, np.ndarray]:
+    """On-policy first-visit Monte Carlo control with a constant step size (S&B Sec. 5.4)."""
+    rng = np.random.RandomState(seed)
+    n_states, start = env_layout(env)
+    step = make_step(env, 4, p_success, rng)
+    q = np.zeros((n_states, N_ACTIONS))
+    returns, lengths = np.zeros(n_episodes), np.zeros(n_episodes, np.int64)
+    for episode in range(n_episodes):
+        ss, aa, rr = _episode(lambda s: _epsilon_greedy(q[s], epsilon, rng)[0], start, step,
+                              max_steps)
+        g = _returns_to_go(rr, gamma)
+        first: dict[tuple[int, int], float] = {}
+        for t, pair in enumerate(zip(ss, aa, strict=True)):
+            first.setdefault(pair, g[t])
+        for (s, a), target in first.items():
+            q[s, a] += alpha * (target - q[s, a])
+        returns[episode], lengths[episode] = sum(rr), len(rr)
+    return {"returns": returns, "lengths": lengths, "q": q}
+
+
+def run_reinforce(
+    env: str, n_episodes: int, max_steps: int, alpha: float, gamma: float,
+    alpha_baseline: float, temperature: float, seed: int, p_success: float = 1.0,
+) -> dict[str, np.ndarray]:
+    """REINFORCE with a state-value baseline, tabular softmax policy (S&B Sec. 13.4),
+    without the ``gamma^t`` factor; updates made in time order at episode end."""
+    rng = np.random.RandomState(seed)
+    n_states, start = env_layout(env)
+    step = make_step(env, 4, p_success, rng)
+    theta, v = np.zeros((n_states, N_ACTIONS)), np.zeros(n_states)
+    returns, lengths = np.zeros(n_episodes), np.zeros(n_episodes, np.int64)
+
+    def policy(s: int) -> int:
+        return int(rng.choice(N_ACTIONS, p=_softmax(theta[s], temperature)))
+
+    for episode in range(n_episodes):
+        ss, aa, rr = _episode(policy, start, step, max_steps)
+        g = _returns_to_go(rr, gamma)
+        for t, (s, a) in enumerate(zip(ss, aa, strict=True)):
+            delta = g[t] - v[s]
+            v[s] += alpha_baseline * delta
+            grad = (np.eye(N_ACTIONS)[a] - _softmax(theta[s], temperature)) / temperature
+            theta[s] += alpha * delta * grad
+        returns[episode], lengths[episode] = sum(rr), len(rr)
+    return {"returns": returns, "lengths": lengths, "q": theta}
+
+
+def run_actor_critic(
+    env: str, n_episodes: int, max_steps: int, alpha: float, gamma: float,
+    alpha_critic: float, temperature: float, seed: int, p_success: float = 1.0,
+) -> dict[str, np.ndarray]:
+    """One-step actor-critic, tabular softmax actor and state-value critic (S&B Sec. 13.5),
+    without the ``gamma^t`` factor."""
+    rng = np.random.RandomState(seed)
+    n_states, start = env_layout(env)
+    step = make_step(env, 4, p_success, rng)
+    theta, v = np.zeros((n_states, N_ACTIONS)), np.zeros(n_states)
+    returns, lengths = np.zeros(n_episodes), np.zeros(n_episodes, np.int64)
+    for episode in range(n_episodes):
+        state, total, steps = start, 0.0, 0
+        for _ in range(max_steps):
+            pi = _softmax(theta[state], temperature)
+            action = int(rng.choice(N_ACTIONS, p=pi))
+            nxt, reward, done = step(state, action)
+            delta = reward + (0.0 if done else gamma * v[nxt]) - v[state]
+            v[state] += alpha_critic * delta
+            theta[state] += alpha * delta * (np.eye(N_ACTIONS)[action] - pi) / temperature
+            total += reward
+            state = nxt
+            steps += 1
+            if done:
+                break
+        returns[episode], lengths[episode] = total, steps
+    return {"returns": returns, "lengths": lengths, "q": theta}
 
 
 def greedy_rollouts(

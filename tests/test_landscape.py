@@ -7,6 +7,7 @@ import pytest
 
 import jaxgrid
 from jaxgrid import algorithms, stats
+from tests import reference
 
 ENV = jaxgrid.make("simple")
 #: (algorithm, keyword arguments) that learn the 4x4 grid within 300 episodes.
@@ -122,3 +123,145 @@ def test_validation_type_errors():
         jaxgrid.train("simple", algo="dyna_q", planning_steps=1.5, n_seeds=2, n_episodes=2)
     with pytest.raises(TypeError, match="temperature must be a real number"):
         jaxgrid.train("simple", algo="reinforce", temperature="hot", n_seeds=2, n_episodes=2)
+
+
+# --------------------------------------------------------------------------- Dyna-Q = Q-learning
+
+
+@pytest.mark.parametrize(
+    ("env", "kw"),
+    [
+        ("simple", {}),
+        ("windy", {"max_steps": 200}),
+        ("stochastic", {"env_params": {"p_success": 0.8}, "tie_break": "random"}),
+    ],
+)
+def test_dyna_q_without_planning_is_bitwise_q_learning(env, kw):
+    """Dyna-Q(0) makes exactly Q-learning's updates from exactly its random numbers."""
+    args = dict(alpha=0.3, epsilon=0.1, n_seeds=64, n_episodes=40, seed=5, **kw)
+    q = jaxgrid.train(env, algo="q_learning", **args)
+    d = jaxgrid.train(env, algo="dyna_q", planning_steps=0, **args)
+    for name in ("returns", "lengths", "q", "explore_counts", "states_visited"):
+        np.testing.assert_array_equal(getattr(d, name), getattr(q, name), name)
+    # Planning changes the run, and a planning sweep's 0 column is still Q-learning.
+    swept = jaxgrid.train(env, algo="dyna_q", planning_steps=[0, 3], **args)
+    np.testing.assert_array_equal(swept.q[0], q.q)
+    assert not np.array_equal(swept.q[1], q.q)
+
+
+# --------------------------------------------------------------------------- NumPy reference
+
+REF_EPISODES = 60
+Z_MAX = 4.4  # two-sided normal tail 1.1e-5: the false-failure rate of each agreement check
+#: learner: (reference run(seed, **changes), train() keywords, reference seeds, a changed
+#: setting the check must reject).
+AGREEMENT = {
+    "dyna_q": (
+        lambda s, planning_steps=5: reference.run_dyna_q(
+            "simple", REF_EPISODES, 100, 0.5, 0.99, 0.1, planning_steps, s),
+        {"alpha": 0.5, "planning_steps": 5}, 200, {"planning_steps": 2}),
+    "mc_control": (
+        lambda s: reference.run_mc_control("simple", REF_EPISODES, 100, 0.3, 0.99, 0.1, s),
+        {"alpha": 0.3}, 200, {"epsilon": 0.2}),
+    "reinforce": (
+        lambda s: reference.run_reinforce("simple", REF_EPISODES, 100, 0.5, 0.99, 0.1, 1.0, s),
+        {"alpha": 0.5}, 100, {"alpha_baseline": 0.0}),
+    "actor_critic": (
+        lambda s: reference.run_actor_critic("simple", REF_EPISODES, 100, 0.5, 0.99, 0.5, 1.0,
+                                             s),
+        {"alpha": 0.5, "alpha_critic": 0.5}, 100, {"alpha_critic": 0.3}),
+}
+
+
+def _welch_z(x: np.ndarray, y: np.ndarray) -> float:
+    se = np.sqrt(x.var(ddof=1) / x.size + y.var(ddof=1) / y.size)
+    return float((x.mean() - y.mean()) / se)
+
+
+def _curve_metrics(lengths: np.ndarray) -> dict[str, np.ndarray]:
+    lengths = lengths.astype(float)
+    return {"first1": lengths[:, 0], "first20": lengths[:, :20].mean(-1),
+            "last20": lengths[:, -20:].mean(-1)}
+
+
+@pytest.mark.parametrize("algo", list(AGREEMENT))
+def test_agrees_with_sequential_reference(algo):
+    """Per-seed learning-curve summaries match the one-agent NumPy implementation.
+
+    jaxgrid runs 20x the reference's seeds, so the Welch z is dominated by the reference's
+    noise. Each |z| < 4.4 check fails falsely with probability 1.1e-5 (12 checks: 1.3e-4).
+    The same check rejects a run with one setting changed (|z| > 4.4 on some summary:
+    planning 2 instead of 5 gives z = 12, no baseline z = -19, critic step 0.3 z = 5.5,
+    epsilon 0.2 for Monte Carlo control z = 8).
+    """
+    run, kw, n_ref, changed = AGREEMENT[algo]
+    ref = _curve_metrics(np.array([run(s)["lengths"] for s in range(n_ref)]))
+    common = dict(algo=algo, gamma=0.99, epsilon=0.1, n_episodes=REF_EPISODES, max_steps=100,
+                  n_seeds=20 * n_ref, seed=3)
+    ours = _curve_metrics(jaxgrid.train("simple", **{**common, **kw}).lengths)
+    for key in ours:
+        if ref[key].var() == 0:  # Monte Carlo's first episode is always truncated at 100
+            np.testing.assert_array_equal(ours[key], ref[key][0])
+            continue
+        z = _welch_z(ours[key], ref[key])
+        assert abs(z) < Z_MAX, (key, ours[key].mean(), ref[key].mean(), z)
+    other = _curve_metrics(jaxgrid.train("simple", **{**common, **kw, **changed}).lengths)
+    zs = {k: _welch_z(other[k], ref[k]) for k in other if ref[k].var() > 0}
+    assert max(abs(z) for z in zs.values()) > Z_MAX, (changed, zs)
+
+
+# --------------------------------------------------------------------------- exact solutions
+
+
+def _greedy_gap(env, params, policies: np.ndarray, horizon: int) -> np.ndarray:
+    """``(V* - V^pi) / (V* - V^uniform)`` from the start, exact over ``horizon`` steps."""
+    m = env.model(params)
+    solvers = jaxgrid.solvers
+    v_star = float(solvers.finite_horizon_value(m.P, m.R, m.terminal, 1.0, horizon)[0][m.start])
+    uniform = np.full((env.n_states, env.n_actions), 1.0 / env.n_actions)
+    v_rand = float(np.asarray(solvers.finite_horizon_evaluation(
+        m.P, m.R, m.terminal, uniform, 1.0, horizon))[m.start])
+    v_pi = np.asarray(solvers.finite_horizon_evaluation(
+        m.P, m.R, m.terminal, np.eye(env.n_actions)[policies], 1.0, horizon))[:, m.start]
+    return (v_star - v_pi) / (v_star - v_rand)
+
+
+#: learner: minimum fraction of 200 seeds whose greedy policy is within 5% of optimal on
+#: the stochastic grid (p_success=0.8, 300 episodes). Measured (seed 11): Dyna-Q 0.78,
+#: MC control 0.74, REINFORCE 0.98, actor-critic 1.0. Thresholds sit below the lower end
+#: of the measured rate's 95% interval by a margin that makes a false failure less likely
+#: than 1e-4: P(Binomial(200, 0.675) < 0.55 * 200) = 9e-5 for MC control.
+STOCHASTIC_MIN = {"dyna_q": 0.6, "mc_control": 0.55, "reinforce": 0.9, "actor_critic": 0.95}
+
+
+@pytest.mark.parametrize(("algo", "kw"), LEARNERS, ids=[a for a, _ in LEARNERS])
+def test_stochastic_grid_greedy_policies_near_optimal(algo, kw):
+    env = jaxgrid.make("stochastic")
+    params = env.make_params(p_success=0.8)
+    r = jaxgrid.train(env, algo=algo, env_params={"p_success": 0.8}, n_seeds=200,
+                      n_episodes=300, seed=11, **kw)
+    gap = _greedy_gap(env, params, r.greedy_policy(), 100)
+    assert np.all(gap >= -1e-6)  # nothing beats the optimum
+    assert np.mean(gap <= 0.05) >= STOCHASTIC_MIN[algo], (algo, np.quantile(gap, [0.5, 0.9]))
+
+
+def test_windy_grid_dyna_q_and_actor_critic_learn():
+    """On the windy grid (150 episodes of at most 200 steps) Dyna-Q(5) finds the optimal
+    15-step path in every one of 200 seeds (required: >= 95%; measured 100%, a false
+    failure needs 10 of 200 to fail), and actor-critic's greedy policy is within 5% of
+    optimal in >= 90% (measured 98%; P(Binomial(200, 0.95) < 180) = 1.2e-3 at the lower end
+    of its interval, 9e-10 at the measured rate).
+
+    Monte Carlo control and REINFORCE are left out: with -1 per step and episodes
+    truncated at 200 steps they do not learn this task in 500 episodes (the NumPy
+    reference agrees), the difficulty Sutton & Barto (Example 6.5) give for using Monte
+    Carlo methods here.
+    """
+    env = jaxgrid.make("windy")
+    for algo, kw, need in (("dyna_q", {"alpha": 0.5, "planning_steps": 5}, 0.95),
+                           ("actor_critic", {"alpha": 0.5, "alpha_critic": 0.5}, 0.9)):
+        r = jaxgrid.train(env, algo=algo, n_seeds=200, n_episodes=150, max_steps=200, seed=11,
+                          **kw)
+        gap = _greedy_gap(env, None, r.greedy_policy(), 200)
+        tol = 1e-6 if algo == "dyna_q" else 0.05
+        assert np.mean(gap <= tol) >= need, (algo, np.quantile(gap, [0.5, 0.9]))

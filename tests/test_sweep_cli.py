@@ -300,3 +300,57 @@ def test_full_disk_keeps_finished_chunks_and_resumes(tmp_path, reference, monkey
     assert not list(out.rglob("*.tmp")), "no partial files may be left behind"
     monkeypatch.setattr(np, "savez", real_savez)
     assert_bitwise(sweep.run_sweep(out, chunk_seeds=CHUNK, progress=False, **KW), reference)
+
+
+@pytest.mark.parametrize(
+    ("algo", "extra"),
+    [("dyna_q", {"planning_steps": [0, 4]}), ("reinforce", {"temperature": [0.5, 1.0]}),
+     ("mc_control", {})],
+)
+def test_every_learner_sweeps_in_chunks_and_shards(tmp_path, algo, extra):
+    """Chunked and sharded sweeps of the model-based, policy-gradient and Monte Carlo
+    learners equal one train() call bitwise, with their own hyperparameters as axes."""
+    kw = dict(env="simple", algo=algo, alpha=0.5, n_episodes=15, max_steps=30, n_seeds=300,
+              **extra)
+    ref = jaxgrid.train(**kw, progress=False)
+    out = tmp_path / algo
+    for i in range(2):
+        assert sweep.run_sweep(out, chunk_seeds=128, shard=(i, 2), progress=False, **kw) is None
+    merged = sweep.merge(out)
+    assert_bitwise(merged, ref)
+    assert merged.config == ref.config and merged.axes == ref.axes
+
+
+def test_cli_sweeps_a_new_learner_with_its_flags(tmp_path, capsys):
+    out = tmp_path / "dyna"
+    argv = ["sweep", "--env", "simple", "--algo", "dyna_q", "--planning-steps", "0,3",
+            "--alpha", "0.5", "--episodes", "10", "--max-steps", "30", "--seeds", "200",
+            "--chunk-seeds", "128", "--no-progress", "--out", str(out)]
+    assert main(argv) == 0
+    res = io.load(out)
+    assert res.axes == ("planning_steps",) and res.coords["planning_steps"] == [0, 3]
+    ref = jaxgrid.train("simple", algo="dyna_q", planning_steps=[0, 3], alpha=0.5, n_episodes=10,
+                        max_steps=30, n_seeds=200, progress=False)
+    assert_bitwise(res, ref)
+    assert len(list((out / "chunks").glob("chunk-*.npz"))) == 2
+    capsys.readouterr()
+    assert main([*argv[:-2], "--temperature", "2", "--out", str(tmp_path / "x")]) == 2
+    assert "temperature is not used by algorithm 'dyna_q'" in capsys.readouterr().err
+
+
+def test_compilation_cache_folder(tmp_path):
+    """``enable_compilation_cache`` writes compiled programs where it is told; off with 0."""
+    script = textwrap.dedent("""
+        import os, sys, jaxgrid
+        path = jaxgrid.enable_compilation_cache(sys.argv[1])
+        jaxgrid.train("simple", n_seeds=8, n_episodes=5)
+        print(path, len(os.listdir(path)))
+        os.environ["JAXGRID_CACHE_DIR"] = "0"
+        print(jaxgrid.enable_compilation_cache())
+    """)
+    cache = tmp_path / "xla"
+    done = subprocess.run([sys.executable, "-c", script, str(cache)], cwd=ROOT, check=True,
+                          capture_output=True, text=True)
+    first, second = done.stdout.split("\n")[:2]
+    assert first.startswith(str(cache)) and int(first.split()[-1]) >= 1
+    assert second == "None"
