@@ -43,10 +43,14 @@ examples:
       --out runs/wind
   jaxgrid sweep --env frozenlake --env-arg map_name=8x8 --param success_rate=1.0,0.33 \\
       --out runs/lake
+  jaxgrid sweep --env simple --algo dyna_q --planning-steps 0,5,20 --alpha 0.5 \
+      --seeds 1024 --episodes 100 --out runs/dyna
   jaxgrid sweep --config sweep.toml --shard 0/4        # one job of a job array
 
 Rerunning the same command resumes an interrupted sweep. Environment parameters can be
 given as --param NAME=VALUES or directly as --NAME VALUES (e.g. --p-success 0.8).
+Compiled training loops are cached in ~/.cache/jaxgrid/xla (JAXGRID_CACHE_DIR=DIR moves
+the cache, JAXGRID_CACHE_DIR=0 turns it off).
 
 config file (TOML; command-line options override it):
   env = "stochastic"
