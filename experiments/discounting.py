@@ -35,16 +35,17 @@ import numpy as np  # noqa: E402
 from _common import (  # noqa: E402
     finish,
     new_report,
-    out_dir,
     parse_args,
-    save_arrays,
     save_figure,
-    save_result,
+    save_results,
+    set_plot_style,
     verdict,
 )
 
 import jaxgrid  # noqa: E402
 from jaxgrid import solvers  # noqa: E402
+
+set_plot_style()
 
 TABLE_GAMMAS = [0.5, 0.9, 0.95, 0.99, 1.0]
 DELAYS = [1, 5, 10, 50, 100]
@@ -129,7 +130,7 @@ def patience_tests(args, report) -> dict:
         d = res.discounted_returns  # (gamma, seed, episode)
         assert np.ptp(d, axis=(1, 2)).max() < 1e-6, "deterministic chain must not vary"
         sim[:, a] = d.mean(axis=(1, 2))
-        save_result(report, res, Path(args.out) / f"patience_option_{'AB'[a]}")
+        report["data"] += save_results(args.out, f"patience_option_{'AB'[a]}", res)
     Q = np.asarray(solvers.value_iteration(model.P, model.R, model.terminal,
                                            np.array(PATIENCE_GAMMAS))[1])[:, 0]
     print("\n=== Patience Test ===")
@@ -212,7 +213,7 @@ def plot(values: np.ndarray, flip: dict, pt: dict, out: Path, report) -> None:
     ax.set_ylabel("discounted return at t = 0")
     ax.set_title("Patience test (squares: tutorial's gammas, with the winner)")
     ax.legend(loc="upper left", fontsize=8)
-    save_figure(report, fig, out, "discounting")
+    report["figures"].append(save_figure(fig, out, "discounting"))
 
 
 # %% [markdown]
@@ -230,23 +231,26 @@ def verdicts(pt: dict, flip: dict, report) -> None:
     others = [["A" if a > b else "B" for a, b in pt[k]] for k in ("closed", "sim", "Q")]
     agree = all(w == winners for w in others)
     margin = np.abs(pt["rec"][:, 0] - pt["rec"][:, 1])
-    verdict(report, "the tutorial's patience-test winners at gamma 0.5/0.9/0.99 "
-            f"({'/'.join(winners)}) match closed form, simulation and value iteration",
-            agree, "exact (deterministic)",
-            f"smallest |G_A - G_B| = {margin.min():.4f} at "
-            f"gamma={PATIENCE_GAMMAS[int(np.argmin(margin))]}")
+    report["verdicts"].append(verdict(
+        "the tutorial's patience-test winners at gamma 0.5/0.9/0.99 "
+        f"({'/'.join(winners)}) match closed form, simulation and value iteration",
+        agree, "exact (deterministic)",
+        f"smallest |G_A - G_B| = {margin.min():.4f} at "
+        f"gamma={PATIENCE_GAMMAS[int(np.argmin(margin))]}"))
     shows = len(set(winners)) > 1 and winners[0] == "A"
-    verdict(report, "the printed patience test shows the crossover (A at low gamma 0.5, B at "
-            "high gamma)", shows, "exact (deterministic)",
-            f"winners {'/'.join(winners)}; crossover at gamma*={flip['flip']:.4f} < 0.5, "
-            f"so gamma=0.5 already prefers B (A={pt['rec'][0, 0]:.4f} < B={pt['rec'][0, 1]:.4f})")
+    report["verdicts"].append(verdict(
+        "the printed patience test shows the crossover (A at low gamma 0.5, B at "
+        "high gamma)", shows, "exact (deterministic)",
+        f"winners {'/'.join(winners)}; crossover at gamma*={flip['flip']:.4f} < 0.5, "
+        f"so gamma=0.5 already prefers B (A={pt['rec'][0, 0]:.4f} < B={pt['rec'][0, 1]:.4f})"))
     grid, pol = flip["grid"], flip["policy"]
     inner = (grid > 0) & (np.abs(grid - flip["flip"]) > 1e-3)
     ok = bool(np.all(pol[inner & (grid < flip["flip"])] == 0)
               and np.all(pol[inner & (grid > flip["flip"])] == 1))
-    verdict(report, "impatient agents (low gamma) prefer the small-soon reward, patient ones "
-            "(high gamma) the large-later one", ok, "exact (value iteration on 4001 gammas)",
-            f"A optimal for 0 < gamma < {flip['flip']:.4f}, B above")
+    report["verdicts"].append(verdict(
+        "impatient agents (low gamma) prefer the small-soon reward, patient ones "
+        "(high gamma) the large-later one", ok, "exact (value iteration on 4001 gammas)",
+        f"A optimal for 0 < gamma < {flip['flip']:.4f}, B above"))
 
 
 # %%
@@ -255,16 +259,16 @@ DESCRIPTION = "Discounted value of delayed rewards and the patience test's cross
 
 def main(argv: list[str] | None = None) -> dict:
     args = parse_args(argv, "discounting", DESCRIPTION, seeds=1000, episodes=1)
-    out = out_dir(args)
+    out = args.out
     report = new_report()
     values = delay_table()
     pt = patience_tests(args, report)
     flip = flip_point(pt["model"])
     plot(values, flip, pt, out, report)
-    save_arrays(report, out / "discounting", delay_table=values, table_gammas=TABLE_GAMMAS,
-                delays=DELAYS, patience_gammas=PATIENCE_GAMMAS, patience_recursion=pt["rec"],
-                patience_sim=pt["sim"], gamma_grid=flip["grid"], policy=flip["policy"],
-                flip=flip["flip"])
+    report["data"] += save_results(
+        out, "discounting", delay_table=values, table_gammas=TABLE_GAMMAS, delays=DELAYS,
+        patience_gammas=PATIENCE_GAMMAS, patience_recursion=pt["rec"], patience_sim=pt["sim"],
+        gamma_grid=flip["grid"], policy=flip["policy"], flip=flip["flip"])
     verdicts(pt, flip, report)
     return finish(args, report)
 

@@ -36,7 +36,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent if "__file__" in globals() else Path.cwd()))
 
-import _common_b as C  # noqa: E402
+import _common as C  # noqa: E402
 
 import jaxgrid  # noqa: E402
 from jaxgrid import stats  # noqa: E402
@@ -86,16 +86,19 @@ def tables(res, test_returns, eps_table) -> None:
     rows = []
     for b in range(0, E - block + 1, block):
         rows.append([f"{b}-{b + block - 1}"]
-                    + [C.fmt_ci(res.returns[k, :, b:b + block].mean(-1)) for k in range(4)])
+                    + [C.fmt_ci(*stats.mean_ci(res.returns[k, :, b:b + block].mean(-1)))
+                       for k in range(4)])
     C.print_table(f"Average reward per {block}-episode block ({res.n_seeds} seeds, mean "
                   "[95% CI])", ["episodes", *NAMES], rows)
     rows = [
         ["mean epsilon", *(f"{eps_table[k].mean():.3f}" for k in range(4))],
-        ["total exploration actions", *(C.fmt_ci(res.explore_counts[k], 0) for k in range(4))],
-        ["total steps", *(C.fmt_ci(res.lengths[k].sum(-1), 0) for k in range(4))],
-        ["avg training reward (all)", *(C.fmt_ci(res.returns[k].mean(-1)) for k in range(4))],
+        ["total exploration actions",
+         *(C.fmt_ci(*stats.mean_ci(res.explore_counts[k]), 0) for k in range(4))],
+        ["total steps", *(C.fmt_ci(*stats.mean_ci(res.lengths[k].sum(-1)), 0) for k in range(4))],
+        ["avg training reward (all)",
+         *(C.fmt_ci(*stats.mean_ci(res.returns[k].mean(-1))) for k in range(4))],
         [f"greedy test reward ({TEST_EPISODES} ep.)",
-         *(C.fmt_ci(test_returns[k]) for k in range(4))],
+         *(C.fmt_ci(*stats.mean_ci(test_returns[k])) for k in range(4))],
         ["greedy test optimal (0.95)",
          *(C.fmt_rate(int(np.isclose(test_returns[k], OPTIMAL_RETURN, atol=1e-4).sum()),
                       res.n_seeds) for k in range(4))],
@@ -227,8 +230,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     out = verdicts(res, test_returns, eps_table, figs)
     C.save_results(args.out, "epsilon_decay", res, greedy_test_returns=test_returns,
                    epsilon=eps_table)
-    C.finish(args)
-    return {"result": res, "test": test, "verdicts": out, "figures": figs}
+    return C.finish(args, {"result": res, "test": test, "verdicts": out, "figures": figs})
 
 
 if __name__ == "__main__":

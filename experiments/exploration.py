@@ -34,22 +34,24 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from _common import (  # noqa: E402
-    binom_ci,
     finish,
     fmt_ci,
+    fmt_rate,
     holm,
     new_report,
-    out_dir,
     parse_args,
+    print_table,
     save_figure,
-    save_result,
+    save_results,
+    set_plot_style,
     sig,
-    table,
     verdict,
 )
 
 import jaxgrid  # noqa: E402
 from jaxgrid import solvers, stats  # noqa: E402
+
+set_plot_style()
 
 EPSILONS = [0.0, 0.1, 0.3, 1.0]
 ALPHA, GAMMA, MAX_STEPS = 0.1, 0.99, 50
@@ -87,7 +89,7 @@ def train_all(args, report, *, q_init: float = 0.0, epsilons=EPSILONS, n_seeds=N
     )
     print(f"trained {result.returns.shape[0]} x {result.n_seeds} agents (Q0={q_init}), "
           f"{result.total_steps:,} steps in {result.wall_time:.1f} s")
-    save_result(report, result, Path(args.out) / name)
+    report["data"] += save_results(args.out, name, result)
     return result
 
 
@@ -111,18 +113,16 @@ def summary_table(result, last: int, optimum: float) -> dict:
     rows = []
     for i, eps in enumerate(result.coords["epsilon"]):
         k = int(is_opt[i].sum())
-        plo, phi = binom_ci(k, n)
         rows.append([
             f"{eps:.1f}",
-            fmt_ci(*(c[i] for c in s["f"])),
+            fmt_ci(*(c[i] for c in s["f"]), 4),
             fmt_ci(*(c[i] for c in s["v"]), 2),
             fmt_ci(*(c[i] for c in s["e"]), 1),
-            f"{k / n:.3f} [{plo:.3f}, {phi:.3f}]",
+            fmt_rate(k, n),
         ])
-    print(f"\n=== Exploration vs Exploitation (Q0={result.config['q_init']}; "
-          f"mean [95% CI] over {n} seeds) ===")
-    print(table(["eps", f"avg reward (last {last})", "states visited", "exploration actions",
-                 "greedy policy optimal"], rows))
+    print_table(f"Exploration vs Exploitation (Q0={result.config['q_init']}; mean [95% CI] "
+                f"over {n} seeds)", ["eps", f"avg reward (last {last})", "states visited",
+                                     "exploration actions", "greedy policy optimal"], rows)
     return s
 
 
@@ -155,7 +155,7 @@ def plot_curves(result, optimum: float, out: Path, report) -> None:
     axes[1].set_ylim(0.85, 0.96)
     axes[1].legend(loc="lower right")
     axes[1].set_title("Zoom: last 200 episodes, epsilon < 1")
-    save_figure(report, fig, out, "learning_curves")
+    report["figures"].append(save_figure(fig, out, "learning_curves"))
 
 
 def plot_final(s: dict, optimum: float, out: Path, report) -> None:
@@ -180,7 +180,7 @@ def plot_final(s: dict, optimum: float, out: Path, report) -> None:
         ax.set_xticklabels(labels[:k])
         ax.set_xlabel("epsilon")
         ax.set_ylabel(ylabel)
-    save_figure(report, fig, out, "final_reward_states")
+    report["figures"].append(save_figure(fig, out, "final_reward_states"))
 
 
 # %% [markdown]
@@ -199,18 +199,17 @@ def verdict_sweet_spot(s: dict, report, label: str = "") -> None:
     p_adj = holm([t.pvalue for t in tests])
     print(f"\n{label}epsilon=0.1 vs others on last-100 reward (paired, one-sided H1: 0.1 better):")
     for i, t, pa in zip(others, tests, p_adj, strict=True):
-        print(f"  0.1 - {EPSILONS[i]}: diff = {fmt_ci(t.mean_diff, t.lo, t.hi)}, "
+        print(f"  0.1 - {EPSILONS[i]}: diff = {fmt_ci(t.mean_diff, t.lo, t.hi, 4)}, "
               f"p(Holm) = {pa:.3g}, d_z = {t.cohens_dz:.2f}")
     worst = int(np.argmax(p_adj))
     t_w = tests[worst]
-    verdict(
-        report,
+    report["verdicts"].append(verdict(
         f"{label}epsilon=0.1 is the sweet spot (best last-100 reward of {{0, 0.1, 0.3, 1.0}})",
         bool(np.all(p_adj < 0.05)),
         float(p_adj.max()),
         f"0.1 minus eps={EPSILONS[others[worst]]}: {t_w.mean_diff:+.4f} "
         f"[{t_w.lo:+.4f}, {t_w.hi:+.4f}]; best eps = {EPSILONS[int(np.argmax(s['f'][0]))]}",
-    )
+    ))
 
 
 # %% [markdown]
@@ -232,20 +231,18 @@ def verdict_greedy(s: dict, report, label: str = "") -> None:
           f"(epsilon=0.1: {s['v'][0][i1]:.2f}); {s['is_opt'][i0].mean():.1%} of its greedy "
           f"policies are optimal (epsilon=0.1: {s['is_opt'][i1].mean():.1%}).")
     no_var = "n/a (no variance: equal in every seed)"
-    verdict(
-        report,
+    report["verdicts"].append(verdict(
         f"{label}epsilon=0 misses better strategies (lower last-100 reward than epsilon=0.1)",
         sig(t_r.pvalue),
         float(t_r.pvalue) if np.isfinite(t_r.pvalue) else no_var,
         f"eps0 - eps0.1 = {t_r.mean_diff:+.4f} [{t_r.lo:+.4f}, {t_r.hi:+.4f}]",
-    )
-    verdict(
-        report,
+    ))
+    report["verdicts"].append(verdict(
         f"{label}epsilon=0 visits fewer states than epsilon=0.1",
         sig(t_s.pvalue),
         float(t_s.pvalue) if np.isfinite(t_s.pvalue) else no_var,
         f"eps0 - eps0.1 = {t_s.mean_diff:+.2f} [{t_s.lo:+.2f}, {t_s.hi:+.2f}] states",
-    )
+    ))
 
 
 # %% [markdown]
@@ -268,7 +265,7 @@ DESCRIPTION = "Epsilon-greedy Q-learning for epsilon in {0, 0.1, 0.3, 1.0} acros
 
 def main(argv: list[str] | None = None) -> dict:
     args = parse_args(argv, "exploration", DESCRIPTION, seeds=1000, episodes=500)
-    out = out_dir(args)
+    out = args.out
     report = new_report()
     last = min(100, args.episodes)
     optimum = optimal_start_return()

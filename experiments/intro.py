@@ -40,11 +40,10 @@ from _common import (  # noqa: E402
     fmt_ci,
     grid_heatmap,
     new_report,
-    out_dir,
     parse_args,
-    save_arrays,
     save_figure,
-    save_result,
+    save_results,
+    set_plot_style,
     sig,
     verdict,
 )
@@ -53,6 +52,8 @@ from scipy import stats as sst  # noqa: E402
 
 import jaxgrid  # noqa: E402
 from jaxgrid import solvers, stats  # noqa: E402
+
+set_plot_style()
 
 ENV = jaxgrid.make("simple")
 PARAMS = ENV.default_params()
@@ -114,9 +115,10 @@ def quick_test(report) -> None:
     print(f"After down: {ours[2][0]}, reward={ours[2][1]}")
     same = all(tuple(o[0]) == tuple(t[0]) and (o[1] is None or abs(o[1] - t[1]) < 1e-6)
                for o, t in zip(ours, ref, strict=True))
-    verdict(report, "jaxgrid's SimpleGridWorld reproduces the tutorial's quick test "
-            "(start, right, down, rewards)", same, "exact (deterministic)",
-            f"jaxgrid {[o[0] for o in ours]} vs tutorial {[t[0] for t in ref]}")
+    report["verdicts"].append(verdict(
+        "jaxgrid's SimpleGridWorld reproduces the tutorial's quick test "
+        "(start, right, down, rewards)", same, "exact (deterministic)",
+        f"jaxgrid {[o[0] for o in ours]} vs tutorial {[t[0] for t in ref]}"))
 
     model = ENV.model()
     V, _, _ = solvers.value_iteration(model.P, model.R, model.terminal, 1.0)
@@ -125,9 +127,10 @@ def quick_test(report) -> None:
     print(f"Optimal undiscounted return from the start (value iteration, gamma=1): {best:.4f}; "
           f"a k-step path earns 1 - 0.01 (k - 1): k=6 -> {path_return[6]:.2f}, "
           f"k=100 -> {path_return[100]:.2f}")
-    verdict(report, "the shortest path takes 6 steps and earns 1.0 - 0.05 = 0.95",
-            bool(abs(best - 0.95) < 1e-5), "exact (value iteration)",
-            f"V*(start) = {best:.4f}")
+    report["verdicts"].append(verdict(
+        "the shortest path takes 6 steps and earns 1.0 - 0.05 = 0.95",
+        bool(abs(best - 0.95) < 1e-5), "exact (value iteration)",
+        f"V*(start) = {best:.4f}"))
 
 
 # %% [markdown]
@@ -158,7 +161,7 @@ def tutorial_rl_demo() -> tuple[list[float], int]:
 def rl_demo(args, report) -> dict:
     res = jaxgrid.train(ENV, epsilon=1.0, _learn=False, n_episodes=DEMO_EPISODES,
                         max_steps=DEMO_STEPS, n_seeds=args.seeds, seed=0)
-    save_result(report, res, Path(args.out) / "rl_demo_random")
+    report["data"] += save_results(args.out, "rl_demo_random", res)
     model = ENV.model()
     uniform = np.full((S, A), 1.0 / A)
     exact = float(np.asarray(solvers.finite_horizon_evaluation(
@@ -174,7 +177,7 @@ def rl_demo(args, report) -> dict:
           f"{DEMO_EPISODES} episodes of <= {DEMO_STEPS} steps) ===")
     print(f"Episodes run: {DEMO_EPISODES} per seed")
     print(f"Total steps: {fmt_ci(*stats.mean_ci(total), 2)} (tutorial's draw: {tut_total})")
-    print(f"Episode reward: {fmt_ci(*stats.mean_ci(r.reshape(-1)))} (exact expectation "
+    print(f"Episode reward: {fmt_ci(*stats.mean_ci(r.reshape(-1)), 4)} (exact expectation "
           f"{exact:.4f}); median {np.median(r):.2f}")
     print(f"P(reach the goal within {DEMO_STEPS} steps): "
           f"{fmt_ci(*stats.mean_ci(reached.reshape(-1).astype(float)), 3)}")
@@ -182,9 +185,10 @@ def rl_demo(args, report) -> dict:
           "those rewards among all seeds' episodes: "
           f"{[f'{sst.percentileofscore(r.reshape(-1), x):.0f}%' for x in tut_rewards]}")
     t = sst.ttest_1samp(r.mean(axis=1), exact)
-    verdict(report, "jaxgrid's random-agent episodes match the exact expected 20-step return",
-            bool(t.pvalue >= 0.05), float(t.pvalue),
-            f"MC {r.mean():.4f} vs exact {exact:.4f}")
+    report["verdicts"].append(verdict(
+        "jaxgrid's random-agent episodes match the exact expected 20-step return",
+        bool(t.pvalue >= 0.05), float(t.pvalue),
+        f"MC {r.mean():.4f} vs exact {exact:.4f}"))
     return {"returns": r, "total": total, "exact": exact, "tutorial": tut_rewards,
             "tutorial_total": tut_total}
 
@@ -213,7 +217,7 @@ def plot_rl_demo(d: dict, out: Path, report) -> None:
     ax.set_ylabel("seeds")
     ax.set_title("rl_demo's 'Total steps' across seeds")
     ax.legend()
-    save_figure(report, fig, out, "rl_demo_distribution")
+    report["figures"].append(save_figure(fig, out, "rl_demo_distribution"))
 
 
 # %% [markdown]
@@ -262,8 +266,8 @@ def visitation_study(args, report) -> dict:
                             n_seeds=args.seeds, seed=0, **TRAIN)
     print(f"\ntrained {args.seeds} agents ({args.episodes} episodes, epsilon=0.2) in "
           f"{trained.wall_time:.1f} s; mean return of the last 100 episodes "
-          f"{fmt_ci(*stats.mean_ci(trained.final_return(min(100, args.episodes))))}")
-    save_result(report, trained, Path(args.out) / "trained_agents")
+          f"{fmt_ci(*stats.mean_ci(trained.final_return(min(100, args.episodes))), 4)}")
+    report["data"] += save_results(args.out, "trained_agents", trained)
     greedy = jnp.asarray(trained.greedy_policy(), jnp.int32)  # [seeds, S], first-max ties
     keys = jax.random.split(jax.random.PRNGKey(1), 3 * args.seeds * ROLLOUT_EPISODES)
     keys = keys.reshape(3, args.seeds, ROLLOUT_EPISODES, -1)
@@ -271,8 +275,8 @@ def visitation_study(args, report) -> dict:
     c_random = np.asarray(visitation(greedy, jnp.float32(1.0), keys[1]))
     c_random2 = np.asarray(visitation(greedy, jnp.float32(1.0), keys[2]))
     c_greedy = np.asarray(visitation(greedy, jnp.float32(0.0), keys[0]))
-    save_arrays(report, Path(args.out) / "visitation", trained=c_trained, random=c_random,
-                random_repeat=c_random2, greedy=c_greedy)
+    report["data"] += save_results(args.out, "visitation", trained=c_trained, random=c_random,
+                                   random_repeat=c_random2, greedy=c_greedy)
     return {"trained": c_trained, "random": c_random, "random2": c_random2, "greedy": c_greedy}
 
 
@@ -307,11 +311,12 @@ def visitation_report(v: dict, report) -> None:
     print(f"total-variation distance to the random agent's visitation: trained "
           f"{fmt_ci(*stats.mean_ci(d_tr), 3)}, second random sample (noise floor) "
           f"{fmt_ci(*stats.mean_ci(d_noise), 3)}")
-    verdict(report, "the data an RL agent sees depends on its actions (a trained agent's "
-            "state distribution differs from a random agent's beyond sampling noise)",
-            bool(sig(t.pvalue) and t.mean_diff > 0), float(t.pvalue),
-            f"TV(trained, random) - TV(random, random') = {t.mean_diff:+.3f} "
-            f"[{t.lo:+.3f}, {t.hi:+.3f}], d_z = {t.cohens_dz:.2f}")
+    report["verdicts"].append(verdict(
+        "the data an RL agent sees depends on its actions (a trained agent's "
+        "state distribution differs from a random agent's beyond sampling noise)",
+        bool(sig(t.pvalue) and t.mean_diff > 0), float(t.pvalue),
+        f"TV(trained, random) - TV(random, random') = {t.mean_diff:+.3f} "
+        f"[{t.lo:+.3f}, {t.hi:+.3f}], d_z = {t.cohens_dz:.2f}"))
 
 
 def plot_visitation(v: dict, out: Path, report) -> None:
@@ -330,7 +335,7 @@ def plot_visitation(v: dict, out: Path, report) -> None:
         ax.text(SIZE - 1, SIZE - 1, "\n\ngoal", ha="center", va="top", fontsize=7, color="C3")
     fig.suptitle("Which states does the agent see? The data distribution depends on the "
                  "policy", fontsize=12)
-    save_figure(report, fig, out, "state_visitation")
+    report["figures"].append(save_figure(fig, out, "state_visitation"))
 
 
 # %%
@@ -342,7 +347,7 @@ DESCRIPTION = (
 
 def main(argv: list[str] | None = None) -> dict:
     args = parse_args(argv, "intro", DESCRIPTION, seeds=1000, episodes=1000)
-    out = out_dir(args)
+    out = args.out
     report = new_report()
     quick_test(report)
     d = rl_demo(args, report)

@@ -61,7 +61,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent if "__file__" in globals() else Path.cwd()))
 
-import _common_b as C  # noqa: E402
+import _common as C  # noqa: E402
 
 import jaxgrid  # noqa: E402
 from jaxgrid import algorithms, solvers, stats  # noqa: E402
@@ -261,8 +261,9 @@ def print_tables(m, wall, size) -> None:
             g, lo, hi = d["gap_ci"]
             k = int((d["reach"] >= 0).sum())
             rows.append([rank, a, f"{n}x{ep}", f"{g:.3f} [{lo:.3f}, {hi:.3f}]",
-                         C.fmt_ci(d["greedy_gap"]), C.fmt_rate(k, len(d["reach"])),
-                         f"{np.median(d['episodes']):.0f}", C.fmt_ci(d["episodes"], 1),
+                         C.fmt_ci(*stats.mean_ci(d["greedy_gap"])),
+                         C.fmt_rate(k, len(d["reach"])), f"{np.median(d['episodes']):.0f}",
+                         C.fmt_ci(*stats.mean_ci(d["episodes"]), 1),
                          f"{wall[group][a]:.1f}", ", ".join(ties) or "-"])
         C.print_table(
             f"{name}: ranking by final gap (G*={ref['opt']:.3f}, G_random={ref['rand']:.3f}, "
@@ -404,8 +405,8 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     C.save_results(args.out, "landscape", None, **{
         f"{n}_{a}_{k}": m[n][a][k] for n in list(m) for a, _, _ in active(m)
         for k in ("episodes", "gap", "greedy_gap")})
-    C.finish(args)
-    return {"metrics": m, "verdicts": out, "figures": figs, "wall": wall, "sizes": size}
+    return C.finish(args, {"metrics": m, "verdicts": out, "figures": figs, "wall": wall,
+                           "sizes": size})
 
 
 if __name__ == "__main__":

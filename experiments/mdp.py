@@ -39,18 +39,19 @@ from _common import (  # noqa: E402
     finish,
     fmt_ci,
     new_report,
-    out_dir,
     parse_args,
-    save_arrays,
+    print_table,
     save_figure,
-    save_result,
-    table,
+    save_results,
+    set_plot_style,
     verdict,
 )
 from scipy.stats import ttest_1samp  # noqa: E402
 
 import jaxgrid  # noqa: E402
 from jaxgrid import solvers, stats  # noqa: E402
+
+set_plot_style()
 
 ENV = jaxgrid.make("explicit")
 MODEL = ENV.model()
@@ -114,7 +115,7 @@ def simulate(args, report) -> dict[str, np.ndarray]:
         )
         assert res.explore_counts.max() == 0  # epsilon = 0: the fixed policy only
         per_seed[name] = res.discounted_returns.mean(axis=-1)  # (gamma, seed)
-        save_result(report, res, Path(args.out) / f"mc_{name.lower().replace(' ', '_')}")
+        report["data"] += save_results(args.out, f"mc_{name.lower().replace(' ', '_')}", res)
     return per_seed
 
 
@@ -131,12 +132,12 @@ def mc_table(per_seed: dict, args) -> None:
                 p_text = f"deterministic (|diff| {abs(m - ex20[k]):.0e})"
             else:
                 p_text = f"{ttest_1samp(x, ex20[k]).pvalue:.3f}"
-            rows.append([name, fmt_ci(m, lo, hi), f"[{q025:.2f}, {q975:.2f}]",
+            rows.append([name, fmt_ci(m, lo, hi, 4), f"[{q025:.2f}, {q975:.2f}]",
                          f"{ex20[k]:.4f}", f"{exinf[k]:.4f}", p_text])
-        print(f"\n=== MDP Policy Comparison (gamma={gamma}; {args.seeds} seeds x "
-              f"{args.episodes} episodes of <= {HORIZON} steps) ===")
-        print(table(["policy", "avg return, mean [95% CI]", "one run (95% range)",
-                     f"exact {HORIZON}-step", "exact infinite", "p (MC = exact)"], rows))
+        print_table(f"MDP Policy Comparison (gamma={gamma}; {args.seeds} seeds x "
+                    f"{args.episodes} episodes of <= {HORIZON} steps)",
+                    ["policy", "avg return, mean [95% CI]", "one run (95% range)",
+                     f"exact {HORIZON}-step", "exact infinite", "p (MC = exact)"], rows)
     print("('one run' is the spread of the single number the tutorial prints; "
           "p tests the MC mean against the exact 20-step value.)")
 
@@ -165,7 +166,7 @@ def plot_mc(per_seed: dict, out: Path, report) -> None:
             ax.legend(fontsize=7, loc="upper left")
     fig.suptitle(f"The tutorial's simulation (1000 episodes, <= {HORIZON} steps) repeated for "
                  f"{len(x)} seeds: spread of the printed number", y=0.99)
-    save_figure(report, fig, out, "mc_returns")
+    report["figures"].append(save_figure(fig, out, "mc_returns"))
 
 
 # %% [markdown]
@@ -282,7 +283,7 @@ def plot_switch(sw: dict, out: Path, report) -> None:
     ax.set_ylabel("V(start), exact, infinite horizon (log scale)")
     ax.set_title("ExplicitMDP: value of each policy from the start vs gamma")
     ax.legend(loc="upper left", fontsize=8)
-    save_figure(report, fig, out, "value_vs_gamma")
+    report["figures"].append(save_figure(fig, out, "value_vs_gamma"))
 
 
 # %% [markdown]
@@ -313,13 +314,15 @@ def verdicts(per_seed: dict, sw: dict, report) -> None:
               f"(MC {per_seed['Always safe'][gi].mean():.3f}, exact {ex[safe]:.3f}): "
               f"Welch t = {t.statistic:.1f}, p = {t.pvalue:.3g}, Hedges g = {t.hedges_g:.1f}")
     best, t = results[GAMMA_TUTORIAL]
-    verdict(report, "high gamma (0.9): the risky approach is worth it",
-            bool(t.mean_diff > 0 and t.pvalue < 0.05), float(t.pvalue),
-            f"{NAMES[best]} - Always safe = {t.mean_diff:+.3f}")
+    report["verdicts"].append(verdict(
+        "high gamma (0.9): the risky approach is worth it",
+        bool(t.mean_diff > 0 and t.pvalue < 0.05), float(t.pvalue),
+        f"{NAMES[best]} - Always safe = {t.mean_diff:+.3f}"))
     best, t = results[GAMMA_LOW]
-    verdict(report, "low gamma (0.3): the safe path wins",
-            bool(t.mean_diff < 0 and t.pvalue < 0.05), float(t.pvalue),
-            f"Always safe - {NAMES[best]} = {-t.mean_diff:+.3f}")
+    report["verdicts"].append(verdict(
+        "low gamma (0.3): the safe path wins",
+        bool(t.mean_diff < 0 and t.pvalue < 0.05), float(t.pvalue),
+        f"Always safe - {NAMES[best]} = {-t.mean_diff:+.3f}"))
     pol = sw["policy"]
     low = sw["gammas"] < sw["switch"][0] if sw["switch"] else np.ones(len(pol), bool)
     risky_start_low = bool(np.all(pol[low, 0] == RISKY))
@@ -328,10 +331,11 @@ def verdicts(per_seed: dict, sw: dict, report) -> None:
           f"optimal first action is {'risky' if risky_start_low else 'mixed'}; above it, "
           f"{'safe' if safe_start_high else 'mixed'} (then risky in state 1). The direction "
           "is the reverse of the claim: the impatient agent grabs the risky +5 now.")
-    verdict(report, "the optimal policy switches from safe (low gamma) to risky (high gamma)",
-            bool(not risky_start_low), "exact (value iteration over the gamma grid)",
-            f"risky first action for all gamma < {sw['switch'][0]:.4f}, safe first above; "
-            "'always safe' never optimal")
+    report["verdicts"].append(verdict(
+        "the optimal policy switches from safe (low gamma) to risky (high gamma)",
+        bool(not risky_start_low), "exact (value iteration over the gamma grid)",
+        f"risky first action for all gamma < {sw['switch'][0]:.4f}, safe first above; "
+        "'always safe' never optimal"))
 
 
 # %%
@@ -343,7 +347,7 @@ DESCRIPTION = (
 
 def main(argv: list[str] | None = None) -> dict:
     args = parse_args(argv, "mdp", DESCRIPTION, seeds=1000, episodes=1000)
-    out = out_dir(args)
+    out = args.out
     report = new_report()
     per_seed = simulate(args, report)
     mc_table(per_seed, args)
@@ -351,7 +355,7 @@ def main(argv: list[str] | None = None) -> dict:
     sw = switch_points()
     print_switch(sw)
     plot_switch(sw, out, report)
-    save_arrays(report, out / "switch", **{k: np.asarray(v) for k, v in sw.items()})
+    report["data"] += save_results(out, "switch", **{k: np.asarray(v) for k, v in sw.items()})
     verdicts(per_seed, sw, report)
     return finish(args, report)
 

@@ -32,7 +32,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent if "__file__" in globals() else Path.cwd()))
 
-import _common_b as C  # noqa: E402
+import _common as C  # noqa: E402
 
 import jaxgrid  # noqa: E402
 from jaxgrid import solvers, stats  # noqa: E402
@@ -64,8 +64,8 @@ def progress_table(res: jaxgrid.Result) -> None:
         if i >= res.n_episodes:
             continue
         j = min(i + 100, res.n_episodes)
-        rows.append([f"{i}-{j - 1}", C.fmt_ci(res.returns[:, i:j].mean(-1)),
-                     C.fmt_ci(res.lengths[:, i:j].mean(-1), 2)])
+        rows.append([f"{i}-{j - 1}", C.fmt_ci(*stats.mean_ci(res.returns[:, i:j].mean(-1))),
+                     C.fmt_ci(*stats.mean_ci(res.lengths[:, i:j].mean(-1)), 2)])
     C.print_table(f"Q-learning training ({res.n_seeds} seeds, mean [95% CI])",
                   ["episodes", "avg reward", "avg steps"], rows)
 
@@ -120,8 +120,9 @@ def plot_policy(env, res, steps, optimal, out: Path) -> Path:
                   path=path, optimal=optimal)
     good = optimal[np.arange(env.n_states), pol].mean(0)
     good[env.goal_state] = np.nan
-    C.plot_values(axes[1], env, good, "fraction of seeds whose greedy action is optimal",
-                  vmin=0, vmax=1, fmt=".0%", label="fraction of seeds")
+    C.grid_heatmap(axes[1], good.reshape(env.grid_shape),
+                   "fraction of seeds whose greedy action is optimal", vmin=0, vmax=1,
+                   fmt=".0%", label="fraction of seeds", nan_text="G")
     bins = np.arange(-1, max(8, steps.max()) + 2) - 0.5
     axes[2].hist(np.where(steps < 0, -1, steps), bins=bins, color="tab:blue")
     axes[2].axvline(6, color="k", ls=":", label="optimal: 6 steps")
@@ -165,13 +166,15 @@ def plot_values(env, res, V, out: Path) -> Path:
     learned = maxq.mean(0)
     fig, axes = plt.subplots(1, 3, figsize=(14, 4), layout="constrained")
     lo, hi = min(learned[:-1].min(), V[:-1].min()), 1.0
-    C.plot_values(axes[0], env, learned, f"learned max_a Q, mean of {res.n_seeds} seeds",
-                  vmin=lo, vmax=hi)
-    C.plot_values(axes[1], env, V, "Q* (value iteration): max_a Q*", vmin=lo, vmax=hi)
+    shape = env.grid_shape
+    C.grid_heatmap(axes[0], learned.reshape(shape),
+                   f"learned max_a Q, mean of {res.n_seeds} seeds", vmin=lo, vmax=hi)
+    C.grid_heatmap(axes[1], V.reshape(shape), "Q* (value iteration): max_a Q*", vmin=lo,
+                   vmax=hi)
     bias = learned - V
     big = float(np.abs(bias).max()) or 1.0
-    C.plot_values(axes[2], env, bias, "learned - Q* (negative: under-learned)", vmin=-big,
-                  vmax=big, fmt="+.3f", cmap="RdBu")
+    C.grid_heatmap(axes[2], bias.reshape(shape), "learned - Q* (negative: under-learned)",
+                   vmin=-big, vmax=big, fmt="+.3f", cmap="RdBu")
     fig.suptitle("Max-Q per state; goal is terminal (0). Rarely visited corners stay low.")
     return C.save_figure(fig, out, "q_values")
 
@@ -194,7 +197,8 @@ def verdicts(env, res, steps, optimal, figs) -> list[dict[str, Any]]:
         k / n >= RATE and C.rate_test(k, n, RATE) < C.ALPHA, C.rate_test(k, n, RATE),
         f"{C.fmt_rate(k, n)} of seeds",
         why=f"threshold {RATE:.0%} of seeds; over all 15 non-goal cells the greedy action "
-            f"is Q*-optimal in {C.fmt_ci(on_opt)} of cells per seed", figure=figs["policy"]))
+            f"is Q*-optimal in {C.fmt_ci(*stats.mean_ci(on_opt))} of cells per seed",
+        figure=figs["policy"]))
 
     maxq = res.q.max(-1)
     pairs = np.asarray(monotone_pairs(env))
@@ -226,7 +230,7 @@ def verdicts(env, res, steps, optimal, figs) -> list[dict[str, Any]]:
         "Q-values decrease smoothly toward the start (whole grid)",
         kg / n >= RATE and C.rate_test(kg, n, RATE) < C.ALPHA, C.rate_test(kg, n, RATE),
         f"{C.fmt_rate(kg, n)} of seeds monotone over all {len(pairs)} neighbour pairs; "
-        f"{C.fmt_ci(ok_pairs.mean(-1))} of pairs per seed",
+        f"{C.fmt_ci(*stats.mean_ci(ok_pairs.mean(-1)))} of pairs per seed",
         why=f"weakest pairs: {worst_txt}; cells off the greedy path are rarely visited with "
             "epsilon=0.2, so their values stay below Q* (see the learned - Q* panel)",
         figure=figs["q_values"]))
@@ -273,8 +277,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
             "q_values": plot_values(env, res, V, args.out)}
     out = verdicts(env, res, steps, optimal, figs)
     C.save_results(args.out, "q_learning_demo", res, greedy_steps=steps, q_star=Q)
-    C.finish(args)
-    return {"result": res, "verdicts": out, "figures": figs}
+    return C.finish(args, {"result": res, "verdicts": out, "figures": figs})
 
 
 if __name__ == "__main__":

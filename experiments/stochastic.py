@@ -44,7 +44,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent if "__file__" in globals() else Path.cwd()))
 
-import _common_b as C  # noqa: E402
+import _common as C  # noqa: E402
 
 import jaxgrid  # noqa: E402
 from jaxgrid import solvers, stats  # noqa: E402
@@ -133,7 +133,7 @@ def curve_table(res, p_values) -> None:
     rows = []
     for b in range(0, E - block + 1, block):
         rows.append([f"{b}-{b + block - 1}"]
-                    + [C.fmt_ci(res.returns[j, :, b:b + block].mean(-1)) for j in
+                    + [C.fmt_ci(*stats.mean_ci(res.returns[j, :, b:b + block].mean(-1))) for j in
                        range(len(p_values))])
     C.print_table(f"(a) Average reward per {block}-episode block ({res.n_seeds} seeds, mean "
                   "[95% CI])", ["episodes", *(f"p_success={p}" for p in p_values)], rows)
@@ -346,9 +346,10 @@ def dense_verdict(d, figure: Path) -> dict[str, Any]:
 def dense_table(d) -> None:
     rows = []
     for j, p in enumerate(d["p"]):
-        rows.append([f"{p:.4f}", C.fmt_ci(d["final"][j]), C.fmt_ci(d["spread"][j]),
-                     f"{d['spread_star'][j]:.4f}", f"{d['v_star'][j]:.4f}",
-                     C.fmt_ci(d["regret"][j], 4), f"{(d['regret'][j] <= REGRET_TOL).mean():.3f}"])
+        rows.append([f"{p:.4f}", C.fmt_ci(*stats.mean_ci(d["final"][j])),
+                     C.fmt_ci(*stats.mean_ci(d["spread"][j])), f"{d['spread_star'][j]:.4f}",
+                     f"{d['v_star'][j]:.4f}", C.fmt_ci(*stats.mean_ci(d["regret"][j]), 4),
+                     f"{(d['regret'][j] <= REGRET_TOL).mean():.3f}"])
     C.print_table(f"Dense sweep ({d['res'].n_seeds} seeds x {d['res'].n_episodes} episodes)",
                   ["p_success", f"final return (last {d['tail']})", "Q spread (learned)",
                    "Q* spread", "V*(start)", "regret", "frac optimal"], rows)
@@ -368,17 +369,18 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     T = ex["T"][0]
     spread = q_spread(res.q, T)
     whole = res.q.max((-1, -2)) - res.q.min((-1, -2))
+    tail = max(1, res.n_episodes // 10)
     rows = [
         ["episodes to 95% of rise", *(f"{t} [{np.percentile(b, 2.5):.0f}, "
                                       f"{np.percentile(b, 97.5):.0f}]"
                                       for t, b in zip(conv_point, conv_boot, strict=True))],
-        ["final reward (last 10%)", *(C.fmt_ci(res.returns[j, :, -max(1, res.n_episodes // 10):]
-                                               .mean(-1)) for j in range(3))],
-        ["(c) Q spread, per state", *(C.fmt_ci(spread[j]) for j in range(3))],
+        ["final reward (last 10%)", *(C.fmt_ci(*stats.mean_ci(res.returns[j, :, -tail:].mean(-1)))
+                                      for j in range(3))],
+        ["(c) Q spread, per state", *(C.fmt_ci(*stats.mean_ci(spread[j])) for j in range(3))],
         ["Q* spread, per state", *(f"{s:.4f}" for s in q_spread(ex["Q"], T))],
-        ["max(Q) - min(Q), all", *(C.fmt_ci(whole[j]) for j in range(3))],
+        ["max(Q) - min(Q), all", *(C.fmt_ci(*stats.mean_ci(whole[j])) for j in range(3))],
         ["V*(start)", *(f"{v:.4f}" for v in ex["V"][:, env.start_state])],
-        ["learned max_a Q(start)", *(C.fmt_ci(res.q[j, :, env.start_state].max(-1))
+        ["learned max_a Q(start)", *(C.fmt_ci(*stats.mean_ci(res.q[j, :, env.start_state].max(-1)))
                                      for j in range(3))],
     ]
     C.print_table("Per environment (mean [95% CI] across seeds; convergence: bootstrap CI)",
@@ -405,8 +407,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     out.append(dense_verdict(d, figs["dense"]))
     C.save_results(args.out, "stochastic_dense", d["res"], regret=d["regret"],
                    q_spread_star=d["spread_star"], v_star=d["v_star"])
-    C.finish(args)
-    return {"result": res, "dense": d, "verdicts": out, "figures": figs}
+    return C.finish(args, {"result": res, "dense": d, "verdicts": out, "figures": figs})
 
 
 if __name__ == "__main__":

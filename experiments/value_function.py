@@ -55,10 +55,10 @@ from _common import (  # noqa: E402
     grid_heatmap,
     holm,
     new_report,
-    out_dir,
     parse_args,
-    save_arrays,
     save_figure,
+    save_results,
+    set_plot_style,
     sig,
     verdict,
 )
@@ -67,6 +67,8 @@ from scipy import stats as sst  # noqa: E402
 
 import jaxgrid  # noqa: E402
 from jaxgrid import solvers, stats  # noqa: E402
+
+set_plot_style()
 
 ENV = jaxgrid.make("simple")
 PARAMS = ENV.default_params()
@@ -223,20 +225,20 @@ def plot_heatmaps(V_mc, ex, se, out: Path, report) -> None:
                  "Exact: infinite-horizon V^pi\n(linear solve)", vmin=0, vmax=vmax, label="V(s)")
     z = np.where(se > 0, (mean - ex["trunc"]) / np.where(se > 0, se, 1), 0.0)
     grid_heatmap(axes[1, 0], z.reshape(SIZE, SIZE),
-                 "MC mean - truncation-aware target,\nin standard errors (z)", fmt="{:+.2f}",
+                 "MC mean - truncation-aware target,\nin standard errors (z)", fmt="+.2f",
                  cmap="coolwarm", vmin=-4, vmax=4, label="z")
     bias = mean - ex["inf"]
     m = np.abs(bias).max()
     grid_heatmap(axes[1, 1], bias.reshape(SIZE, SIZE),
-                 "MC mean - infinite-horizon V^pi\n(truncation bias)", fmt="{:+.4f}",
+                 "MC mean - infinite-horizon V^pi\n(truncation bias)", fmt="+.4f",
                  cmap="coolwarm", vmin=-m, vmax=m, label="difference")
     sd = V_mc.std(0, ddof=1)
     grid_heatmap(axes[1, 2], sd.reshape(SIZE, SIZE),
                  "Spread of one tutorial run:\nstd of the estimate across repetitions",
-                 fmt="{:.4f}", cmap="magma", label="std")
+                 fmt=".4f", cmap="magma", label="std")
     fig.suptitle("Random policy on the 4x4 grid (start top-left, goal bottom-right), "
                  "gamma = 0.99, episodes capped at 100 steps", fontsize=12)
-    save_figure(report, fig, out, "value_heatmaps")
+    report["figures"].append(save_figure(fig, out, "value_heatmaps"))
 
 
 def plot_distance(V_mc, ex, out: Path, report) -> None:
@@ -256,7 +258,7 @@ def plot_distance(V_mc, ex, out: Path, report) -> None:
     ax.set_ylabel("V(s) under the random policy")
     ax.set_title("Value vs distance to the goal (each point is one cell)")
     ax.legend(loc="upper right")
-    save_figure(report, fig, out, "value_vs_distance")
+    report["figures"].append(save_figure(fig, out, "value_vs_distance"))
 
 
 # %% [markdown]
@@ -285,16 +287,18 @@ def verdicts(V_mc: np.ndarray, ex: dict, report) -> None:
         p_inf[s] = sst.ttest_1samp(V_mc[:, s], ex["inf"][s]).pvalue
     adj_tr, adj_inf = holm(p_tr[nongoal]), holm(p_inf[nongoal])
     dev_tr = np.abs(mean - ex["trunc"])[nongoal].max()
-    verdict(report, "the every-visit MC estimate is unbiased for the truncation-aware target "
-            "(no state differs)", bool(adj_tr.min() >= 0.05), float(adj_tr.min()),
-            f"max |MC - target| = {dev_tr:.5f} over non-goal states")
+    report["verdicts"].append(verdict(
+        "the every-visit MC estimate is unbiased for the truncation-aware target "
+        "(no state differs)", bool(adj_tr.min() >= 0.05), float(adj_tr.min()),
+        f"max |MC - target| = {dev_tr:.5f} over non-goal states"))
     bias = (mean - ex["inf"])[nongoal]
     k = int(np.argmax(np.abs(bias)))
-    verdict(report, "truncating episodes at 100 steps biases the MC estimate of V^pi "
-            "(some state differs)", bool(adj_inf.min() < 0.05), float(adj_inf.min()),
-            f"bias MC - V^pi from {bias.min():+.4f} to {bias.max():+.4f} "
-            f"(largest at state {divmod(int(np.flatnonzero(nongoal)[k]), SIZE)}); "
-            f"exact target - V^pi max |.| = {np.abs(ex['trunc'] - ex['inf'])[nongoal].max():.4f}")
+    report["verdicts"].append(verdict(
+        "truncating episodes at 100 steps biases the MC estimate of V^pi "
+        "(some state differs)", bool(adj_inf.min() < 0.05), float(adj_inf.min()),
+        f"bias MC - V^pi from {bias.min():+.4f} to {bias.max():+.4f} "
+        f"(largest at state {divmod(int(np.flatnonzero(nongoal)[k]), SIZE)}); "
+        f"exact target - V^pi max |.| = {np.abs(ex['trunc'] - ex['inf'])[nongoal].max():.4f}"))
 
     dist = manhattan()
     rho, p = sst.spearmanr(mean[nongoal], dist[nongoal])
@@ -310,10 +314,11 @@ def verdicts(V_mc: np.ndarray, ex: dict, report) -> None:
     print(f"\nSpearman rho(V, distance), 15 non-goal cells: {rho:.3f} (p = {p:.2g}); "
           f"per repetition {fmt_ci(r_m, r_lo, r_hi, 3)}; with the goal's V = 0 included: "
           f"{rho_goal:.3f}. Strictly ordered by distance: MC {ordered}, exact {ordered_exact}.")
-    verdict(report, "states closer to the goal have higher values", bool(rho < 0 and sig(p)),
-            float(p), f"Spearman rho = {rho:.3f} (per-rep {r_m:.3f} [{r_lo:.3f}, {r_hi:.3f}]); "
-            f"strictly ordered by distance: {ordered}; goal itself is V=0 (rho incl. goal "
-            f"{rho_goal:.3f})")
+    report["verdicts"].append(verdict(
+        "states closer to the goal have higher values", bool(rho < 0 and sig(p)),
+        float(p), f"Spearman rho = {rho:.3f} (per-rep {r_m:.3f} [{r_lo:.3f}, {r_hi:.3f}]); "
+        f"strictly ordered by distance: {ordered}; goal itself is V=0 (rho incl. goal "
+        f"{rho_goal:.3f})"))
 
     corner = 0  # (0, 0), opposite the goal
     others = np.flatnonzero(nongoal & (np.arange(S) != corner))
@@ -324,10 +329,11 @@ def verdicts(V_mc: np.ndarray, ex: dict, report) -> None:
           f"(0,0) is the lowest non-goal cell in {is_min.mean():.1%} of repetitions; exact "
           f"V^pi: (0,0) {ex['inf'][corner]:.4f} vs {divmod(nxt, SIZE)} {ex['inf'][nxt]:.4f}. "
           f"Counting the goal's printed V = 0, the goal is the lowest cell.")
-    verdict(report, "the corner opposite the goal, (0,0), has the lowest value (non-goal cells)",
-            bool(sig(t.pvalue) and t.mean_diff < 0), float(t.pvalue),
-            f"V(0,0) - V{divmod(nxt, SIZE)} = {t.mean_diff:+.4f} [{t.lo:+.4f}, {t.hi:+.4f}]; "
-            f"lowest in {is_min.mean():.1%} of repetitions")
+    report["verdicts"].append(verdict(
+        "the corner opposite the goal, (0,0), has the lowest value (non-goal cells)",
+        bool(sig(t.pvalue) and t.mean_diff < 0), float(t.pvalue),
+        f"V(0,0) - V{divmod(nxt, SIZE)} = {t.mean_diff:+.4f} [{t.lo:+.4f}, {t.hi:+.4f}]; "
+        f"lowest in {is_min.mean():.1%} of repetitions"))
 
 
 # %%
@@ -339,15 +345,15 @@ DESCRIPTION = (
 
 def main(argv: list[str] | None = None) -> dict:
     args = parse_args(argv, "value_function", DESCRIPTION, seeds=1000, episodes=5000)
-    out = out_dir(args)
+    out = args.out
     report = new_report()
 
     sums, counts = monte_carlo(args.seeds, args.episodes)
     V_mc = np.where(counts > 0, sums / np.where(counts > 0, counts, 1.0), 0.0)  # V.get(s, 0.0)
     ex = exact_values()
-    save_arrays(report, out / "value_function_mc", sums=sums, counts=counts, V=V_mc,
-                V_exact_infinite=ex["inf"], V_exact_truncated=ex["trunc"], gamma=GAMMA,
-                max_steps=MAX_STEPS, episodes=args.episodes)
+    report["data"] += save_results(
+        out, "value_function_mc", sums=sums, counts=counts, V=V_mc, V_exact_infinite=ex["inf"],
+        V_exact_truncated=ex["trunc"], gamma=GAMMA, max_steps=MAX_STEPS, episodes=args.episodes)
     print("(raw per-repetition sums/counts saved with np.savez: this estimator is not a "
           "jaxgrid.Result)")
 
@@ -359,7 +365,7 @@ def main(argv: list[str] | None = None) -> dict:
     print_grid("Exact, infinite-horizon V^pi:", ex["inf"])
     print_grid("Truncation bias, exact target - V^pi:", ex["trunc"] - ex["inf"])
     print(f"\nGoal (3, 3): V={m[GOAL]:.3f}")
-    print(f"Start (0,0): V={fmt_ci(m[0], lo[0], hi[0])} (exact truncation-aware "
+    print(f"Start (0,0): V={fmt_ci(m[0], lo[0], hi[0], 4)} (exact truncation-aware "
           f"{ex['trunc'][0]:.4f}, infinite-horizon {ex['inf'][0]:.4f})")
     print(f"States with estimates: {(counts > 0).sum(1).mean():.2f} (mean over repetitions)")
     print(f"P(random episode reaches the goal within {MAX_STEPS} steps) = "

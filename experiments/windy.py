@@ -31,7 +31,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent if "__file__" in globals() else Path.cwd()))
 
-import _common_b as C  # noqa: E402
+import _common as C  # noqa: E402
 
 import jaxgrid  # noqa: E402
 from jaxgrid import solvers, stats  # noqa: E402
@@ -69,16 +69,17 @@ def report(env, res, steps) -> None:
     n = res.n_seeds
     truncated = int((res.lengths >= MAX_STEPS).sum())
     rows = [
-        ["first episode length", C.fmt_ci(res.lengths[:, 0], 1),
+        ["first episode length", C.fmt_ci(*stats.mean_ci(res.lengths[:, 0]), 1),
          f"max {res.lengths[:, 0].max()}"],
-        [f"avg steps, last {last} episodes", C.fmt_ci(res.lengths[:, -last:].mean(-1), 2),
-         f"optimum {OPTIMAL_STEPS}"],
-        [f"avg reward, last {last} episodes", C.fmt_ci(res.returns[:, -last:].mean(-1), 2),
+        [f"avg steps, last {last} episodes",
+         C.fmt_ci(*stats.mean_ci(res.lengths[:, -last:].mean(-1)), 2), f"optimum {OPTIMAL_STEPS}"],
+        [f"avg reward, last {last} episodes",
+         C.fmt_ci(*stats.mean_ci(res.returns[:, -last:].mean(-1)), 2),
          f"optimum {-(OPTIMAL_STEPS - 1)}"],
-        ["states visited", C.fmt_ci(res.states_visited, 2),
+        ["states visited", C.fmt_ci(*stats.mean_ci(res.states_visited), 2),
          f"range {res.states_visited.min()}-{res.states_visited.max()}; "
          f"{reachable(env)} of {env.n_states} reachable"],
-        ["exploration actions", C.fmt_ci(res.explore_counts, 0), ""],
+        ["exploration actions", C.fmt_ci(*stats.mean_ci(res.explore_counts), 0), ""],
         [f"greedy path = {OPTIMAL_STEPS} steps", C.fmt_rate(int((steps == OPTIMAL_STEPS).sum()),
                                                              n), "fraction of seeds"],
         ["greedy path never reaches goal", C.fmt_rate(int((steps < 0).sum()), n),
@@ -207,8 +208,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
             "episodes": plot_episodes(res, args.out)}
     out = verdicts(env, res, steps, figs)
     C.save_results(args.out, "windy", res, greedy_steps=steps)
-    C.finish(args)
-    return {"result": res, "verdicts": out, "figures": figs}
+    return C.finish(args, {"result": res, "verdicts": out, "figures": figs})
 
 
 if __name__ == "__main__":

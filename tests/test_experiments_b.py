@@ -66,10 +66,10 @@ def test_experiment_runs(name, tmp_path, capsys):
     assert "95% CI" in text or "[95% CI]" in text
 
 
-def test_common_b_helpers():
+def test_common_helpers():
     import numpy as np
 
-    C = load("_common_b")
+    C = load("_common")
     assert C.holm([0.01, 0.04, 0.03]) == pytest.approx([0.03, 0.06, 0.06])
     assert C.fmt_p(0.0) == "<1e-300"
     same = C.compare_paired(np.ones(5), np.ones(5))
