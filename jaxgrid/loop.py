@@ -35,8 +35,9 @@ Step semantics, as the tutorial's agent:
 * ``dyna_q`` (Sutton & Barto 2018, Sec. 8.2, tabular Dyna-Q) is Q-learning plus, after
   each real step: the model entry of ``(s, a)`` is overwritten with the last transition
   ``(r, s', terminated)`` (a deterministic model; on a stochastic environment it holds
-  the most recent outcome), then ``planning_steps`` Q-learning updates are made on pairs
-  drawn uniformly from the pairs observed so far, ``s'`` and ``r`` read from the model.
+  the most recent outcome), then ``planning_steps`` Q-learning updates are made, each on a
+  previously observed state drawn uniformly and an action drawn uniformly from those
+  already taken in it (the book's pseudocode), ``s'`` and ``r`` read from the model.
   Truncation is not stored as termination. With ``planning_steps=0`` it is bitwise
   Q-learning (tested).
 
@@ -44,8 +45,9 @@ Random numbers come from :mod:`jaxgrid.rng`: lane ``i`` consumes
 ``threefry2x32(key_i, (t, stream))`` at its global step ``t``. Streams: 0 agent (bits
 31..8: the epsilon coin; bits 7..0: the random action when ``n_actions`` divides 256;
 bit 0: Double Q-learning's table coin), 1 the random action otherwise, 2 tie-breaking,
-3 and up the environment's uniforms, ``PLANNING_STREAM + j`` Dyna-Q's ``j``-th planning
-draw of the step.
+3 and up the environment's uniforms, ``P + 2j`` and ``P + 2j + 1`` the state and action of
+Dyna-Q's ``j``-th planning update in the step (``P = max(PLANNING_STREAM, 3 +
+n_uniforms)``, so the streams never overlap the environment's).
 
 Why ``_materialize``: XLA's CPU fusion happily duplicates cheap elementwise producers
 into every consumer. Without a boundary, the random-number and environment chain of a
@@ -237,11 +239,12 @@ def _take(M: jax.Array, idx: jax.Array, lane: jax.Array) -> jax.Array:
     return v
 
 
-def _set_at(M: jax.Array, idx: jax.Array, value: jax.Array, mask: jax.Array, rows, lane):
+def _set_at(M: jax.Array, idx: jax.Array, value: jax.Array, mask: jax.Array, lane):
     """``M[idx[l], l] = value[l]`` for every lane ``l`` where ``mask[l]``."""
     if M.shape[0] > ONE_HOT_MAX_ENTRIES:
         target = jnp.where(mask, idx, M.shape[0])
         return M.at[target, lane].set(value.astype(M.dtype), mode="drop")
+    rows = jnp.arange(M.shape[0], dtype=jnp.int32)[:, None]
     return jnp.where((rows == idx[None]) & mask[None], value[None].astype(M.dtype), M)
 
 
@@ -294,18 +297,27 @@ def run_block(spec: LoopSpec, x: LaneInputs, eps_table: jax.Array, max_steps, on
         bit = jnp.left_shift(jnp.uint32(1), (s & 31).astype(jnp.uint32))
         return jnp.stack([jnp.where(word == w, bit, jnp.uint32(0)) for w in range(n_words)])
 
+    # Planning streams start after the environment's, whatever its number of uniforms.
+    plan_stream = max(PLANNING_STREAM, _ENV + env.n_uniforms)
+
     def plan(Q, model, learn, t):
-        """Dyna-Q planning: ``x.planning_steps`` Q-learning updates per learning lane, on
-        pairs drawn uniformly from the lane's observed pairs (Sutton & Barto, Sec. 8.2)."""
-        obs, n_obs, m_r, m_next = model
+        """Dyna-Q planning (Sutton & Barto, Sec. 8.2): ``x.planning_steps`` Q-learning
+        updates per learning lane, each on a previously observed state drawn uniformly and
+        an action drawn uniformly from those already taken in it."""
+        obs_s, n_s, obs_a, n_a, m_r, m_next = model
         n_plan = jnp.where(learn, x.planning_steps, 0)
-        last = jnp.maximum(n_obs - 1, 0)
+
+        def draw(stream, n):
+            u = uniform24(random_word(k0, k1, t, stream))
+            return jnp.minimum((u * n.astype(jnp.float32)).astype(jnp.int32),
+                               jnp.maximum(n - 1, 0))
 
         def body(pc):
             j, Q = pc
-            u = uniform24(random_word(k0, k1, t, PLANNING_STREAM + j.astype(jnp.uint32)))
-            k = jnp.minimum((u * n_obs.astype(jnp.float32)).astype(jnp.int32), last)
-            idx = _materialize(_take(obs, k, lane), one)
+            stream = plan_stream + 2 * j.astype(jnp.uint32)
+            s_p = _take(obs_s, draw(stream, n_s), lane)
+            a_p = _take(obs_a, s_p * A + draw(stream + 1, _take(n_a, s_p, lane)), lane)
+            idx = _materialize(s_p * A + a_p, one)
             nxt = _take(m_next, idx, lane)
             q_next = _gather_rows(Q, nxt >> 1, S, A)
             discount = x.gamma * (1.0 - (nxt & 1).astype(jnp.float32))
@@ -405,16 +417,25 @@ def run_block(spec: LoopSpec, x: LaneInputs, eps_table: jax.Array, max_steps, on
         if double:
             out["qs2"] = jnp.where(done[:, None], _row_values(out["Q2"], start, A), qn2)
         if dyna:
-            # Model: the last transition seen from (s, a); a pair seen for the first time
-            # is appended to the lane's list of observed pairs, which planning samples.
+            # Model: the last transition seen from (s, a). A state seen for the first time
+            # joins the lane's list of observed states, an action first taken in s the
+            # list of s's tried actions; planning samples from both.
             idx = s * A + a
             new = learn & (_take(c["M_next"], idx, lane) < 0)
-            obs = _set_at(c["obs"], c["n_obs"], idx, new, rows, lane)
-            n_obs = c["n_obs"] + new.astype(jnp.int32)
-            m_r = _set_at(c["M_r"], idx, r, learn, rows, lane)
-            m_next = _set_at(c["M_next"], idx, s2 * 2 + term.astype(jnp.int32), learn, rows, lane)
-            out["obs"], out["n_obs"], out["M_r"], out["M_next"] = obs, n_obs, m_r, m_next
-            out["Q"] = plan(out["Q"], (obs, n_obs, m_r, m_next), learn, t)
+            n_a_s = _take(c["n_a"], s, lane)
+            new_state = new & (n_a_s == 0)
+            model = (
+                _set_at(c["obs_s"], c["n_s"], s, new_state, lane),
+                c["n_s"] + new_state.astype(jnp.int32),
+                _set_at(c["obs_a"], s * A + n_a_s, a, new, lane),
+                _set_at(c["n_a"], s, n_a_s + 1, new, lane),
+                _set_at(c["M_r"], idx, r, learn, lane),
+                _set_at(c["M_next"], idx, s2 * 2 + term.astype(jnp.int32), learn, lane),
+            )
+            for name, v in zip(("obs_s", "n_s", "obs_a", "n_a", "M_r", "M_next"), model,
+                               strict=True):
+                out[name] = v
+            out["Q"] = plan(out["Q"], model, learn, t)
             out["qs"] = _gather_rows(out["Q"], out["s"], S, A)
         if sarsa:
             # A new episode's first action is chosen from the updated Q-table.
@@ -450,8 +471,10 @@ def run_block(spec: LoopSpec, x: LaneInputs, eps_table: jax.Array, max_steps, on
         c["Q2"] = q0
         c["qs2"] = c["qs"]
     if dyna:
-        c["obs"] = jnp.zeros((S * A, B), jnp.int32)
-        c["n_obs"] = jnp.zeros((B,), jnp.int32)
+        c["obs_s"] = jnp.zeros((S, B), jnp.int32)  # observed states, in order of discovery
+        c["n_s"] = jnp.zeros((B,), jnp.int32)
+        c["obs_a"] = jnp.zeros((S * A, B), jnp.int32)  # row s*A + j: j-th action tried in s
+        c["n_a"] = jnp.zeros((S, B), jnp.int32)
         c["M_r"] = jnp.zeros((S * A, B), jnp.float32)
         c["M_next"] = jnp.full((S * A, B), -1, jnp.int32)  # s' * 2 + terminal; -1 unseen
     if sarsa:

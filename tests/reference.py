@@ -205,15 +205,15 @@ def run_dyna_q(
     """Tabular Dyna-Q (Sutton & Barto 2018, Sec. 8.2), one agent.
 
     After each real Q-learning update the model stores the last ``(r, s', done)`` seen
-    from ``(s, a)`` and ``planning_steps`` Q-learning updates are made on pairs drawn
-    uniformly from those observed so far.
+    from ``(s, a)`` and ``planning_steps`` Q-learning updates are made, each on a random
+    previously observed state and a random action previously taken in it.
     """
     rng = np.random.RandomState(seed)
     n_states, start = env_layout(env)
     step = make_step(env, 4, p_success, rng)
     q = np.zeros((n_states, N_ACTIONS))
     model: dict[tuple[int, int], tuple[float, int, bool]] = {}
-    observed: list[tuple[int, int]] = []
+    tried: dict[int, list[int]] = {}  # observed state -> actions taken there (in order)
     returns, lengths = np.zeros(n_episodes), np.zeros(n_episodes, np.int64)
     for episode in range(n_episodes):
         state, total, steps = start, 0.0, 0
@@ -223,10 +223,12 @@ def run_dyna_q(
             target = reward + (0.0 if done else gamma * np.max(q[nxt]))
             q[state, action] += alpha * (target - q[state, action])
             if (state, action) not in model:
-                observed.append((state, action))
+                tried.setdefault(state, []).append(action)
             model[(state, action)] = (reward, nxt, done)
+            states = list(tried)
             for _ in range(planning_steps):
-                ps, pa = observed[rng.randint(len(observed))]
+                ps = states[rng.randint(len(states))]
+                pa = tried[ps][rng.randint(len(tried[ps]))]
                 pr, pn, pd = model[(ps, pa)]
                 target = pr + (0.0 if pd else gamma * np.max(q[pn]))
                 q[ps, pa] += alpha * (target - q[ps, pa])
