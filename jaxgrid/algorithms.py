@@ -33,7 +33,6 @@ EXTRA_PARAMS: dict[str, tuple[str, ...]] = {
     "reinforce": ("temperature", "alpha_baseline"),
     "actor_critic": ("temperature", "alpha_critic"),
 }
-EXTRA_NAMES = ("planning_steps", "temperature", "alpha_baseline", "alpha_critic")
 DEFAULTS: dict[str, Any] = {
     "planning_steps": 0,
     "temperature": 1.0,
@@ -54,8 +53,8 @@ def check_extra(algo: str, given: dict[str, Any]) -> dict[str, tuple[list[Any], 
         if value is not None and name not in uses:
             users = [a for a, names in EXTRA_PARAMS.items() if name in names]
             raise ValueError(
-                f"{name} is not used by algorithm {algo!r}; it applies to "
-                f"{', '.join(map(repr, users))}"
+                f"{name} is not used by algorithm {algo!r} (got {name}={value!r}); it applies "
+                f"to {', '.join(map(repr, users))}"
             )
     out: dict[str, tuple[list[Any], bool]] = {}
     for name in uses:

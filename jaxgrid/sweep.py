@@ -60,6 +60,7 @@ class _Plan:
     def __init__(self, env: Any, *, chunk_seeds: int, summary_only: bool, final_last: int,
                  memory_budget: int = DEFAULT_MEMORY_BUDGET, **train_kwargs: Any) -> None:
         plan = Plan(env, **train_kwargs)
+        memory_budget = check_int("memory_budget", memory_budget, minimum=1)
         self.plan, self.env, self.sweep = plan, plan.env, plan.sweep
         self.n_seeds, self.n_episodes = plan.n_seeds, plan.n_episodes
         self.config, self.q0_all = plan.config, plan.q0_all
@@ -539,7 +540,7 @@ def _merge_summary(out: Path, entries, config, axes, coords, shape, n_seeds, wal
     ds_coords: dict[str, Any] = {
         a: jio._coord_array(list(coords[a])) for a in axes
     }
-    ds_coords.update(seed=np.arange(n_seeds), quantile=qs)
+    ds_coords.update(seed=int(config.get("first_seed", 0)) + np.arange(n_seeds), quantile=qs)
     import jax
 
     import jaxgrid

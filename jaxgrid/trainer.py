@@ -217,9 +217,12 @@ def _param_options(key: str, raw: Any, shape: tuple[int, ...]) -> tuple[list[Any
     )
 
 
-#: Bytes of per-episode records and tables held on the host per lane (returns, lengths).
-def _lane_bytes(n_episodes: int, n_entries: int, discounted: bool) -> int:
-    return n_episodes * (8 + (4 if discounted else 0)) + n_entries * 8
+def _lane_bytes(n_episodes: int, n_entries: int, discounted: bool, episode_buffer: int) -> int:
+    """Bytes one lane holds during a call: its per-episode records (returns, lengths) and
+    tables, plus, for the episodic learners, its episode buffers (states, actions, rewards,
+    returns of ``episode_buffer`` steps), counted twice for the loop's carried copy."""
+    return (n_episodes * (8 + (4 if discounted else 0)) + n_entries * 8
+            + 2 * 16 * episode_buffer)
 
 
 class Plan:
@@ -228,9 +231,9 @@ class Plan:
     The sweep grid (with the learner's extra hyperparameters as its last axes), the
     initial tables, the run's configuration record, and :meth:`run_lanes`, which trains
     any subset of lanes in one compiled call. A *lane* is one seed of one setting;
-    global lane ``k`` is seed ``k % n_seeds`` of setting ``k // n_seeds`` (C order over
-    the sweep axes). :func:`train` and :func:`jaxgrid.sweep.run_sweep` both use it, so a
-    lane's numbers never depend on how the lanes are chunked.
+    global lane ``k`` is seed ``first_seed + k % n_seeds`` of setting ``k // n_seeds``
+    (C order over the sweep axes). :func:`train` and :func:`jaxgrid.sweep.run_sweep` both
+    use it, so a lane's numbers never depend on how the lanes are chunked.
     """
 
     def __init__(
@@ -283,7 +286,10 @@ class Plan:
         seed = check_int("seed", seed, minimum=0)
         first_seed = check_int("first_seed", first_seed, minimum=0)
         if first_seed + n_seeds > 2**32:
-            raise ValueError(f"seed indices must stay below 2**32, got first_seed={first_seed}")
+            raise ValueError(
+                f"first_seed + n_seeds must be at most 2**32 (seed indices are uint32), got "
+                f"first_seed={first_seed}, n_seeds={n_seeds}"
+            )
         if max_steps >= 2**31 - 1 or n_episodes * max_steps >= 2**31:
             raise ValueError(
                 f"n_episodes * max_steps must be below 2**31 per seed, got {n_episodes} * "
@@ -305,7 +311,8 @@ class Plan:
         S, A = env.n_states, env.n_actions
         self.n_lanes = self.sweep.n_settings * n_seeds
         self.q0_all = _initial_tables(q_init, S, A, self.n_lanes)
-        self.lane_bytes = _lane_bytes(n_episodes, S * A, self.discounted)
+        self.lane_bytes = _lane_bytes(n_episodes, S * A, self.discounted,
+                                      max_steps if self.episodic else 0)
         self.config = _config(self, q_init)
         self._settings = self.sweep.setting_arrays()
 
@@ -421,7 +428,7 @@ def train(
     alpha_critic: float | list[float] | None = None,
     _learn: bool = True,
 ) -> Result:
-    """Train ``n_seeds`` agents for every setting of a sweep, in one compiled call.
+    """Train ``n_seeds`` agents for every setting of a sweep, in compiled calls over lanes.
 
     Any of ``alpha``, ``gamma``, ``epsilon``, each ``env_params`` value and each
     learner-specific hyperparameter may be a list; lists become sweep axes (in that
@@ -473,6 +480,7 @@ def train(
         devices=devices, planning_steps=planning_steps, temperature=temperature,
         alpha_baseline=alpha_baseline, alpha_critic=alpha_critic, _learn=_learn,
     )
+    memory_budget = check_int("memory_budget", memory_budget, minimum=1)
     unit, per_lane = plan.lane_unit, plan.lane_bytes
     if unit * per_lane > memory_budget:
         raise ValueError(
@@ -490,7 +498,10 @@ def train(
                 f"memory_budget={memory_budget} bytes; at least {need} bytes are needed for "
                 f"one block of {unit} lanes"
             )
-    chunk = plan.call_size(min(chunk, plan.n_lanes))
+    # Equal calls: n lanes over the fewest calls of at most `chunk` lanes, so that the
+    # last call is not mostly padding (every call has one shape: one compilation).
+    n_calls = -(-plan.n_lanes // chunk)
+    chunk = plan.call_size(-(-plan.n_lanes // n_calls))
 
     n_lanes = plan.n_lanes
     parts: dict[str, list[np.ndarray]] = {}
