@@ -130,7 +130,8 @@ def to_xarray(result: Result):
         data["discounted_returns"] = ((*seed_dims, "episode"), result.discounted_returns)
     S, A = result.q.shape[-2:]
     coords: dict[str, Any] = {
-        "seed": np.arange(result.n_seeds),
+        # Seed labels are seed indices: a run with first_seed=k holds seeds k, k+1, ...
+        "seed": int(result.config.get("first_seed", 0)) + np.arange(result.n_seeds),
         "episode": np.arange(result.n_episodes),
         "state": np.arange(S),
         "action": np.arange(A),
@@ -286,7 +287,8 @@ def to_dataframe(result: Result, what: str = "returns", last: int = 100,
         labels = _coord_array(list(result.coords[name]))
         cols[name] = labels[grids[i]] if grids is not None else labels[:0]
     k = len(result.axes)
-    cols["seed"] = grids[k] if grids is not None else np.zeros(0, int)
+    first = int(result.config.get("first_seed", 0))
+    cols["seed"] = first + grids[k] if grids is not None else np.zeros(0, int)
     if what in per_episode:
         cols["episode"] = grids[k + 1] if grids is not None else np.zeros(0, int)
     cols[value_name] = values.reshape(-1)

@@ -135,3 +135,10 @@ def test_missing_extra_names_it(synthetic, monkeypatch):
     monkeypatch.setitem(sys.modules, "xarray", None)
     with pytest.raises(ImportError, match=r"pip install jaxgrid\[io\]"):
         io.to_xarray(synthetic)
+
+
+def test_seed_labels_are_seed_indices_with_first_seed():
+    r = jaxgrid.train("simple", n_seeds=3, first_seed=5, n_episodes=4, progress=False)
+    assert io.to_xarray(r).coords["seed"].values.tolist() == [5, 6, 7]
+    df = io.to_dataframe(r, what="final", last=2)
+    assert sorted(df["seed"].unique().tolist()) == [5, 6, 7]
