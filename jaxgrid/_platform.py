@@ -63,8 +63,10 @@ def enable_compilation_cache(path: str | os.PathLike | None = None) -> str | Non
 
     ``path`` defaults to ``$JAXGRID_CACHE_DIR``, else ``$XDG_CACHE_HOME/jaxgrid/xla``, else
     ``~/.cache/jaxgrid/xla``. ``JAXGRID_CACHE_DIR=0`` turns it off (returns ``None``).
-    Returns the folder used. The experiments and the ``jaxgrid`` command call this;
-    library calls such as :func:`jaxgrid.train` never write to disk on their own.
+    Returns the folder in use. JAX opens its cache once per process, so after a first
+    call a later one with another folder changes nothing and returns the first folder.
+    The experiments and the ``jaxgrid`` command call this; library calls such as
+    :func:`jaxgrid.train` never write to disk on their own.
     """
     import jax
 
@@ -77,6 +79,9 @@ def enable_compilation_cache(path: str | os.PathLike | None = None) -> str | Non
         base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
         path = os.path.join(base, "jaxgrid", "xla")
     path = os.fspath(path)
+    current = jax.config.jax_compilation_cache_dir
+    if current:
+        return current
     try:
         os.makedirs(path, exist_ok=True)
     except OSError:

@@ -43,7 +43,7 @@ examples:
       --out runs/wind
   jaxgrid sweep --env frozenlake --env-arg map_name=8x8 --param success_rate=1.0,0.33 \\
       --out runs/lake
-  jaxgrid sweep --env simple --algo dyna_q --planning-steps 0,5,20 --alpha 0.5 \
+  jaxgrid sweep --env simple --algo dyna_q --planning-steps 0,5,20 --alpha 0.5 \\
       --seeds 1024 --episodes 100 --out runs/dyna
   jaxgrid sweep --config sweep.toml --shard 0/4        # one job of a job array
 

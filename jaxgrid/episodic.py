@@ -6,9 +6,11 @@ episodes one after another (``lax.scan`` over episodes); inside an episode the s
 a ``lax.while_loop`` that stops at termination or after ``max_steps`` steps. Under
 ``vmap`` a batch of lanes steps until its slowest lane has finished the episode, and the
 lanes that are done keep their state unchanged (the batched loop selects per lane), so
-the padded steps after termination change nothing. (The one-step learners, Dyna-Q
-included, run in the faster auto-resetting :mod:`jaxgrid.loop`; these three need the
-whole episode, or a second table, and stay simple here.)
+the padded steps after termination change nothing. (The epsilon-greedy one-step
+learners, Dyna-Q included, run in the faster auto-resetting :mod:`jaxgrid.loop`. Monte
+Carlo control and REINFORCE update from the whole episode at its end; actor-critic, a
+one-step learner, is here because it shares REINFORCE's softmax policy and state-value
+table.)
 
 Random numbers come from :mod:`jaxgrid.rng` as in :mod:`jaxgrid.loop`: at its global step
 ``t`` (real environment steps taken so far, over all episodes) a lane draws
