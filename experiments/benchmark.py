@@ -10,7 +10,11 @@
 # * **numpy**: the tutorial's sequential agent, one seed after another (measured on a
 #   subset of seeds: it runs about 10^5 steps/s).
 #
-# Speed is environment steps per second (median of repeated runs). Agreement is checked on
+# A fourth configuration runs Dyna-Q (5 planning updates per real step) in jaxgrid and in
+# a Numba Dyna-Q kernel (no NumPy agent: the tutorial has none).
+#
+# Speed is environment steps per second (median of repeated runs; for Dyna-Q real steps,
+# each with its planning updates). Agreement is checked on
 # the mean return of the last 100 episodes and the mean length of the first 100 episodes:
 # an implementation that is fast by being wrong would fail it. Run:
 #
@@ -64,6 +68,18 @@ CONFIGS = {
         max_steps=100,
         p_success=0.8,
     ),
+    # Dyna-Q (5 planning updates per real step) on the 4x4 grid: jaxgrid vs Numba only.
+    "dyna": dict(
+        env="simple",
+        algo="dyna_q",
+        planning_steps=5,
+        alpha=0.5,
+        gamma=0.99,
+        epsilon=0.1,
+        n_episodes=300,
+        max_steps=100,
+        p_success=1.0,
+    ),
 }
 
 
@@ -82,6 +98,8 @@ def run_jaxgrid(cfg: dict, n_seeds: int, repeats: int) -> dict:
     )
     if cfg["env"] == "stochastic":
         kwargs["env_params"] = {"p_success": cfg["p_success"]}
+    if "algo" in cfg:
+        kwargs.update(algo=cfg["algo"], planning_steps=cfg["planning_steps"])
     t0 = time.perf_counter()
     result = jaxgrid.train(cfg["env"], **kwargs)
     first = time.perf_counter() - t0
@@ -114,13 +132,19 @@ def run_native(cfg: dict, n_seeds: int, repeats: int) -> dict:
         cfg["gamma"],
         cfg["epsilon"],
     )
+    if cfg.get("algo") == "dyna_q":
+        def train():
+            return _native.train_native_dyna(*args, cfg["planning_steps"], seed=1)
+    else:
+        def train():
+            return _native.train_native(*args, p_success=cfg["p_success"], seed=1)
     t0 = time.perf_counter()
-    _native.train_native(*args, p_success=cfg["p_success"], seed=1)
+    train()
     first = time.perf_counter() - t0
     times = []
     for _ in range(repeats):
         t0 = time.perf_counter()
-        returns, lengths = _native.train_native(*args, p_success=cfg["p_success"], seed=1)
+        returns, lengths = train()
         times.append(time.perf_counter() - t0)
     median = float(np.median(times))
     steps = int(lengths.sum(dtype=np.int64))
@@ -202,7 +226,8 @@ def main(argv: list[str] | None = None) -> dict:
 
     rows = []
     cases = [("simple", int(s)) for s in args.seeds.split(",")]
-    cases += [("windy", args.other_seeds), ("stochastic", args.other_seeds)]
+    cases += [("windy", args.other_seeds), ("stochastic", args.other_seeds),
+              ("dyna", args.other_seeds)]
     numpy_cache: dict[str, dict] = {}
     for name, n in cases:
         cfg = dict(CONFIGS[name])
@@ -211,17 +236,20 @@ def main(argv: list[str] | None = None) -> dict:
         row: dict = {"config": name, "n_seeds": n, **{k: v for k, v in cfg.items()}}
         jx = run_jaxgrid(cfg, n, args.repeats)
         row["jaxgrid"] = {k: v for k, v in jx.items() if k not in ("returns", "lengths")}
-        if name not in numpy_cache:
-            numpy_cache[name] = run_numpy(cfg, args.numpy_seeds)
-        npy = numpy_cache[name]
-        row["numpy"] = {k: v for k, v in npy.items() if k not in ("returns", "lengths")}
-        row["ratio_jaxgrid_vs_numpy"] = jx["steps_per_s"] / npy["steps_per_s"]
+        npy = None
+        if "algo" not in cfg:  # the tutorial's NumPy agent is Q-learning
+            if name not in numpy_cache:
+                numpy_cache[name] = run_numpy(cfg, args.numpy_seeds)
+            npy = numpy_cache[name]
+            row["numpy"] = {k: v for k, v in npy.items() if k not in ("returns", "lengths")}
+            row["ratio_jaxgrid_vs_numpy"] = jx["steps_per_s"] / npy["steps_per_s"]
         if not args.no_native:
             nb = run_native(cfg, n, args.repeats)
             row["numba"] = {k: v for k, v in nb.items() if k not in ("returns", "lengths")}
             row["ratio_jaxgrid_vs_numba"] = jx["steps_per_s"] / nb["steps_per_s"]
             row["agreement_jaxgrid_numba"] = agreement(jx, nb)
-        row["agreement_jaxgrid_numpy"] = agreement(jx, npy)
+        if npy is not None:
+            row["agreement_jaxgrid_numpy"] = agreement(jx, npy)
         row["peak_rss_mib"] = peak_rss_mib()
         rows.append(row)
         print(_format_row(row), flush=True)
@@ -250,9 +278,10 @@ def _format_row(row: dict) -> str:
     parts = [
         f"{row['config']:>10} {row['n_seeds']:>7} seeds",
         f"jaxgrid {jx['steps_per_s']:.3g} steps/s (compile ~{jx['compile_seconds_estimate']:.1f}s)",
-        f"numpy {row['numpy']['steps_per_s']:.3g}",
-        f"x{row['ratio_jaxgrid_vs_numpy']:.0f} vs numpy",
     ]
+    if "numpy" in row:
+        parts += [f"numpy {row['numpy']['steps_per_s']:.3g}",
+                  f"x{row['ratio_jaxgrid_vs_numpy']:.0f} vs numpy"]
     if "numba" in row:
         parts += [
             f"numba {row['numba']['steps_per_s']:.3g}",
