@@ -238,16 +238,18 @@ def metrics(runs, args) -> dict[str, dict[str, dict[str, Any]]]:
 
 
 def ranking(m: dict[str, dict[str, Any]]) -> list[tuple[int, str, list[str]]]:
-    """Learners by mean final gap (best first), rank shared where bootstrap CIs overlap."""
+    """Learners ranked by final gap: a learner's rank is 1 + the number of learners whose
+    bootstrap CI lies entirely below its own (so learners with overlapping CIs can share a
+    rank, and a wide CI keeps a rank high). Rows are ordered by rank, then mean gap."""
     order = sorted((a for a in m if a != "_ref"), key=lambda a: m[a]["gap_ci"][0])
     rows = []
-    for i, a in enumerate(order):
+    for a in order:
         lo, hi = m[a]["gap_ci"][1], m[a]["gap_ci"][2]
         ties = [b for b in order if b != a
                 and m[b]["gap_ci"][1] <= hi and lo <= m[b]["gap_ci"][2]]
-        better = sum(1 for b in order[:i] if m[b]["gap_ci"][2] < lo)
+        better = sum(1 for b in order if m[b]["gap_ci"][2] < lo)
         rows.append((better + 1, a, ties))
-    return rows
+    return sorted(rows, key=lambda row: row[0])  # stable: equal ranks stay in mean order
 
 
 def print_tables(m, wall, size) -> None:
@@ -306,6 +308,10 @@ def plot_gaps(m, out: Path) -> Path:
                         color="C0" if fam == "value" else "C3", capsize=3)
         ax.set_yticks(range(len(names)), names)
         ax.invert_yaxis()
+        # Gaps span two decades on the windy grid (0.01 to 1): a log axis keeps them apart.
+        lows = [m[name][a]["gap_ci"][1] for a in names]
+        if min(lows) > 0 and max(lows) / min(lows) > 20:
+            ax.set_xscale("log")
         ax.set_xlabel(f"final gap, last {LAST} episodes (lower is better)")
         ax.set_title(name)
     fig.suptitle("Final optimality gap with 95% bootstrap CI (blue value-based, red policy "
