@@ -32,8 +32,9 @@
 #
 # Sizes: the TD learners, Dyna-Q and actor-critic 1024 seeds x 300 episodes (windy 256 x
 # 150); Monte Carlo control and REINFORCE, which replay each episode at its end, 256 x 300
-# (windy 128 x 150). About 40 s on 2 cores, about 22 s on a rerun, which loads the
-# compiled loops from jaxgrid's compilation cache (`JAXGRID_CACHE_DIR=0` turns it off).
+# (windy 128 x 150). 39-52 s on 2 cores (five cold runs), about 25 s on a rerun, which
+# loads the compiled loops from jaxgrid's compilation cache (`JAXGRID_CACHE_DIR=0` turns
+# it off).
 #
 # What to expect on the windy grid: Monte Carlo control and REINFORCE do not learn it in
 # these 150 episodes (nor in 500; the NumPy reference in the tests agrees). Rewards are -1

@@ -58,7 +58,7 @@ def enable_compilation_cache(path: str | os.PathLike | None = None) -> str | Non
 
     Every distinct shape of a training loop takes one to three seconds to compile on a
     CPU; with the cache, a rerun of the same experiment loads them instead (the learner
-    landscape: 22 s warm instead of 39 s cold on 2 cores). The cache is JAX's own
+    landscape: about 25 s warm instead of 39-52 s cold on 2 cores). The cache is JAX's own
     persistent compilation cache, keyed by program, jax version and XLA flags.
 
     ``path`` defaults to ``$JAXGRID_CACHE_DIR``, else ``$XDG_CACHE_HOME/jaxgrid/xla``, else
