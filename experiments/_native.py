@@ -211,7 +211,12 @@ def _dyna_kernel(
 ) -> None:
     """Tabular Dyna-Q on a deterministic table (Sutton & Barto, Sec. 8.2), ``prange`` over
     seeds: Q-learning, then the model keeps the last ``(s', r, done)`` of ``(s, a)``, then
-    ``planning_steps`` updates on a random observed state and a random action tried there."""
+    ``planning_steps`` updates on a random observed state and a random action tried there.
+
+    The epsilon-greedy step and the max over actions are written out as in
+    ``_train_kernel``: as ``@njit`` helpers returning the generator state they made the
+    Q-learning kernel 30% slower, and the baselines should be as fast as Numba gets.
+    """
     n_seeds = q_out.shape[0]
     n_states, n_actions = next_state.shape
     for i in prange(n_seeds):

@@ -59,7 +59,13 @@ from jax import lax
 from jaxgrid import learners
 from jaxgrid.algorithms import DEFAULTS
 from jaxgrid.envs.base import Environment
-from jaxgrid.loop import LaneOutputs, _materialize, epsilon_greedy_action, lane_env_params
+from jaxgrid.loop import (
+    LaneOutputs,
+    _materialize,
+    epsilon_greedy_action,
+    lane_env_params,
+    shard_lanes,
+)
 from jaxgrid.rng import lane_keys, random_word, uniform24
 
 #: Learners that act epsilon-greedily (the others sample a softmax policy).
@@ -306,23 +312,7 @@ def compiled_runner(spec: EpisodicSpec, devices: tuple[jax.Device, ...]):
     def local(x: EpisodicInputs, eps_table, one):
         return jax.vmap(lambda xi: run_lane(spec, xi, eps_table, one))(x)
 
-    if len(devices) > 1:
-        from jax.sharding import PartitionSpec as P
-
-        mesh = jax.sharding.Mesh(np.asarray(devices), ("lanes",))
-        lanes = P("lanes")
-
-        def fn(x, eps_table, one):
-            return jax.shard_map(
-                local,
-                mesh=mesh,
-                in_specs=(jax.tree.map(lambda _: lanes, x), P(), P()),
-                out_specs=lanes,
-                check_vma=False,
-            )(x, eps_table, one)
-    else:
-        fn = local
-    runner = jax.jit(fn)
+    runner = jax.jit(shard_lanes(local, devices))
     _COMPILED[key] = runner
     return runner
 

@@ -526,24 +526,28 @@ def compiled_runner(spec: LoopSpec, devices: tuple[jax.Device, ...]):
         out = lax.map(lambda xi: run_block(spec, xi, eps_table, max_steps, one), xb)
         return _unblocks(out)
 
-    if len(devices) > 1:
-        from jax.sharding import PartitionSpec as P
-
-        mesh = jax.sharding.Mesh(np.asarray(devices), ("lanes",))
-        lanes = P("lanes")
-
-        def fn(x, eps_table, max_steps, one):
-            sharded = jax.shard_map(
-                local,
-                mesh=mesh,
-                in_specs=(jax.tree.map(lambda _: lanes, x), P(), P(), P()),
-                out_specs=lanes,
-                check_vma=False,
-            )
-            return sharded(x, eps_table, max_steps, one)
-    else:
-        fn = local
-
-    runner = jax.jit(fn)
+    runner = jax.jit(shard_lanes(local, devices))
     _COMPILED[key] = runner
     return runner
+
+
+def shard_lanes(local: Any, devices: tuple[jax.Device, ...]) -> Any:
+    """``local(x, *shared)`` with the lane axis of every leaf of ``x`` split over ``devices``.
+
+    The other arguments are replicated. With one device, ``local`` itself. Both training
+    loops shard this way; a lane's numbers do not depend on the device count (tested).
+    """
+    if len(devices) == 1:
+        return local
+    from jax.sharding import PartitionSpec as P
+
+    mesh = jax.sharding.Mesh(np.asarray(devices), ("lanes",))
+    lanes = P("lanes")
+
+    def fn(x, *shared):
+        in_specs = (jax.tree.map(lambda _: lanes, x), *(P() for _ in shared))
+        sharded = jax.shard_map(local, mesh=mesh, in_specs=in_specs, out_specs=lanes,
+                                check_vma=False)
+        return sharded(x, *shared)
+
+    return fn

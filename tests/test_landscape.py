@@ -265,3 +265,10 @@ def test_windy_grid_dyna_q_and_actor_critic_learn():
         gap = _greedy_gap(env, None, r.greedy_policy(), 200)
         tol = 1e-6 if algo == "dyna_q" else 0.05
         assert np.mean(gap <= tol) >= need, (algo, np.quantile(gap, [0.5, 0.9]))
+
+
+def test_episodic_lanes_do_not_depend_on_the_device_count():
+    one = jaxgrid.train("simple", algo="reinforce", n_seeds=300, n_episodes=20, devices=1)
+    two = jaxgrid.train("simple", algo="reinforce", n_seeds=300, n_episodes=20, devices=2)
+    for name in ("returns", "lengths", "q", "explore_counts", "states_visited"):
+        np.testing.assert_array_equal(getattr(one, name), getattr(two, name), name)
