@@ -255,3 +255,25 @@ def select_by_index(index: Array, table: Array, n: int) -> Array:
     for j in range(1, n):
         out = jnp.where(index == j, table[..., j], out)
     return out
+
+
+class GoalEnvironment(Environment):
+    """An environment with one absorbing goal state ``self.goal_state`` that ends episodes.
+
+    Entering the goal gives ``params.goal_reward``, every other step
+    ``params.step_reward``; once in the goal nothing more is earned (reward 0), which
+    only matters for the exact model, since episodes end there. Subclasses set
+    ``goal_state`` and may override :meth:`reward` (the cliff walk does).
+    """
+
+    goal_state: int
+
+    def reward(self, s: Array, a: Array, s2: Array, event: Array, params: Any) -> Array:
+        r = jnp.where(s2 == self.goal_state, params.goal_reward, params.step_reward)
+        return jnp.where(self.is_terminal(s, params), 0.0, r).astype(jnp.float32)
+
+    def is_terminal(self, s: Array, params: Any) -> Array:
+        return s == self.goal_state
+
+    def terminal_mask(self) -> np.ndarray:
+        return np.arange(self.n_states) == self.goal_state

@@ -9,7 +9,7 @@ import numpy as np
 
 from jaxgrid.envs.base import (
     ARROWS,
-    Environment,
+    GoalEnvironment,
     divmod_state,
     move,
     move_np,
@@ -26,7 +26,7 @@ class CliffParams:
     cliff_reward: Any = np.float32(-100.0)
 
 
-class CliffWalking(Environment):
+class CliffWalking(GoalEnvironment):
     """4x12 grid, start (3, 0), goal (3, 11), cliff along row 3, columns 1..10.
 
     Identical dynamics to Gymnasium's ``CliffWalking-v1`` (tested against it): actions
@@ -72,12 +72,6 @@ class CliffWalking(Environment):
     def reward(self, s, a, s2, event, params):
         r = jnp.where(event == FELL, params.cliff_reward, params.step_reward)
         return jnp.where(self.is_terminal(s, params), 0.0, r).astype(jnp.float32)
-
-    def is_terminal(self, s, params):
-        return s == self.goal_state
-
-    def terminal_mask(self) -> np.ndarray:
-        return np.arange(self.n_states) == self.goal_state
 
     def outcomes(self, s, a, params):
         moves = [(a - 1) % 4, a, (a + 1) % 4] if self.is_slippery else [a]

@@ -9,7 +9,7 @@ import numpy as np
 
 from jaxgrid.envs.base import (
     ARROWS,
-    Environment,
+    GoalEnvironment,
     divmod_state,
     move,
     move_np,
@@ -26,7 +26,7 @@ class GridParams:
     step_reward: Any = np.float32(-0.01)
 
 
-class SimpleGridWorld(Environment):
+class SimpleGridWorld(GoalEnvironment):
     """``size x size`` grid; start top-left, goal bottom-right (the tutorial's SimpleGridWorld).
 
     Actions 0=up, 1=right, 2=down, 3=left; moves that would leave the grid leave the agent
@@ -54,16 +54,6 @@ class SimpleGridWorld(Environment):
         r2, c2 = move(row, col, a, self.size, self.size)
         s2 = jnp.where(self.is_terminal(s, params), s, r2 * self.size + c2)
         return s2, jnp.zeros_like(r2)
-
-    def reward(self, s, a, s2, event, params):
-        r = jnp.where(s2 == self.goal_state, params.goal_reward, params.step_reward)
-        return jnp.where(self.is_terminal(s, params), 0.0, r).astype(jnp.float32)
-
-    def is_terminal(self, s, params):
-        return s == self.goal_state
-
-    def terminal_mask(self) -> np.ndarray:
-        return np.arange(self.n_states) == self.goal_state
 
     def outcomes(self, s, a, params):
         r2, c2 = move_np(s // self.size, s % self.size, a, self.size, self.size)

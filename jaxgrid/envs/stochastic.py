@@ -9,7 +9,7 @@ import numpy as np
 
 from jaxgrid.envs.base import (
     ARROWS,
-    Environment,
+    GoalEnvironment,
     divmod_state,
     move,
     move_np,
@@ -29,7 +29,7 @@ class StochasticParams:
     step_reward: Any = np.float32(-0.01)
 
 
-class StochasticGridWorld(Environment):
+class StochasticGridWorld(GoalEnvironment):
     """SimpleGridWorld whose actuators are noisy.
 
     Slip models (structure, fixed at construction):
@@ -81,13 +81,6 @@ class StochasticGridWorld(Environment):
         s2 = jnp.where(self.is_terminal(s, params), s, r2 * self.size + c2)
         return s2, jnp.zeros_like(r2)
 
-    def reward(self, s, a, s2, event, params):
-        r = jnp.where(s2 == self.goal_state, params.goal_reward, params.step_reward)
-        return jnp.where(self.is_terminal(s, params), 0.0, r).astype(jnp.float32)
-
-    def is_terminal(self, s, params):
-        return s == self.goal_state
-
     def action_distribution(self, a: int, p_success: float) -> np.ndarray:
         """Probabilities of each executed action given the chosen action ``a``."""
         probs = np.zeros(4)
@@ -100,9 +93,6 @@ class StochasticGridWorld(Environment):
             probs[(a + 1) % 4] += (1.0 - p_success) / 2.0
             probs[(a + 3) % 4] += (1.0 - p_success) / 2.0
         return probs
-
-    def terminal_mask(self) -> np.ndarray:
-        return np.arange(self.n_states) == self.goal_state
 
     def outcomes(self, s, a, params):
         out = []

@@ -10,7 +10,7 @@ import numpy as np
 
 from jaxgrid.envs.base import (
     ARROWS,
-    Environment,
+    GoalEnvironment,
     divmod_state,
     move,
     move_np,
@@ -31,7 +31,7 @@ class WindyParams:
     goal_reward: Any = np.float32(0.0)
 
 
-class WindyGridWorld(Environment):
+class WindyGridWorld(GoalEnvironment):
     """7x10 grid, start (3, 0), goal (3, 7), upward wind per column.
 
     Wind timing: the push is the wind of the column the agent is in *before* the move
@@ -93,16 +93,6 @@ class WindyGridWorld(Environment):
         r2 = jnp.maximum(r2 - push, 0)
         s2 = jnp.where(self.is_terminal(s, params), s, r2 * self.cols + c2)
         return s2, jnp.zeros_like(r2)
-
-    def reward(self, s, a, s2, event, params):
-        r = jnp.where(s2 == self.goal_state, params.goal_reward, params.step_reward)
-        return jnp.where(self.is_terminal(s, params), 0.0, r).astype(jnp.float32)
-
-    def is_terminal(self, s, params):
-        return s == self.goal_state
-
-    def terminal_mask(self) -> np.ndarray:
-        return np.arange(self.n_states) == self.goal_state
 
     def outcomes(self, s, a, params):
         row, col = divmod(s, self.cols)
