@@ -105,27 +105,17 @@ class EpisodicInputs:
 # --------------------------------------------------------------------------- one lane
 
 
-# Indexed reads and updates of one lane's tables and buffers. Under ``vmap`` they become
-# gathers and scatters, whose cost does not grow with the table (masked selects over every
-# entry were 1.5-2.4x slower on the 280-entry windy grid and no faster on the 4x4 grid).
-def _get(M, i):
-    return M[i]
-
-
-def _get2(M, i, j):
-    return M[i, j]
-
-
+# Indexed updates of one lane's tables and buffers (reads are plain indexing). Under
+# ``vmap`` they become scatters and gathers, whose cost does not grow with the table
+# (masked selects over every entry were 1.5-2.4x slower on the 280-entry windy grid and
+# no faster on the 4x4 grid). Every index is a state, action or step below the table's
+# size, so the bounds checks are dropped.
 def _set(M, i, value):
     return M.at[i].set(value, mode="promise_in_bounds")
 
 
 def _add(M, i, delta):
     return M.at[i].add(delta, mode="promise_in_bounds")
-
-
-def _add2(M, i, j, delta):
-    return M.at[i, j].add(delta, mode="promise_in_bounds")
 
 
 def _set2(M, i, j, value):
@@ -171,9 +161,9 @@ def run_lane(spec: EpisodicSpec, x: EpisodicInputs, eps_table: jax.Array, one) -
     def step(c):
         s, t, L = c["s"], c["t"], c["L"]
         if greedy_policy:
-            a, explore = epsilon_greedy_action(spec, _get(L["Q"], s), k0, k1, t, c["eps"])
+            a, explore = epsilon_greedy_action(spec, L["Q"][s], k0, k1, t, c["eps"])
         else:
-            a, explore = _sample_softmax(spec, _get(L["theta"], s), x.temperature, k0, k1, t)
+            a, explore = _sample_softmax(spec, L["theta"][s], x.temperature, k0, k1, t)
         u = tuple(uniform24(random_word(k0, k1, t, _ENV + j)) for j in range(env.n_uniforms))
         s2, event = env.transition(s, a, u, p)
         a, s2, event, explore = _materialize((a, s2, event, explore), one)
@@ -183,16 +173,16 @@ def run_lane(spec: EpisodicSpec, x: EpisodicInputs, eps_table: jax.Array, one) -
         L = dict(L)
         if algo == "actor_critic":
             V, theta = L["V"], L["theta"]
-            delta = r + disc * _get(V, s2) - _get(V, s)
+            delta = r + disc * V[s2] - V[s]
             L["V"] = _add(V, s, x.alpha_critic * delta)
-            g = _grad_log_pi(_get(theta, s), a, x.temperature)
+            g = _grad_log_pi(theta[s], a, x.temperature)
             L["theta"] = _add(theta, s, x.alpha * delta * g)
         out = dict(c)
         i = c["i"]
         if buffered:
-            out["buf_s"] = c["buf_s"].at[i].set(s, mode="promise_in_bounds")
-            out["buf_a"] = c["buf_a"].at[i].set(a, mode="promise_in_bounds")
-            out["buf_r"] = c["buf_r"].at[i].set(r, mode="promise_in_bounds")
+            out["buf_s"] = _set(c["buf_s"], i, s)
+            out["buf_a"] = _set(c["buf_a"], i, a)
+            out["buf_r"] = _set(c["buf_r"], i, r)
         out["L"] = L
         out["s"] = s2
         out["i"] = i + 1
@@ -228,7 +218,7 @@ def run_lane(spec: EpisodicSpec, x: EpisodicInputs, eps_table: jax.Array, one) -
                 k, G, out = bc
                 k = k - 1
                 G = x.gamma * G + buf_r[k]
-                return k, G, out.at[k].set(G, mode="promise_in_bounds")
+                return k, G, _set(out, k, G)
 
             init = (n, jnp.float32(0.0), jnp.zeros((T,), jnp.float32))
             _, _, G_buf = lax.while_loop(lambda bc: bc[0] > 0, returns, init)
@@ -236,9 +226,9 @@ def run_lane(spec: EpisodicSpec, x: EpisodicInputs, eps_table: jax.Array, one) -
             def forward(fc):
                 k, V, theta = fc
                 s, a = buf_s[k], buf_a[k]
-                delta = G_buf[k] - _get(V, s)
+                delta = G_buf[k] - V[s]
                 V = _add(V, s, x.alpha_baseline * delta)
-                g = _grad_log_pi(_get(theta, s), a, x.temperature)
+                g = _grad_log_pi(theta[s], a, x.temperature)
                 return k + 1, V, _add(theta, s, x.alpha * delta * g)
 
             _, L["V"], L["theta"] = lax.while_loop(
