@@ -504,20 +504,25 @@ def train(
     chunk = plan.call_size(-(-plan.n_lanes // n_calls))
 
     n_lanes = plan.n_lanes
-    parts: dict[str, list[np.ndarray]] = {}
+    arrays: dict[str, np.ndarray] = {}
     starts = list(range(0, n_lanes, chunk))
     bar = _progress_bar(len(starts), progress, n_lanes)
     try:
         for lo in starts:
-            out = plan.run_lanes(np.arange(lo, min(lo + chunk, n_lanes)), chunk)
+            hi = min(lo + chunk, n_lanes)
+            out = plan.run_lanes(np.arange(lo, hi), chunk)
             for k, v in out.items():
-                parts.setdefault(k, []).append(v)
+                # Filled in place: the records are never held twice on the host.
+                if k not in arrays:
+                    arrays[k] = v if hi - lo == n_lanes else np.empty((n_lanes, *v.shape[1:]),
+                                                                       v.dtype)
+                if hi - lo < n_lanes:
+                    arrays[k][lo:hi] = v
             if bar is not None:
                 bar.update(1)
     finally:
         if bar is not None:
             bar.close()
-    arrays = {k: np.concatenate(v) if len(v) > 1 else v[0] for k, v in parts.items()}
     return plan.result(arrays, plan.n_seeds, time.perf_counter() - t_start)
 
 
