@@ -54,26 +54,23 @@ _ARRAYS = ("returns", "lengths", "q", "explore_counts", "states_visited", "disco
 
 
 # --- the plan: train()'s validation, for one chunk of seeds at a time ---------------------
-class _Plan:
+class _Plan(Plan):
     """A :class:`jaxgrid.trainer.Plan` plus the chunk layout over the seed axis."""
 
     def __init__(self, env: Any, *, chunk_seeds: int, summary_only: bool, final_last: int,
                  memory_budget: int = DEFAULT_MEMORY_BUDGET, **train_kwargs: Any) -> None:
-        plan = Plan(env, **train_kwargs)
+        super().__init__(env, **train_kwargs)
         memory_budget = check_int("memory_budget", memory_budget, minimum=1)
-        self.plan, self.env, self.sweep = plan, plan.env, plan.sweep
-        self.n_seeds, self.n_episodes = plan.n_seeds, plan.n_episodes
-        self.config, self.q0_all = plan.config, plan.q0_all
-        self.chunk_seeds = min(check_int("chunk_seeds", chunk_seeds, minimum=1), plan.n_seeds)
-        self.n_chunks = -(-plan.n_seeds // self.chunk_seeds)
-        n_set = plan.sweep.n_settings
+        self.chunk_seeds = min(check_int("chunk_seeds", chunk_seeds, minimum=1), self.n_seeds)
+        self.n_chunks = -(-self.n_seeds // self.chunk_seeds)
+        n_set = self.sweep.n_settings
         # Every chunk, the last one included, is one call of this many lanes (padded), so
         # nothing is compiled twice.
-        self.lanes = plan.call_size(n_set * self.chunk_seeds)
-        if self.lanes * plan.lane_bytes > memory_budget:
+        self.lanes = self.call_size(n_set * self.chunk_seeds)
+        if self.lanes * self.lane_bytes > memory_budget:
             raise ValueError(
                 f"one chunk ({n_set} settings x {self.chunk_seeds} seeds = {self.lanes} lanes) "
-                f"needs about {self.lanes * plan.lane_bytes / 2**20:.0f} MiB, over "
+                f"needs about {self.lanes * self.lane_bytes / 2**20:.0f} MiB, over "
                 f"memory_budget={memory_budget} bytes; lower chunk_seeds"
             )
         self.summary_only = bool(summary_only)
@@ -101,7 +98,7 @@ class _Plan:
         lo, hi = self.seed_range(index)
         n_set, n = self.sweep.n_settings, hi - lo
         lanes = (np.arange(n_set)[:, None] * self.n_seeds + np.arange(lo, hi)[None]).ravel()
-        out = self.plan.run_lanes(lanes, self.lanes)
+        out = self.run_lanes(lanes, self.lanes)
         S, A = self.env.n_states, self.env.n_actions
         arrays = {
             "returns": out["returns"].reshape(n_set, n, self.n_episodes),
