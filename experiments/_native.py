@@ -9,6 +9,11 @@ and do not depend on the number of threads.
 Semantics match ``tests/reference.py``: explore when ``u < epsilon`` and then pick a uniform
 action, otherwise take the first maximising action; the target is ``r + gamma * max Q[s']``
 without terminal masking; an episode ends on ``done`` or after ``max_steps`` steps.
+
+Q-tables, rewards and step sizes are float32, as in jaxgrid. That matters at large seed
+counts: with float64 tables, rounding breaks ties between equally good actions otherwise,
+and the windy grid's mean first-100 length differs from jaxgrid's by 0.02% (54.909 vs
+54.922 steps, z = 7 over 10^5 seeds); with float32 it agrees (z = 0.7).
 ``train_numpy_reference`` is the same algorithm as plain Python loops with one
 ``np.random.RandomState(seed + i)`` per seed (bit-identical to the test reference).
 """
@@ -278,6 +283,132 @@ def _dyna_kernel(
             lengths[i, ep] = t
 
 
+@njit(parallel=True)
+def _td_kernel(
+    algo: int,
+    next_state: np.ndarray,
+    reward: np.ndarray,
+    done: np.ndarray,
+    start: int,
+    n_episodes: int,
+    max_steps: int,
+    alpha: float,
+    gamma: float,
+    eps: np.ndarray,
+    p_success: float,
+    key: np.uint64,
+    q_out: np.ndarray,
+    returns: np.ndarray,
+    lengths: np.ndarray,
+) -> None:
+    """SARSA (``algo=1``), Expected SARSA (2) and Double Q-learning (3), ``prange`` over
+    seeds, with jaxgrid's semantics: SARSA picks the next action from ``Q[s']`` before
+    the update and an episode's first action at its start; Expected SARSA's target is
+    the epsilon-greedy expectation at ``s'``; Double Q-learning acts on ``Q1 + Q2``,
+    flips a fair coin for the table to update and reports ``(Q1 + Q2) / 2``.
+
+    ``algo`` is the same for every step of a call, so its branches are predicted; the
+    loop is otherwise written out like ``_train_kernel``.
+    """
+    n_seeds = q_out.shape[0]
+    n_states, n_actions = next_state.shape
+    slips = p_success < 1.0
+    for i in prange(n_seeds):
+        _, rng = _splitmix64(key + np.uint64(i) * _GOLDEN)
+        q = q_out[i]
+        q2 = np.zeros((n_states, n_actions), q_out.dtype)
+        zero = alpha - alpha  # float32 like the tables, so no step promotes to float64
+        for ep in range(n_episodes):
+            e = eps[ep]
+            s = start
+            total = 0.0
+            t = 0
+            a = 0
+            if algo == 1:  # SARSA: the first action of the episode
+                rng, z = _splitmix64(rng)
+                if _unit(z) < e:
+                    rng, z = _splitmix64(rng)
+                    a = int(_unit(z) * n_actions)
+                else:
+                    for b in range(1, n_actions):
+                        if q[s, b] > q[s, a]:
+                            a = b
+            while t < max_steps:
+                if algo != 1:
+                    rng, z = _splitmix64(rng)
+                    if _unit(z) < e:
+                        rng, z = _splitmix64(rng)
+                        a = int(_unit(z) * n_actions)
+                    else:
+                        a = 0
+                        if algo == 3:
+                            best = q[s, 0] + q2[s, 0]
+                            for b in range(1, n_actions):
+                                if q[s, b] + q2[s, b] > best:
+                                    best = q[s, b] + q2[s, b]
+                                    a = b
+                        else:
+                            for b in range(1, n_actions):
+                                if q[s, b] > q[s, a]:
+                                    a = b
+                move = a
+                if slips:
+                    rng, z = _splitmix64(rng)
+                    if _unit(z) >= p_success:
+                        rng, z = _splitmix64(rng)
+                        other = int(_unit(z) * (n_actions - 1))
+                        move = other if other < a else other + 1
+                s2 = next_state[s, move]
+                r = reward[s, move]
+                finished = done[s, move]
+                g = zero if finished else gamma
+                if algo == 1:
+                    rng, z = _splitmix64(rng)
+                    if _unit(z) < e:
+                        rng, z = _splitmix64(rng)
+                        a2 = int(_unit(z) * n_actions)
+                    else:
+                        a2 = 0
+                        for b in range(1, n_actions):
+                            if q[s2, b] > q[s2, a2]:
+                                a2 = b
+                    q[s, a] += alpha * (r + g * q[s2, a2] - q[s, a])
+                elif algo == 2:
+                    greedy = 0
+                    for b in range(1, n_actions):
+                        if q[s2, b] > q[s2, greedy]:
+                            greedy = b
+                    expected = zero
+                    for b in range(n_actions):
+                        expected += (e / np.float32(n_actions)) * q[s2, b]
+                    expected += (np.float32(1.0) - e) * q[s2, greedy]
+                    q[s, a] += alpha * (r + g * expected - q[s, a])
+                else:
+                    rng, z = _splitmix64(rng)
+                    if z >> np.uint64(63):
+                        sel, val = q, q2
+                    else:
+                        sel, val = q2, q
+                    best = 0
+                    for b in range(1, n_actions):
+                        if sel[s2, b] > sel[s2, best]:
+                            best = b
+                    sel[s, a] += alpha * (r + g * val[s2, best] - sel[s, a])
+                total += r
+                t += 1
+                s = s2
+                if algo == 1:
+                    a = a2
+                if finished:
+                    break
+            returns[i, ep] = total
+            lengths[i, ep] = t
+        if algo == 3:
+            for s in range(n_states):
+                for b in range(n_actions):
+                    q[s, b] = (q[s, b] + q2[s, b]) * 0.5
+
+
 # ----------------------------------------------------------------------------- public API
 
 
@@ -296,25 +427,12 @@ def train_native_with_q(
     """Like :func:`train_native`, also returning the final Q tables ``[n_seeds, S, 4]``."""
     next_state, reward, done, start = transition_tables(env, size)
     eps = _epsilon_schedule(epsilon, n_episodes)
-    q = np.zeros((n_seeds, next_state.shape[0], N_ACTIONS), dtype=np.float64)
+    q = np.zeros((n_seeds, next_state.shape[0], N_ACTIONS), dtype=np.float32)
     returns = np.zeros((n_seeds, n_episodes), dtype=np.float32)
     lengths = np.zeros((n_seeds, n_episodes), dtype=np.int32)
-    _train_kernel(
-        next_state,
-        reward,
-        done,
-        int(start),
-        int(n_episodes),
-        int(max_steps),
-        float(alpha),
-        float(gamma),
-        eps,
-        _effective_p(env, p_success),
-        _seed_key(seed),
-        q,
-        returns,
-        lengths,
-    )
+    _train_kernel(next_state, reward.astype(np.float32), done, int(start), int(n_episodes),
+                  int(max_steps), np.float32(alpha), np.float32(gamma), eps,
+                  _effective_p(env, p_success), _seed_key(seed), q, returns, lengths)
     return returns, lengths, q
 
 
@@ -427,6 +545,45 @@ def train_native_dyna(
     _dyna_kernel(next_state, reward.astype(np.float32), done, int(start), int(n_episodes),
                  int(max_steps), np.float32(alpha), np.float32(gamma), eps, int(planning_steps),
                  _seed_key(seed), q, returns, lengths)
+    return returns, lengths
+
+
+#: ``algo`` codes of :func:`_td_kernel`.
+TD_ALGOS = {"sarsa": 1, "expected_sarsa": 2, "double_q_learning": 3}
+
+
+def train_native_td(
+    algo: str,
+    env: str,
+    n_seeds: int,
+    n_episodes: int,
+    max_steps: int,
+    alpha: float,
+    gamma: float,
+    epsilon: Epsilon,
+    p_success: float = 1.0,
+    seed: int = 0,
+    size: int = 4,
+) -> tuple[np.ndarray, np.ndarray]:
+    """``n_seeds`` SARSA, Expected SARSA or Double Q-learning agents in parallel with Numba.
+
+    Same environments and outputs as :func:`train_native`; ``algo`` is a key of
+    ``TD_ALGOS`` (``"q_learning"`` is :func:`train_native`).
+    """
+    if algo == "q_learning":
+        return train_native(env, n_seeds, n_episodes, max_steps, alpha, gamma, epsilon,
+                            p_success, seed, size)
+    if algo not in TD_ALGOS:
+        raise ValueError(f"unknown algo {algo!r}; expected one of {sorted(TD_ALGOS)}")
+    next_state, reward, done, start = transition_tables(env, size)
+    eps = _epsilon_schedule(epsilon, n_episodes)
+    q = np.zeros((n_seeds, next_state.shape[0], N_ACTIONS), dtype=np.float32)
+    returns = np.zeros((n_seeds, n_episodes), dtype=np.float32)
+    lengths = np.zeros((n_seeds, n_episodes), dtype=np.int32)
+    _td_kernel(TD_ALGOS[algo], next_state, reward.astype(np.float32), done, int(start),
+               int(n_episodes), int(max_steps), np.float32(alpha), np.float32(gamma),
+               eps.astype(np.float32), _effective_p(env, p_success), _seed_key(seed), q,
+               returns, lengths)
     return returns, lengths
 
 

@@ -1,25 +1,26 @@
 # %% [markdown]
 # # Benchmark: jaxgrid vs a Numba native loop vs the tutorial's NumPy agent
 #
-# The same algorithm — the tutorial's epsilon-greedy Q-learning with per-episode returns and
-# lengths recorded — run three ways on the same configuration, in the same process:
+# Each one-step learner of jaxgrid's step loop, run three ways on the same configuration,
+# in the same process:
 #
 # * **jaxgrid**: `jaxgrid.train`, seeds sharded over the host's CPU devices;
 # * **numba**: a hand-written `@njit(parallel=True)` loop, `prange` over seeds
 #   (`experiments/_native.py`), using every core;
-# * **numpy**: the tutorial's sequential agent, one seed after another (measured on a
-#   subset of seeds: it runs about 10^5 steps/s).
+# * **numpy**: the tutorial's sequential agent, one seed after another (Q-learning only,
+#   measured on a few seeds: it runs about 10^5 steps/s).
 #
-# A fourth configuration runs Dyna-Q (5 planning updates per real step) in jaxgrid and in
-# a Numba Dyna-Q kernel (no NumPy agent: the tutorial has none).
+# Speed is environment steps per second (for Dyna-Q real steps, each with its planning
+# updates). jaxgrid and Numba run in alternation, `--repeats` pairs per row, and the
+# ratio is the median of the per-pair ratios, so that a burst of load on a shared machine
+# hits both sides of a pair. Agreement is checked on the mean return of the last 100
+# episodes and the mean length of the first 100: an implementation that is fast by being
+# wrong would fail it. Run:
 #
-# Speed is environment steps per second (median of repeated runs; for Dyna-Q real steps,
-# each with its planning updates). Agreement is checked on
-# the mean return of the last 100 episodes and the mean length of the first 100 episodes:
-# an implementation that is fast by being wrong would fail it. Run:
-#
-#     python experiments/benchmark.py            # full table, writes runs/benchmark/benchmark.json
-#     python experiments/benchmark.py --quick    # small sizes, for a smoke test
+#     python experiments/benchmark.py          # every row; writes runs/benchmark/benchmark.json
+#     python experiments/benchmark.py --quick  # small sizes, for a smoke test
+#     python experiments/benchmark.py --readme README.md --from runs/benchmark/benchmark.json
+#                                              # rewrite README's table from the JSON
 
 # %%
 from __future__ import annotations
@@ -36,50 +37,29 @@ from pathlib import Path
 import numpy as np
 
 import jaxgrid
+from jaxgrid import _platform
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+_QL = dict(alpha=0.1, gamma=0.99, epsilon=0.2, n_episodes=1000, max_steps=100, p_success=1.0)
 
-CONFIGS = {
-    "simple": dict(
-        env="simple",
-        alpha=0.1,
-        gamma=0.99,
-        epsilon=0.2,
-        n_episodes=1000,
-        max_steps=100,
-        p_success=1.0,
-    ),
-    "windy": dict(
-        env="windy",
-        alpha=0.5,
-        gamma=1.0,
-        epsilon=0.1,
-        n_episodes=500,
-        max_steps=10_000,
-        p_success=1.0,
-    ),
-    "stochastic": dict(
-        env="stochastic",
-        alpha=0.1,
-        gamma=0.99,
-        epsilon=0.1,
-        n_episodes=1000,
-        max_steps=100,
-        p_success=0.8,
-    ),
-    # Dyna-Q (5 planning updates per real step) on the 4x4 grid: jaxgrid vs Numba only.
-    "dyna": dict(
-        env="simple",
-        algo="dyna_q",
-        planning_steps=5,
-        alpha=0.5,
-        gamma=0.99,
-        epsilon=0.1,
-        n_episodes=300,
-        max_steps=100,
-        p_success=1.0,
-    ),
+#: name -> (label, configuration). ``algo`` defaults to Q-learning.
+CONFIGS: dict[str, tuple[str, dict]] = {
+    "simple": ("4x4 grid, Q-learning, eps=0.2, 1000 ep", dict(env="simple", **_QL)),
+    "windy": ("windy grid, Q-learning, eps=0.1, alpha=0.5, gamma=1, 500 ep", dict(
+        env="windy", alpha=0.5, gamma=1.0, epsilon=0.1, n_episodes=500, max_steps=10_000,
+        p_success=1.0)),
+    "stochastic": ("stochastic grid p=0.8, Q-learning, eps=0.1, 1000 ep", dict(
+        env="stochastic", alpha=0.1, gamma=0.99, epsilon=0.1, n_episodes=1000, max_steps=100,
+        p_success=0.8)),
+    "sarsa": ("4x4 grid, SARSA, eps=0.2, 1000 ep", dict(env="simple", algo="sarsa", **_QL)),
+    "expected_sarsa": ("4x4 grid, Expected SARSA, eps=0.2, 1000 ep", dict(
+        env="simple", algo="expected_sarsa", **_QL)),
+    "double_q_learning": ("4x4 grid, Double Q-learning, eps=0.2, 1000 ep", dict(
+        env="simple", algo="double_q_learning", **_QL)),
+    "dyna": ("4x4 grid, Dyna-Q (5 planning updates per step), 300 ep", dict(
+        env="simple", algo="dyna_q", planning_steps=5, alpha=0.5, gamma=0.99, epsilon=0.1,
+        n_episodes=300, max_steps=100, p_success=1.0)),
 }
 
 
@@ -87,75 +67,75 @@ def peak_rss_mib() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
-def run_jaxgrid(cfg: dict, n_seeds: int, repeats: int) -> dict:
-    kwargs = dict(
-        alpha=cfg["alpha"],
-        gamma=cfg["gamma"],
-        epsilon=cfg["epsilon"],
-        n_episodes=cfg["n_episodes"],
-        max_steps=cfg["max_steps"],
-        n_seeds=n_seeds,
-    )
+def jaxgrid_runner(cfg: dict, n_seeds: int):
+    kwargs = {k: cfg[k] for k in ("alpha", "gamma", "epsilon", "n_episodes", "max_steps")}
+    kwargs["n_seeds"] = n_seeds
     if cfg["env"] == "stochastic":
         kwargs["env_params"] = {"p_success": cfg["p_success"]}
-    if "algo" in cfg:
-        kwargs.update(algo=cfg["algo"], planning_steps=cfg["planning_steps"])
-    t0 = time.perf_counter()
-    result = jaxgrid.train(cfg["env"], **kwargs)
-    first = time.perf_counter() - t0
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        result = jaxgrid.train(cfg["env"], **kwargs)
-        times.append(time.perf_counter() - t0)
-    median = float(np.median(times))
-    return {
-        "seconds": median,
-        "first_call_seconds": first,
-        "compile_seconds_estimate": max(first - median, 0.0),
-        "steps": int(result.total_steps),
-        "steps_per_s": result.total_steps / median,
-        "returns": result.returns,
-        "lengths": result.lengths,
-    }
+    for key in ("algo", "planning_steps"):
+        if key in cfg:
+            kwargs[key] = cfg[key]
+    return lambda: jaxgrid.train(cfg["env"], **kwargs)
 
 
-def run_native(cfg: dict, n_seeds: int, repeats: int) -> dict:
+def native_runner(cfg: dict, n_seeds: int):
     import _native
 
-    args = (
-        cfg["env"],
-        n_seeds,
-        cfg["n_episodes"],
-        cfg["max_steps"],
-        cfg["alpha"],
-        cfg["gamma"],
-        cfg["epsilon"],
-    )
-    if cfg.get("algo") == "dyna_q":
-        def train():
-            return _native.train_native_dyna(*args, cfg["planning_steps"], seed=1)
-    else:
-        def train():
-            return _native.train_native(*args, p_success=cfg["p_success"], seed=1)
+    args = (cfg["env"], n_seeds, cfg["n_episodes"], cfg["max_steps"], cfg["alpha"],
+            cfg["gamma"], cfg["epsilon"])
+    algo = cfg.get("algo", "q_learning")
+    if algo == "dyna_q":
+        return lambda: _native.train_native_dyna(*args, cfg["planning_steps"], seed=1)
+    return lambda: _native.train_native_td(algo, *args, p_success=cfg["p_success"], seed=1)
+
+
+_COMPILE_SECONDS: list[float] = []
+
+
+def _on_duration(event: str, seconds: float, **kwargs) -> None:
+    if event == "/jax/core/compile/backend_compile_duration":  # XLA compilation proper
+        _COMPILE_SECONDS.append(seconds)
+
+
+def run_pair(cfg: dict, n_seeds: int, repeats: int, native: bool) -> dict:
+    """jaxgrid (first call, then ``repeats`` timed calls), each followed by a Numba call."""
+    train = jaxgrid_runner(cfg, n_seeds)
+    _COMPILE_SECONDS.clear()
     t0 = time.perf_counter()
-    train()
+    result = train()
     first = time.perf_counter() - t0
-    times = []
+    compile_seconds = sum(_COMPILE_SECONDS)
+    steps = int(result.total_steps)
+    row: dict = {}
+    nat = native_runner(cfg, n_seeds) if native else None
+    if nat is not None:
+        n_returns, n_lengths = nat()  # compiles the kernel
+        n_steps = int(n_lengths.sum(dtype=np.int64))
+        row["agreement_jaxgrid_numba"] = agreement(
+            {"returns": result.returns, "lengths": result.lengths},
+            {"returns": n_returns, "lengths": n_lengths})
+    jx, nb = [], []
     for _ in range(repeats):
         t0 = time.perf_counter()
-        returns, lengths = train()
-        times.append(time.perf_counter() - t0)
-    median = float(np.median(times))
-    steps = int(lengths.sum(dtype=np.int64))
-    return {
-        "seconds": median,
-        "first_call_seconds": first,
-        "steps": steps,
-        "steps_per_s": steps / median,
-        "returns": returns,
-        "lengths": lengths,
+        train()
+        jx.append(time.perf_counter() - t0)
+        if nat is not None:
+            t0 = time.perf_counter()
+            nat()
+            nb.append(time.perf_counter() - t0)
+    median = float(np.median(jx))
+    row["jaxgrid"] = {
+        "seconds": median, "first_call_seconds": first, "compile_seconds": compile_seconds,
+        "steps": steps, "steps_per_s": steps / median, "times": jx,
     }
+    if nat is not None:
+        row["numba"] = {"seconds": float(np.median(nb)), "steps": n_steps,
+                        "steps_per_s": n_steps / float(np.median(nb)), "times": nb}
+        pair = [(steps / a) / (n_steps / b) for a, b in zip(jx, nb, strict=True)]
+        row["ratio_jaxgrid_vs_numba"] = float(np.median(pair))
+        row["ratio_jaxgrid_vs_numba_range"] = [float(min(pair)), float(max(pair))]
+    row["_result"] = result
+    return row
 
 
 def run_numpy(cfg: dict, n_seeds: int) -> dict:
@@ -163,26 +143,12 @@ def run_numpy(cfg: dict, n_seeds: int) -> dict:
 
     t0 = time.perf_counter()
     returns, lengths = _native.train_numpy_reference(
-        cfg["env"],
-        n_seeds,
-        cfg["n_episodes"],
-        cfg["max_steps"],
-        cfg["alpha"],
-        cfg["gamma"],
-        cfg["epsilon"],
-        p_success=cfg["p_success"],
-        seed=2,
-    )
+        cfg["env"], n_seeds, cfg["n_episodes"], cfg["max_steps"], cfg["alpha"], cfg["gamma"],
+        cfg["epsilon"], p_success=cfg["p_success"], seed=2)
     seconds = time.perf_counter() - t0
     steps = int(lengths.sum(dtype=np.int64))
-    return {
-        "seconds": seconds,
-        "steps": steps,
-        "steps_per_s": steps / seconds,
-        "returns": returns,
-        "lengths": lengths,
-        "seeds_measured": n_seeds,
-    }
+    return {"seconds": seconds, "steps": steps, "steps_per_s": steps / seconds,
+            "returns": returns, "lengths": lengths, "seeds_measured": n_seeds}
 
 
 def agreement(a: dict, b: dict) -> dict:
@@ -200,68 +166,67 @@ def agreement(a: dict, b: dict) -> dict:
 
 
 def main(argv: list[str] | None = None) -> dict:
-    parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument(
-        "--seeds", default="1000,10000,100000", help="comma-separated seed counts for the 4x4 grid"
-    )
-    parser.add_argument(
-        "--other-seeds",
-        type=int,
-        default=10000,
-        help="seeds for the windy and stochastic configurations",
-    )
-    parser.add_argument(
-        "--numpy-seeds",
-        type=int,
-        default=20,
-        help="seeds the sequential NumPy agent runs (it is slow)",
-    )
-    parser.add_argument("--repeats", type=int, default=3)
+    parser = argparse.ArgumentParser(description="jaxgrid vs Numba vs NumPy, side by side")
+    parser.add_argument("--seeds", default="1000,10000,100000",
+                        help="comma-separated seed counts; every configuration runs each")
+    parser.add_argument("--configs", default=",".join(CONFIGS),
+                        help=f"comma-separated subset of {', '.join(CONFIGS)}")
+    parser.add_argument("--numpy-seeds", type=int, default=20,
+                        help="seeds the sequential NumPy agent runs (it is slow)")
+    parser.add_argument("--repeats", type=int, default=5, help="timed jaxgrid/Numba pairs")
     parser.add_argument("--quick", action="store_true", help="tiny sizes for a smoke test")
     parser.add_argument("--no-native", action="store_true", help="skip the Numba loop")
     parser.add_argument("--out", default="runs/benchmark")
+    parser.add_argument("--readme", help="rewrite the performance table of this README")
+    parser.add_argument("--from", dest="from_json",
+                        help="with --readme: take the rows from this benchmark.json, run nothing")
     args = parser.parse_args(argv)
+    if args.readme and args.from_json:
+        report = json.loads(Path(args.from_json).read_text())
+        update_readme(Path(args.readme), report)
+        return report
+    names = [n.strip() for n in args.configs.split(",") if n.strip()]
+    for n in names:
+        if n not in CONFIGS:
+            parser.error(f"unknown configuration {n!r}; known: {', '.join(CONFIGS)}")
     if args.quick:
-        args.seeds, args.other_seeds, args.numpy_seeds, args.repeats = "512", 512, 2, 1
+        args.seeds, args.numpy_seeds, args.repeats = "512", 2, 1
 
+    __import__("jax").monitoring.register_event_duration_secs_listener(_on_duration)
     rows = []
-    cases = [("simple", int(s)) for s in args.seeds.split(",")]
-    cases += [("windy", args.other_seeds), ("stochastic", args.other_seeds),
-              ("dyna", args.other_seeds)]
     numpy_cache: dict[str, dict] = {}
-    for name, n in cases:
-        cfg = dict(CONFIGS[name])
-        if args.quick:
-            cfg["n_episodes"] = 200
-        row: dict = {"config": name, "n_seeds": n, **{k: v for k, v in cfg.items()}}
-        jx = run_jaxgrid(cfg, n, args.repeats)
-        row["jaxgrid"] = {k: v for k, v in jx.items() if k not in ("returns", "lengths")}
-        npy = None
-        if "algo" not in cfg:  # the tutorial's NumPy agent is Q-learning
-            if name not in numpy_cache:
-                numpy_cache[name] = run_numpy(cfg, args.numpy_seeds)
-            npy = numpy_cache[name]
-            row["numpy"] = {k: v for k, v in npy.items() if k not in ("returns", "lengths")}
-            row["ratio_jaxgrid_vs_numpy"] = jx["steps_per_s"] / npy["steps_per_s"]
-        if not args.no_native:
-            nb = run_native(cfg, n, args.repeats)
-            row["numba"] = {k: v for k, v in nb.items() if k not in ("returns", "lengths")}
-            row["ratio_jaxgrid_vs_numba"] = jx["steps_per_s"] / nb["steps_per_s"]
-            row["agreement_jaxgrid_numba"] = agreement(jx, nb)
-        if npy is not None:
-            row["agreement_jaxgrid_numpy"] = agreement(jx, npy)
-        row["peak_rss_mib"] = peak_rss_mib()
-        rows.append(row)
-        print(_format_row(row), flush=True)
+    for name in names:
+        label, base = CONFIGS[name]
+        for n in (int(s) for s in args.seeds.split(",")):
+            cfg = dict(base, n_episodes=200) if args.quick else dict(base)
+            row = {"config": name, "label": label, "n_seeds": n, **cfg}
+            row.update(run_pair(cfg, n, args.repeats, not args.no_native))
+            result = row.pop("_result")
+            if "algo" not in cfg:  # the tutorial's NumPy agent is Q-learning
+                if name not in numpy_cache:
+                    numpy_cache[name] = run_numpy(cfg, args.numpy_seeds)
+                npy = numpy_cache[name]
+                row["numpy"] = {k: v for k, v in npy.items() if k not in ("returns", "lengths")}
+                row["ratio_jaxgrid_vs_numpy"] = row["jaxgrid"]["steps_per_s"] / npy["steps_per_s"]
+                row["agreement_jaxgrid_numpy"] = agreement(
+                    {"returns": result.returns, "lengths": result.lengths}, npy)
+            row["peak_rss_mib"] = peak_rss_mib()
+            rows.append(row)
+            print(_format_row(row), flush=True)
 
     report = {
         "machine": {
             "platform": platform.platform(),
+            "processor": _cpu_name(),
             "cpu_count": os.cpu_count(),
             "python": platform.python_version(),
             "jax": __import__("jax").__version__,
             "devices": [str(d) for d in __import__("jax").devices()],
+            "xla_flags": os.environ.get("XLA_FLAGS", ""),
+            "xla_tuning": [o.flag for o in _platform.tuning_options()]
+            if os.environ.get("JAXGRID_XLA_TUNING", "1") != "0" else [],
         },
+        "repeats": args.repeats,
         "rows": rows,
     }
     out = Path(args.out)
@@ -270,25 +235,80 @@ def main(argv: list[str] | None = None) -> dict:
     print(f"\nwrote {out / 'benchmark.json'}")
     ok = all(v["ok"] for r in rows for k in r if k.startswith("agreement") for v in r[k].values())
     print("agreement:", "all implementations agree" if ok else "DISAGREEMENT (see JSON)")
+    if args.readme:
+        update_readme(Path(args.readme), report)
     return report
+
+
+def _cpu_name() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor()
 
 
 def _format_row(row: dict) -> str:
     jx = row["jaxgrid"]
     parts = [
-        f"{row['config']:>10} {row['n_seeds']:>7} seeds",
-        f"jaxgrid {jx['steps_per_s']:.3g} steps/s (compile ~{jx['compile_seconds_estimate']:.1f}s)",
+        f"{row['config']:>17} {row['n_seeds']:>7} seeds",
+        f"jaxgrid {jx['steps_per_s']:.3g} steps/s (compile {_compile(jx):.1f} s)",
     ]
-    if "numpy" in row:
-        parts += [f"numpy {row['numpy']['steps_per_s']:.3g}",
-                  f"x{row['ratio_jaxgrid_vs_numpy']:.0f} vs numpy"]
     if "numba" in row:
-        parts += [
-            f"numba {row['numba']['steps_per_s']:.3g}",
-            f"x{row['ratio_jaxgrid_vs_numba']:.2f} vs numba",
-        ]
+        lo, hi = row["ratio_jaxgrid_vs_numba_range"]
+        parts += [f"numba {row['numba']['steps_per_s']:.3g}",
+                  f"x{row['ratio_jaxgrid_vs_numba']:.2f} vs numba [{lo:.2f}-{hi:.2f}]"]
+    if "numpy" in row:
+        parts += [f"x{row['ratio_jaxgrid_vs_numpy']:.0f} vs numpy"]
     parts.append(f"peak RSS {row['peak_rss_mib']:.0f} MiB")
     return " | ".join(parts)
+
+
+def _compile(jx: dict) -> float:
+    """Seconds of XLA compilation in the first call (older JSON: first call minus median)."""
+    if "compile_seconds" in jx:
+        return jx["compile_seconds"]
+    return jx.get("compile_seconds_estimate", 0.0)
+
+
+TABLE_START = "<!-- benchmark table: generated by experiments/benchmark.py --readme -->"
+TABLE_END = "<!-- end of benchmark table -->"
+
+
+def markdown_table(report: dict) -> str:
+    """The README's performance table (one row per configuration and seed count)."""
+    lines = [
+        "| configuration | seeds | jaxgrid steps/s | Numba steps/s | jaxgrid / Numba "
+        "| jaxgrid / NumPy | compile |",
+        "| --- | ---: | ---: | ---: | ---: | ---: | ---: |",
+    ]
+    for row in report["rows"]:
+        jx = row["jaxgrid"]
+        numba = f"{row['numba']['steps_per_s']:.3g}" if "numba" in row else "—"
+        ratio = f"{row['ratio_jaxgrid_vs_numba']:.2f}×" if "numba" in row else "—"
+        numpy = f"{row['ratio_jaxgrid_vs_numpy']:.0f}×" if "numpy" in row else "—"
+        lines.append(
+            f"| {row['label']} | {row['n_seeds']:,} | {jx['steps_per_s']:.3g} | {numba} "
+            f"| {ratio} | {numpy} | {_compile(jx):.1f} s |")
+    m = report["machine"]
+    lines.append("")
+    lines.append(f"Measured on {m.get('processor') or m['platform']}, {m['cpu_count']} cores, "
+                 f"JAX {m['jax']}, {len(m['devices'])} CPU devices, median of "
+                 f"{report.get('repeats', '?')} alternating jaxgrid/Numba pairs.")
+    return "\n".join(lines)
+
+
+def update_readme(path: Path, report: dict) -> None:
+    text = path.read_text()
+    if TABLE_START not in text or TABLE_END not in text:
+        raise SystemExit(f"{path} has no benchmark table markers ({TABLE_START!r} ... "
+                         f"{TABLE_END!r})")
+    head, rest = text.split(TABLE_START, 1)
+    _, tail = rest.split(TABLE_END, 1)
+    path.write_text(f"{head}{TABLE_START}\n{markdown_table(report)}\n{TABLE_END}{tail}")
+    print(f"rewrote the performance table of {path}")
 
 
 if __name__ == "__main__":

@@ -11,11 +11,115 @@ reports what was obtained.
 
 from __future__ import annotations
 
+import dataclasses
+import importlib.util
+import mmap
 import os
 
 _DEVICE_FLAG = "--xla_force_host_platform_device_count"
-# Known to jaxlib 0.10 (the range pyproject.toml pins); unknown XLA flags are fatal.
-_YNN_FLAG = "--xla_cpu_experimental_ynn_fusion_type"
+
+
+@dataclasses.dataclass(frozen=True)
+class XlaOption:
+    """One XLA:CPU option jaxgrid sets, with where it was measured and why.
+
+    ``flag`` goes into ``XLA_FLAGS``; ``names`` are the option names that must appear in
+    the installed jaxlib for the flag to be set (an unknown flag or extra-option key
+    makes XLA abort the process); ``jaxlib`` is the lowest jaxlib version it was
+    measured on; ``why`` the measurement.
+    """
+
+    flag: str
+    names: tuple[str, ...]
+    jaxlib: tuple[int, int]
+    why: str
+
+    @property
+    def key(self) -> str:
+        """What the flag sets: the flag name, or ``xla_backend_extra_options`` key."""
+        return self.names[-1]
+
+
+#: The options jaxgrid's import adds to ``XLA_FLAGS`` (``JAXGRID_XLA_TUNING=0``: none).
+#: They apply to every JAX computation of the process. Measured with
+#: ``experiments/benchmark.py`` on a 2-core x86-64 (AVX-512) machine, jaxlib 0.10.2.
+XLA_OPTIONS = (
+    XlaOption(
+        "--xla_backend_extra_options=xla_cpu_small_while_loop_byte_threshold=1000000000",
+        ("xla_backend_extra_options", "xla_cpu_small_while_loop_byte_threshold"),
+        (0, 10),
+        "compile each block's scatter-free step loop into one kernel instead of one thunk "
+        "per operation per step: together with the next option, 4x4 grid 1.6 s -> 0.6 s "
+        "(10^4 seeds x 1000 episodes), 0.5x -> 1.3x the Numba loop",
+    ),
+    XlaOption(
+        "--xla_cpu_use_fusion_emitters=false",
+        ("xla_cpu_use_fusion_emitters",),
+        (0, 10),
+        "expand scatters into loops, so that loops over large tables (windy grid, "
+        "FrozenLake 8x8) and the record flushes hoist too: 4x4 grid 0.9 s -> 0.6 s with "
+        "the option above",
+    ),
+    XlaOption(
+        "--xla_cpu_prefer_vector_width=512",
+        ("xla_cpu_prefer_vector_width",),
+        (0, 10),
+        "use 512-bit vectors where the CPU has them (16 lanes per instruction): 4x4 grid "
+        "0.62 s -> 0.56 s",
+    ),
+    XlaOption(
+        "--xla_cpu_experimental_ynn_fusion_type=",
+        ("xla_cpu_experimental_ynn_fusion_type",),
+        (0, 10),
+        "no YNNPACK library fusions: the loop is small elementwise fusions, which these "
+        "calls slow down and take longer to compile",
+    ),
+)
+
+
+def _jaxlib_version() -> tuple[int, ...] | None:
+    try:
+        from importlib.metadata import version
+
+        return tuple(int(p) for p in version("jaxlib").split(".")[:2])
+    except Exception:  # noqa: BLE001 - not installed or an unusual version string
+        return None
+
+
+def _jaxlib_binaries() -> list[str]:
+    """The shared libraries of the installed jaxlib (without importing it)."""
+    spec = importlib.util.find_spec("jaxlib")
+    if spec is None or not spec.submodule_search_locations:
+        return []
+    folder = list(spec.submodule_search_locations)[0]
+    libs = [os.path.join(folder, f) for f in os.listdir(folder) if f.endswith((".so", ".pyd"))]
+    return sorted(libs, key=os.path.getsize, reverse=True)
+
+
+def known_option_names(names: set[str]) -> set[str]:
+    """The subset of ``names`` that appear in the installed jaxlib's binaries.
+
+    XLA aborts the process on an unknown flag, so each option is checked in the library
+    itself (a memory-mapped search, about 30 ms) rather than assumed from the version.
+    """
+    found: set[str] = set()
+    for path in _jaxlib_binaries():
+        try:
+            with open(path, "rb") as f, mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ) as m:
+                found |= {n for n in names - found if m.find(n.encode()) >= 0}
+        except (OSError, ValueError):
+            continue
+        if found == names:
+            break
+    return found
+
+
+def tuning_options() -> list[XlaOption]:
+    """The :data:`XLA_OPTIONS` that the installed jaxlib knows and is recent enough for."""
+    version = _jaxlib_version()
+    wanted = [o for o in XLA_OPTIONS if version is not None and version >= o.jaxlib]
+    known = known_option_names({n for o in wanted for n in o.names})
+    return [o for o in wanted if set(o.names) <= known]
 
 
 def requested_cpu_devices() -> int:
@@ -35,12 +139,13 @@ def requested_cpu_devices() -> int:
 
 
 def configure_host_devices() -> None:
-    """Add jaxgrid's CPU flags to ``XLA_FLAGS`` unless the user set them.
+    """Add jaxgrid's CPU settings to ``XLA_FLAGS``, leaving alone what the user set.
 
-    Besides the device count, jaxgrid turns off XLA:CPU's experimental YNNPACK fusions
-    (``--xla_cpu_experimental_ynn_fusion_type=``): the training loop consists of small
-    elementwise fusions, which these library calls slow down and take longer to
-    compile. ``JAXGRID_XLA_TUNING=0`` leaves that flag alone.
+    The device count (``JAXGRID_CPU_DEVICES``, default: one device per core; 0 leaves
+    ``XLA_FLAGS`` untouched) and, unless ``JAXGRID_XLA_TUNING=0``, the
+    :data:`XLA_OPTIONS` the installed jaxlib knows. An option whose flag (or extra-option
+    key) already appears in ``XLA_FLAGS`` is not added. Takes effect only if JAX has
+    not created its CPU backend yet.
     """
     n = requested_cpu_devices()
     flags = os.environ.get("XLA_FLAGS", "")
@@ -48,12 +153,18 @@ def configure_host_devices() -> None:
         return
     if _DEVICE_FLAG not in flags:
         flags = f"{flags} {_DEVICE_FLAG}={n}"
-    if os.environ.get("JAXGRID_XLA_TUNING", "1") != "0" and _YNN_FLAG not in flags:
-        flags = f"{flags} {_YNN_FLAG}="
+    if os.environ.get("JAXGRID_XLA_TUNING", "1").strip() != "0":
+        for option in tuning_options():
+            if option.key not in flags and not (
+                    option.flag.startswith("--xla_backend_extra_options")
+                    and "--xla_backend_extra_options" in flags):
+                flags = f"{flags} {option.flag}"
     os.environ["XLA_FLAGS"] = flags.strip()
 
 
-def enable_compilation_cache(path: str | os.PathLike | None = None) -> str | None:
+def enable_compilation_cache(
+    path: str | os.PathLike | None = None, *, min_compile_secs: float = 0.5
+) -> str | None:
     """Keep compiled XLA programs on disk, so a rerun skips most compilation.
 
     Every distinct shape of a training loop takes one to three seconds to compile on a
@@ -63,6 +174,8 @@ def enable_compilation_cache(path: str | os.PathLike | None = None) -> str | Non
 
     ``path`` defaults to ``$JAXGRID_CACHE_DIR``, else ``$XDG_CACHE_HOME/jaxgrid/xla``, else
     ``~/.cache/jaxgrid/xla``. ``JAXGRID_CACHE_DIR=0`` turns it off (returns ``None``).
+    Programs that compile in less than ``min_compile_secs`` are not written (JAX's
+    ``jax_persistent_cache_min_compile_time_secs``): loading them would not be faster.
     Returns the folder in use. JAX opens its cache once per process, so after a first
     call a later one with another folder changes nothing and returns the first folder.
     The experiments and the ``jaxgrid`` command call this; library calls such as
@@ -87,5 +200,5 @@ def enable_compilation_cache(path: str | os.PathLike | None = None) -> str | Non
     except OSError:
         return None  # an unwritable cache only costs time
     jax.config.update("jax_compilation_cache_dir", path)
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", float(min_compile_secs))
     return path

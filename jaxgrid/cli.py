@@ -517,7 +517,7 @@ def write_figures(result, folder: Path, last: int = 100, window: int | None = No
         ax.legend(fontsize=7, loc="best")
     fig.tight_layout()
     written.append(folder / "learning_curves.png")
-    fig.savefig(written[-1], dpi=120)
+    _save_figure(fig, written[-1])
     plt.close(fig)
 
     last = max(1, min(last, E))
@@ -539,13 +539,20 @@ def write_figures(result, folder: Path, last: int = 100, window: int | None = No
     ax.legend(fontsize=7, loc="best")
     fig.tight_layout()
     written.append(folder / "final_performance.png")
-    fig.savefig(written[-1], dpi=120)
+    _save_figure(fig, written[-1])
     plt.close(fig)
 
     env = _env_from_config(result.config)
     if env is not None and env.grid_shape is not None:
         written.append(_policy_figure(plt, env, result, labels, folder / "policy.png"))
     return written
+
+
+def _save_figure(fig, path: Path) -> None:
+    """Write a PNG atomically: an interrupted save leaves no partial file."""
+    from jaxgrid.io import atomic_write
+
+    atomic_write(path, lambda tmp: fig.savefig(tmp, format="png", dpi=120))
 
 
 def _policy_figure(plt, env, result, labels, path: Path) -> Path:
@@ -578,7 +585,7 @@ def _policy_figure(plt, env, result, labels, path: Path) -> Path:
         ax.set_title(labels[i], fontsize=7)
     fig.suptitle("greedy action (majority over seeds; shade = agreement)", fontsize=8)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    _save_figure(fig, path)
     plt.close(fig)
     return path
 
@@ -625,7 +632,7 @@ def main(argv: list[str] | None = None) -> int:
         print("jaxgrid: interrupted; rerun the same command to resume", file=sys.stderr)
         return 130
     except (CLIError, ValueError, TypeError, OSError, ImportError, FloatingPointError,
-            KeyError) as err:
+            KeyError, MemoryError) as err:
         message = " ".join(str(err).split()) or type(err).__name__
         print(f"jaxgrid {args.command}: error: {message}", file=sys.stderr)
         return 2

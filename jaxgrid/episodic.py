@@ -282,6 +282,8 @@ def run_lane(spec: EpisodicSpec, x: EpisodicInputs, eps_table: jax.Array, one) -
         explore=g["explore"],
         visited=jnp.sum(g["visited"]).astype(jnp.int32),
         steps=g["t"].astype(jnp.int32),
+        finite_returns=jnp.all(jnp.isfinite(rets)),
+        finite_q=jnp.all(jnp.isfinite(table)),
     )
 
 

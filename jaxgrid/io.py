@@ -29,6 +29,44 @@ __all__ = ["load", "save", "to_csv", "to_dataframe", "to_parquet", "to_xarray"]
 #: Identifies files written by :func:`save`.
 FORMAT = "jaxgrid-result"
 FORMAT_VERSION = 1
+#: Identifies the summary files of ``summary_only`` sweeps.
+SUMMARY_FORMAT = "jaxgrid-summary"
+_HDF5_SIGNATURE = b"\x89HDF\r\n\x1a\n"
+
+
+class FileFormatError(ValueError):
+    """A file that jaxgrid cannot read; the message names the file and what was expected."""
+
+    def __init__(self, path: str | os.PathLike, message: str) -> None:
+        super().__init__(f"{os.fspath(path)}: {message}")
+        self.path = Path(path)
+
+
+class NotAResultError(FileFormatError):
+    """The file exists and is readable, but jaxgrid did not write it (or wrote another kind)."""
+
+
+class DamagedFileError(FileFormatError):
+    """A jaxgrid file that is truncated, corrupt or fails its checksum."""
+
+
+class NewerFormatError(FileFormatError):
+    """A jaxgrid file written by a newer format version than this jaxgrid reads."""
+
+
+def check_format_version(path: Path, found: Any, supported: int, what: str) -> None:
+    """Raise :class:`NewerFormatError` (or :class:`DamagedFileError`) for an unreadable version."""
+    try:
+        version = int(found)
+    except (TypeError, ValueError):
+        raise DamagedFileError(path, f"{what} has no readable format version "
+                                     f"({found!r})") from None
+    if version > supported:
+        import jaxgrid
+
+        raise NewerFormatError(path, f"{what} was written by a newer jaxgrid (format version "
+                                     f"{version}; jaxgrid {jaxgrid.__version__} reads up to "
+                                     f"{supported}); upgrade jaxgrid to read it")
 
 _SEED_VARS = ("explore_counts", "states_visited")
 _UMASK = os.umask(0o022)
@@ -162,17 +200,26 @@ def to_xarray(result: Result):
     return xr.Dataset(data, coords=coords, attrs=attrs)
 
 
-def from_xarray(ds) -> Result:
-    """The :class:`~jaxgrid.result.Result` stored in a dataset made by :func:`to_xarray`."""
-    if ds.attrs.get("format") != FORMAT:
-        raise ValueError("this dataset was not written by jaxgrid.io (no 'format' attribute)")
-    axes = tuple(loads(ds.attrs["axes"]))
-    coords = loads(ds.attrs["coords"])
+def from_xarray(ds, path: str | os.PathLike = "<dataset>") -> Result:
+    """The :class:`~jaxgrid.result.Result` stored in a dataset made by :func:`to_xarray`.
+
+    ``path`` names the dataset's file in error messages.
+    """
+    _check_result_attrs(ds, Path(path))
+    try:
+        axes = tuple(loads(ds.attrs["axes"]))
+        coords = loads(ds.attrs["coords"])
+        config = loads(ds.attrs["config"])
+    except (KeyError, ValueError, TypeError) as err:
+        raise DamagedFileError(path, f"the result's metadata is unreadable ({err})") from None
     order = {
         "q": (*axes, "seed", "state", "action"),
         **{v: (*axes, "seed") for v in _SEED_VARS},
         **{v: (*axes, "seed", "episode") for v in _EPISODE_VARS},
     }
+    missing = [v for v in ("returns", "lengths", "q", *_SEED_VARS) if v not in ds]
+    if missing:
+        raise DamagedFileError(path, f"the result lacks the variables {missing}")
 
     def get(name: str) -> np.ndarray | None:
         if name not in ds:
@@ -188,10 +235,22 @@ def from_xarray(ds) -> Result:
         discounted_returns=get("discounted_returns"),
         axes=axes,
         coords={a: list(coords[a]) for a in axes},
-        config=loads(ds.attrs["config"]),
+        config=config,
         total_steps=int(ds.attrs.get("total_steps", 0)),
         wall_time=float(ds.attrs.get("wall_time", 0.0)),
     )
+
+
+def _check_result_attrs(ds, path: Path) -> None:
+    kind = ds.attrs.get("format")
+    if kind == SUMMARY_FORMAT:
+        raise NotAResultError(path, "this is the summary of a summary_only sweep (per-episode "
+                                    "aggregates, no per-seed records), not a full result; open "
+                                    "it with xarray.open_dataset(path, engine='h5netcdf')")
+    if kind != FORMAT:
+        raise NotAResultError(path, f"not a jaxgrid result: a netCDF file whose 'format' "
+                                    f"attribute is {kind!r}, not {FORMAT!r}")
+    check_format_version(path, ds.attrs.get("format_version"), FORMAT_VERSION, "this result")
 
 
 # --- files ------------------------------------------------------------------------------
@@ -237,21 +296,82 @@ def save(result: Result, path: str | os.PathLike, *, compress: bool = True) -> P
     )
 
 
+def open_netcdf(path: str | os.PathLike, what: str = "a jaxgrid result"):
+    """``xarray.open_dataset`` of a jaxgrid netCDF file (lazy), with errors that name it.
+
+    Distinguishes a missing file (``FileNotFoundError``), a file that is not netCDF-4/HDF5
+    at all (:class:`NotAResultError`) and one that starts like HDF5 but cannot be opened
+    (:class:`DamagedFileError`: truncated or corrupt).
+    """
+    xr = _require("xarray", "reading results")
+    _require("h5netcdf", "reading results")
+    path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"{path}: no such file (expected {what})")
+    if path.is_dir():
+        raise IsADirectoryError(f"{path}: is a folder, not {what} file")
+    try:
+        with open(path, "rb") as f:
+            head = f.read(8)
+    except OSError as err:
+        raise OSError(err.errno, f"{path}: cannot read it: {err.strerror}") from None
+    if not head:
+        raise DamagedFileError(path, f"the file is empty (expected {what}: an interrupted "
+                                     "write of another program?)")
+    if head != _HDF5_SIGNATURE:
+        raise NotAResultError(path, f"not {what}: not a netCDF-4/HDF5 file (it starts with "
+                                    f"{head!r})")
+    try:
+        return xr.open_dataset(path, engine="h5netcdf", mask_and_scale=False,
+                               decode_times=False, decode_timedelta=False)
+    except (OSError, ValueError, KeyError, RuntimeError) as err:
+        raise DamagedFileError(path, f"{what} that is damaged or truncated; it cannot be "
+                                     f"opened ({' '.join(str(err).split())})") from None
+
+
+def result_bytes(ds) -> int:
+    """Bytes the variables of a lazily opened dataset take once loaded."""
+    return int(sum(v.nbytes for v in ds.data_vars.values()))
+
+
 def load(path: str | os.PathLike) -> Result:
-    """Read a file written by :func:`save` (or ``run_sweep``) back into a ``Result``."""
-    xr = _require("xarray", "load")
-    _require("h5netcdf", "load")
+    """Read a file written by :func:`save` (or ``run_sweep``) back into a ``Result``.
+
+    ``path`` is the file or a sweep folder (its ``result.nc``). Every error names the
+    file: ``FileNotFoundError`` when it is missing, :class:`NotAResultError` when it is
+    not a jaxgrid result, :class:`DamagedFileError` when it is truncated or corrupt,
+    :class:`NewerFormatError` when a newer jaxgrid wrote it, and
+    :class:`~jaxgrid.memory.InsufficientMemoryError` before loading one that does not fit
+    in the available memory.
+    """
+    from jaxgrid.memory import format_bytes, require
+
     path = Path(path)
     if path.is_dir():
-        path = path / "result.nc"
-    if not path.exists():
-        raise FileNotFoundError(f"no such result file: {str(path)!r}")
-    with xr.open_dataset(
-        path, engine="h5netcdf", mask_and_scale=False, decode_times=False,
-        decode_timedelta=False,
-    ) as ds:
-        ds.load()
-        return from_xarray(ds)
+        folder, path = path, path / "result.nc"
+        if not path.exists():
+            if (folder / "summary.nc").exists():
+                raise NotAResultError(folder / "summary.nc", "this folder holds a summary_only "
+                                      "sweep (summary.nc, no per-seed records); open it with "
+                                      "xarray.open_dataset(path, engine='h5netcdf')")
+            if (folder / "manifest.json").exists():
+                raise FileNotFoundError(f"{folder}: the sweep in this folder has no result.nc "
+                                        f"yet; finish it, then run `jaxgrid merge {folder}`")
+            raise FileNotFoundError(f"{folder}: no jaxgrid result in this folder (no result.nc)")
+    with open_netcdf(path) as ds:
+        _check_result_attrs(ds, path)
+        need = result_bytes(ds)
+        # The arrays, plus one variable's worth for a transpose to jaxgrid's axis order.
+        largest = max((v.nbytes for v in ds.data_vars.values()), default=0)
+        require(need + largest, f"loading {path} ({format_bytes(need)} of arrays)",
+                "load it on a machine with more memory, or select the variables you need "
+                "with xarray.open_dataset(path, engine='h5netcdf')")
+        try:
+            ds.load()
+        except (OSError, ValueError, RuntimeError) as err:
+            raise DamagedFileError(path, f"damaged or truncated: reading its arrays failed "
+                                         f"({' '.join(str(err).split())})") from None
+        return from_xarray(ds, path)
 
 
 # --- tidy frames ------------------------------------------------------------------------

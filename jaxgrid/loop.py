@@ -1,16 +1,23 @@
 """The compiled training loop over a block of lanes.
 
 A *lane* is one seed of one setting. Lanes are processed in blocks of
-at most ``MAX_LANES_PER_BLOCK``; inside a block every array is lane-major (the lane axis
-is the last, contiguous one) and each step is a handful of elementwise operations over the
-whole block, so XLA emits vectorised loops and the block's Q-tables stay in cache. The
-Q-values at the next state are read with one gather per action and the update is one
-scatter-add per lane; tables of at most ``ONE_HOT_MAX_ENTRIES`` entries use selects over
-all rows instead. Every lane runs its own episodes back to back (an auto-resetting loop):
-a lane that finishes an episode starts the next one on the following step, and the
-block ends when every lane has played ``n_episodes`` episodes. A lane therefore never
-waits for the slowest episode of the block, only the block's total work for the
-slowest lane.
+``LANES_PER_BLOCK``; inside a block every array is lane-major (the lane axis is the
+contiguous one) and each step is a handful of elementwise operations over the whole block,
+so XLA emits vectorised loops and the block's tables stay in L1. Every lane runs its own
+episodes back to back (an auto-resetting loop): a lane that finishes an episode starts the
+next one on the following step, and the block ends when every lane has played
+``n_episodes`` episodes. A lane therefore never waits for the slowest episode of the
+block, only the block's total work for the slowest lane.
+
+Why the loop is shaped as it is: under XLA:CPU's thunk runtime every operation of a
+``while`` body is dispatched separately (about 1.5 us per step of a block), so blocks had
+to be large and their tables streamed through L2 every step. XLA:CPU can instead compile a
+whole loop into one kernel (``jaxgrid._platform.XLA_OPTIONS``), but only a loop with no
+scatter in it. So the step loop has none: small tables (:class:`Table`) are read and
+updated with selects over all entries, episode records go to a few per-lane slots and are
+flushed to the record arrays between step loops, and the next episodes' epsilons are
+preloaded at each flush. Large tables are stored lane-first and use gathers and scatters
+(with the tuning options, XLA expands those scatters into loops, which hoist too).
 
 Step semantics, as the tutorial's agent:
 
@@ -59,7 +66,6 @@ phases: act (policy + environment), evaluate (TD error), apply (update + bookkee
 from __future__ import annotations
 
 import dataclasses
-import os
 from typing import Any
 
 import jax
@@ -71,30 +77,36 @@ from jaxgrid import learners
 from jaxgrid.envs.base import Environment
 from jaxgrid.rng import lane_keys, random_word, uniform24
 
-#: Largest block; its Q-tables (S*A*B floats) should stay in the core's L2 cache.
-MAX_LANES_PER_BLOCK = 2048
-#: Blocks hold a multiple of this many lanes, so vector loops have no remainder.
-LANE_QUANTUM = 128
-LANES_PER_BLOCK = 256
-#: Tables with more entries than this are read with gathers and updated with scatters,
-#: smaller ones with selects over all rows. Gathers won already at 64 entries (the 4x4
-#: grid: 21 vs 18 million steps per CPU-second); both paths give identical numbers.
-ONE_HOT_MAX_ENTRIES = int(os.environ.get("JAXGRID_ONE_HOT_MAX_ENTRIES", "16"))
+#: Lanes per block. Each block's step loop compiles to one hoisted XLA:CPU kernel (see
+#: ``jaxgrid._platform.XLA_OPTIONS``), whose cost per step is about a fixed 50-100 ns plus
+#: a few ns per lane; 64 lanes keep a 4x4 grid's Q-tables (16 KiB) in L1. Measured
+#: against the Numba loop, 10^4 seeds: 32 lanes 0.4-0.8x, 64 lanes 1.0-1.3x, 128 lanes
+#: 0.55-0.85x (Dyna-Q and the 4x4 grid).
+LANES_PER_BLOCK = 64
+#: Per-lane tables of at most this many entries are stored lane-minor ``[n, B]`` and read
+#: and updated with selects over all entries (vectorised over lanes, no scatter); larger
+#: ones are stored lane-first ``[B, n]`` (a lane's Q-row is contiguous) and use gathers
+#: and scatters, whose cost does not grow with the table (windy grid, 280 entries:
+#: 1.26x Numba lane-first vs 1.09x lane-minor).
+SELECT_MAX_ENTRIES = 64
+#: Single entries of lane-minor tables larger than this are gathered (one load per lane)
+#: rather than selected (one select per entry): Dyna-Q's model look-ups, 1.0x vs 0.24x.
+TAKE_SELECT_MAX_ENTRIES = 16
+#: Episode records buffered per lane between flushes to the record arrays: writing the
+#: record arrays needs a scatter, which would keep the step loop from being hoisted.
+RECORD_SLOTS = 4
 
 
 def block_layout(n_lanes: int, n_devices: int) -> tuple[int, int]:
     """``(lanes_per_block, padded_lanes)`` for a call over ``n_lanes`` lanes.
 
-    Each device gets the same number of equal blocks of at most
-    ``MAX_LANES_PER_BLOCK`` lanes (a multiple of ``LANE_QUANTUM``), with as little
-    padding as possible. A lane's result does not depend on the layout (tested
-    bitwise), only on its own key and setting.
+    Each device gets the same number of blocks of ``LANES_PER_BLOCK`` lanes. A lane's
+    result does not depend on the layout (tested bitwise), only on its own key and
+    setting.
     """
     per_device = -(-n_lanes // n_devices)
-    n_blocks = -(-per_device // MAX_LANES_PER_BLOCK)
-    block = -(-per_device // n_blocks)
-    block = -(-block // LANE_QUANTUM) * LANE_QUANTUM
-    return block, block * n_blocks * n_devices
+    n_blocks = -(-per_device // LANES_PER_BLOCK)
+    return LANES_PER_BLOCK, LANES_PER_BLOCK * n_blocks * n_devices
 
 
 _AGENT, _ACTION, _TIE, _ENV = 0, 1, 2, 3
@@ -141,6 +153,8 @@ class LaneOutputs:
     explore: jax.Array  # int32 [L]
     visited: jax.Array  # int32 [L]
     steps: jax.Array  # int32 [L]
+    finite_returns: jax.Array  # bool [L]: every return finite (checked here, not on the host)
+    finite_q: jax.Array  # bool [L]: every entry of q finite
 
 
 def pad_lanes(a: Any, n_lanes: int) -> np.ndarray:
@@ -204,52 +218,87 @@ def _materialize(x: Any, one: jax.Array) -> Any:
     return lax.cond(one > 0, lambda v: v, lambda v: jax.tree.map(jnp.zeros_like, v), x)
 
 
-def _gather_rows(Q: jax.Array, s: jax.Array, n_states: int, n_actions: int) -> jax.Array:
-    """``Q[s, :]`` for every lane as [L, A], from the lane-major table [S*A, L]."""
-    if n_states * n_actions > ONE_HOT_MAX_ENTRIES:
-        lane = jnp.arange(Q.shape[1], dtype=jnp.int32)
-        return jnp.stack([Q[s * n_actions + b, lane] for b in range(n_actions)], axis=-1)
-    cols = []
-    for b in range(n_actions):
-        v = Q[b]
-        for si in range(1, n_states):
-            v = jnp.where(s == si, Q[si * n_actions + b], v)
-        cols.append(v)
-    return jnp.stack(cols, axis=-1)
+@dataclasses.dataclass(frozen=True)
+class Table:
+    """Layout of a per-lane table of ``n`` entries in a block of ``B`` lanes.
 
-
-def _add_at(Q: jax.Array, idx: jax.Array, delta: jax.Array, rows, lane) -> jax.Array:
-    """``Q[idx[l], l] += delta[l]`` for every lane ``l``.
-
-    Small tables use a masked add over all rows (elementwise, vectorised); large ones a
-    scatter, whose cost does not grow with the table.
+    Small tables (``n <= SELECT_MAX_ENTRIES``) are lane-minor ``[n, B]`` and accessed with
+    selects over all entries; large ones are lane-first ``[B, n]`` and accessed with
+    gathers and scatters. Indices are converted to unsigned, so that indexing adds no
+    negative-index wrap. Both layouts give identical numbers (tested bitwise).
     """
-    if Q.shape[0] > ONE_HOT_MAX_ENTRIES:
-        return Q.at[idx, lane].add(delta, mode="promise_in_bounds")
-    return jnp.where(rows == idx[None], Q + delta[None], Q)
 
+    n: int
+    B: int
 
-def _take(M: jax.Array, idx: jax.Array, lane: jax.Array) -> jax.Array:
-    """``M[idx[l], l]`` for every lane ``l`` of a lane-major table ``[K, L]``."""
-    if M.shape[0] > ONE_HOT_MAX_ENTRIES:
-        return M[idx, lane]
-    v = M[0]
-    for i in range(1, M.shape[0]):
-        v = jnp.where(idx == i, M[i], v)
-    return v
+    @property
+    def lane_first(self) -> bool:
+        return self.n > SELECT_MAX_ENTRIES
 
+    def _lanes(self) -> jax.Array:
+        return jnp.arange(self.B, dtype=jnp.uint32)
 
-def _set_at(M: jax.Array, idx: jax.Array, value: jax.Array, mask: jax.Array, lane):
-    """``M[idx[l], l] = value[l]`` for every lane ``l`` where ``mask[l]``."""
-    if M.shape[0] > ONE_HOT_MAX_ENTRIES:
-        target = jnp.where(mask, idx, M.shape[0])
-        return M.at[target, lane].set(value.astype(M.dtype), mode="drop")
-    rows = jnp.arange(M.shape[0], dtype=jnp.int32)[:, None]
-    return jnp.where((rows == idx[None]) & mask[None], value[None].astype(M.dtype), M)
+    def from_lanes(self, x: jax.Array) -> jax.Array:
+        """The table from a lane-first array ``[B, n]``."""
+        return x if self.lane_first else x.T
 
+    def to_lanes(self, T: jax.Array) -> jax.Array:
+        """The lane-first array ``[B, n]`` of the table."""
+        return T if self.lane_first else T.T
 
-def _row_values(Q: jax.Array, s: int, n_actions: int) -> jax.Array:
-    return jnp.stack([Q[s * n_actions + b] for b in range(n_actions)], axis=-1)
+    def full(self, value: Any, dtype: Any) -> jax.Array:
+        shape = (self.B, self.n) if self.lane_first else (self.n, self.B)
+        return jnp.full(shape, value, dtype)
+
+    def row(self, T: jax.Array, s: jax.Array, width: int) -> jax.Array:
+        """Entries ``s * width + j`` for ``j < width`` of every lane, as ``[width, B]``."""
+        if self.lane_first:
+            base = (s * width).astype(jnp.uint32)
+            rows = jax.vmap(lambda t, b: lax.dynamic_slice(t, (b,), (width,)))(T, base)
+            return rows.T
+        n_rows = self.n // width
+        hit = [s == i for i in range(n_rows)]  # shared by the columns
+        cols = []
+        for j in range(width):
+            v = T[j]
+            for i in range(1, n_rows):
+                v = jnp.where(hit[i], T[i * width + j], v)
+            cols.append(v)
+        return jnp.stack(cols)
+
+    def fixed_row(self, T: jax.Array, s: int, width: int) -> jax.Array:
+        """Row ``s`` (a Python int, the same for every lane) as ``[width, B]``."""
+        if self.lane_first:
+            return jnp.stack([T[:, s * width + j] for j in range(width)])
+        return jnp.stack([T[s * width + j] for j in range(width)])
+
+    def get(self, T: jax.Array, idx: jax.Array) -> jax.Array:
+        """``T[idx[l]]`` of every lane ``l``."""
+        if self.lane_first:
+            return T[self._lanes(), idx.astype(jnp.uint32)]
+        if self.n > TAKE_SELECT_MAX_ENTRIES:
+            return T[idx.astype(jnp.uint32), self._lanes()]
+        v = T[0]
+        for i in range(1, self.n):
+            v = jnp.where(idx == i, T[i], v)
+        return v
+
+    def add(self, T: jax.Array, idx: jax.Array, delta: jax.Array) -> jax.Array:
+        """``T[idx[l]] += delta[l]`` for every lane ``l``."""
+        if self.lane_first:
+            return T.at[self._lanes(), idx.astype(jnp.uint32)].add(
+                delta, mode="promise_in_bounds")
+        rows = jnp.arange(self.n, dtype=jnp.int32)[:, None]
+        return jnp.where(rows == idx[None], T + delta[None], T)
+
+    def set(self, T: jax.Array, idx: jax.Array, value: jax.Array, mask: jax.Array) -> jax.Array:
+        """``T[idx[l]] = value[l]`` for every lane ``l`` where ``mask[l]``."""
+        value = value.astype(T.dtype)
+        if self.lane_first:
+            target = jnp.where(mask, idx, self.n).astype(jnp.uint32)  # n: dropped
+            return T.at[self._lanes(), target].set(value, mode="drop")
+        rows = jnp.arange(self.n, dtype=jnp.int32)[:, None]
+        return jnp.where((rows == idx[None]) & mask[None], value[None], T)
 
 
 def epsilon_greedy_action(
@@ -275,9 +324,16 @@ def epsilon_greedy_action(
 
 
 def run_block(spec: LoopSpec, x: LaneInputs, eps_table: jax.Array, max_steps, one) -> LaneOutputs:
-    """Train every lane of one block to completion; arrays have a lane axis of size B."""
+    """Train every lane of one block to completion; arrays have a lane axis of size B.
+
+    Two nested loops: ``run_until_flush`` steps every lane until some lane has filled its
+    ``RECORD_SLOTS`` episode records (or every lane is done). It contains no scatter, so
+    XLA:CPU can compile it into one kernel (the hoisting the tuning options enable).
+    The outer loop flushes the records into the ``[E, B]`` record arrays, the one
+    scatter, and preloads the next episodes' epsilons.
+    """
     env = spec.env
-    S, A, E = env.n_states, env.n_actions, spec.n_episodes
+    S, A, E, K = env.n_states, env.n_actions, spec.n_episodes, RECORD_SLOTS
     B = x.k0.shape[0]
     double = spec.algo == "double_q_learning"
     sarsa = spec.algo == "sarsa"
@@ -285,12 +341,16 @@ def run_block(spec: LoopSpec, x: LaneInputs, eps_table: jax.Array, max_steps, on
     start = env.start_state
     n_words = (S + 31) // 32
     lane = jnp.arange(B, dtype=jnp.int32)
-    rows = jnp.arange(S * A, dtype=jnp.int32)[:, None]
-    p = x.env_params
+    slots = jnp.arange(K, dtype=jnp.int32)[:, None]
+    qt = Table(S * A, B)  # Q (and Double Q's second table); Dyna-Q's model entries
+    st = Table(S, B)  # Dyna-Q's per-state lists
+    kt = Table(K, B)  # record slots
+    # Vector-valued env params ([B, k], e.g. the wind) are kept component-major in the
+    # loop, so that reading component j is a contiguous load, not a strided one (the
+    # windy grid: 1.26x Numba instead of 0.93x).
+    pT = jax.tree.map(lambda v: lax.optimization_barrier(v.T) if v.ndim == 2 else v,
+                      x.env_params)
     k0, k1 = x.k0, x.k1
-
-    def eps_of(ep):
-        return eps_table[x.eps_row, jnp.minimum(ep, E - 1)]
 
     def visit_bits(s):
         word = s >> 5
@@ -315,24 +375,25 @@ def run_block(spec: LoopSpec, x: LaneInputs, eps_table: jax.Array, max_steps, on
         def body(pc):
             j, Q = pc
             stream = plan_stream + 2 * j.astype(jnp.uint32)
-            s_p = _take(obs_s, draw(stream, n_s), lane)
-            a_p = _take(obs_a, s_p * A + draw(stream + 1, _take(n_a, s_p, lane)), lane)
+            s_p = st.get(obs_s, draw(stream, n_s))
+            a_p = qt.get(obs_a, s_p * A + draw(stream + 1, st.get(n_a, s_p)))
             idx = _materialize(s_p * A + a_p, one)
-            nxt = _take(m_next, idx, lane)
-            q_next = _gather_rows(Q, nxt >> 1, S, A)
+            nxt = qt.get(m_next, idx)
+            q_next = qt.row(Q, nxt >> 1, A)
             discount = x.gamma * (1.0 - (nxt & 1).astype(jnp.float32))
             # The Q-learning TD error of learners.q_learning, read from the model.
-            td = _take(m_r, idx, lane) + discount * jnp.max(q_next, -1) - _take(Q, idx, lane)
+            td = qt.get(m_r, idx) + discount * jnp.max(q_next, 0) - qt.get(Q, idx)
             delta = _materialize(jnp.where(j < n_plan, x.alpha * td, 0.0), one)
-            return j + 1, _add_at(Q, idx, delta, rows, lane)
+            return j + 1, qt.add(Q, idx, delta)
 
         n_max = jnp.max(n_plan)
         return lax.while_loop(lambda pc: pc[0] < n_max, body, (jnp.int32(0), Q))[1]
 
-    def behaviour_q(c):
-        return c["qs"] + c["qs2"] if double else c["qs"]
+    def behaviour_q(c):  # [B, A] view of the lane-minor rows
+        return (c["qs"] + c["qs2"]).T if double else c["qs"].T
 
     def step(c):
+        p = jax.tree.map(lambda v: v.T if v.ndim == 2 else v, pT)
         t = c["t"]
         active = c["ep"] < E
         s = c["s"]
@@ -356,23 +417,25 @@ def run_block(spec: LoopSpec, x: LaneInputs, eps_table: jax.Array, max_steps, on
         r = env.reward(s, a, s2, event, p)
         term = env.is_terminal(s2, p)
         discount = x.gamma * (1.0 - term.astype(jnp.float32))
-        q_next = _gather_rows(c["Q"], s2, S, A)
-        q_next2 = _gather_rows(c["Q2"], s2, S, A) if double else None
+        q_next = qt.row(c["Q"], s2, A)  # [A, B]
+        q_next2 = qt.row(c["Q2"], s2, A) if double else None
         # Materialise the gathered rows once, or each consumer re-gathers them.
         q_next, q_next2 = _materialize((q_next, q_next2), one)
         extra = {}
+        qs, qn = c["qs"].T, q_next.T  # the learners take actions on the last axis
         if spec.algo in ("q_learning", "dyna_q"):
-            td = learners.q_learning(c["qs"], a, r, discount, q_next)
+            td = learners.q_learning(qs, a, r, discount, qn)
         elif sarsa:
-            a_next, explore_next = epsilon_greedy_action(spec, q_next, k0, k1, t + 1, c["eps"])
-            td = learners.sarsa(c["qs"], a, r, discount, q_next, a_next)
+            a_next, explore_next = epsilon_greedy_action(spec, qn, k0, k1, t + 1, c["eps"])
+            td = learners.sarsa(qs, a, r, discount, qn, a_next)
             extra = {"a": a_next, "explore_next": explore_next}
         elif spec.algo == "expected_sarsa":
-            probs = learners.epsilon_greedy_probs(q_next, c["eps"])
-            td = learners.expected_sarsa(c["qs"], a, r, discount, q_next, probs)
+            probs = learners.epsilon_greedy_probs(qn, c["eps"])
+            td = learners.expected_sarsa(qs, a, r, discount, qn, probs)
         elif double:
-            td1 = learners.double_q_learning(c["qs"], a, r, discount, q_next2, q_next)
-            td2 = learners.double_q_learning(c["qs2"], a, r, discount, q_next, q_next2)
+            qn2 = q_next2.T
+            td1 = learners.double_q_learning(qs, a, r, discount, qn2, qn)
+            td2 = learners.double_q_learning(c["qs2"].T, a, r, discount, qn, qn2)
             td = jnp.where(coin == 1, td1, td2)
             extra = {"q_next2": q_next2}
         else:  # pragma: no cover - validated upstream
@@ -382,84 +445,88 @@ def run_block(spec: LoopSpec, x: LaneInputs, eps_table: jax.Array, max_steps, on
         delta, q_next, extra = _materialize((delta, q_next, extra), one)
         # --- apply: update and bookkeeping --------------------------------------------
         out = dict(c)
-        same = ((s2 == s)[:, None]) & (a[:, None] == jnp.arange(A))
+        same = ((s2 == s)[None]) & (a[None] == jnp.arange(A)[:, None])  # [A, B]
         if double:
             upd1 = coin == 1
-            out["Q"] = _add_at(c["Q"], s * A + a, jnp.where(upd1, delta, 0.0), rows, lane)
-            out["Q2"] = _add_at(c["Q2"], s * A + a, jnp.where(upd1, 0.0, delta), rows, lane)
-            qn1 = q_next + jnp.where(same & upd1[:, None], delta[:, None], 0.0)
-            qn2 = extra["q_next2"] + jnp.where(same & ~upd1[:, None], delta[:, None], 0.0)
+            out["Q"] = qt.add(c["Q"], s * A + a, jnp.where(upd1, delta, 0.0))
+            out["Q2"] = qt.add(c["Q2"], s * A + a, jnp.where(upd1, 0.0, delta))
+            qn1 = q_next + jnp.where(same & upd1[None], delta[None], 0.0)
+            qn2 = extra["q_next2"] + jnp.where(same & ~upd1[None], delta[None], 0.0)
         else:
-            out["Q"] = _add_at(c["Q"], s * A + a, delta, rows, lane)
-            qn1 = q_next + jnp.where(same, delta[:, None], 0.0)
+            out["Q"] = qt.add(c["Q"], s * A + a, delta)
+            qn1 = q_next + jnp.where(same, delta[None], 0.0)
         ret = c["ret"] + r
         tep = c["tep"] + 1
         done = term | (tep >= max_steps)
         end = done & active
-        slot = jnp.where(end, c["ep"], E)
-        out["returns"] = c["returns"].at[slot, lane].set(ret, mode="drop")
-        out["lengths"] = c["lengths"].at[slot, lane].set(tep, mode="drop")
+        # Episode records go to a small per-lane buffer by a select; flush() moves them to
+        # the record arrays.
+        put = end[None] & (slots == c["nbuf"][None])
+        out["rbuf"] = jnp.where(put, ret[None], c["rbuf"])
+        out["lbuf"] = jnp.where(put, tep[None], c["lbuf"])
         if spec.discounted:
             dret = c["dret"] + c["dpow"] * r
-            out["discounted"] = c["discounted"].at[slot, lane].set(dret, mode="drop")
+            out["dbuf"] = jnp.where(put, dret[None], c["dbuf"])
             out["dret"] = jnp.where(done, 0.0, dret)
             out["dpow"] = jnp.where(done, 1.0, c["dpow"] * x.gamma)
-        ep = c["ep"] + end.astype(jnp.int32)
-        out["ep"] = ep
-        out["eps"] = jnp.where(end, eps_of(ep), c["eps"])
+        out["nbuf"] = c["nbuf"] + end.astype(jnp.int32)
+        out["ep"] = c["ep"] + end.astype(jnp.int32)
+        # The next episode's epsilon, preloaded per slot by the flush (no gather here).
+        out["eps"] = jnp.where(end, kt.get(c["epsbuf"], c["nbuf"]), c["eps"])
         out["explore"] = c["explore"] + (explore & active).astype(jnp.int32)
         out["steps"] = c["steps"] + active.astype(jnp.int32)
         out["visited"] = c["visited"] | jnp.where(active[None], visit_bits(s2), jnp.uint32(0))
         out["s"] = jnp.where(done, start, s2)
         out["ret"] = jnp.where(done, 0.0, ret)
         out["tep"] = jnp.where(done, 0, tep)
-        out["qs"] = jnp.where(done[:, None], _row_values(out["Q"], start, A), qn1)
+        out["qs"] = jnp.where(done[None], qt.fixed_row(out["Q"], start, A), qn1)
         if double:
-            out["qs2"] = jnp.where(done[:, None], _row_values(out["Q2"], start, A), qn2)
+            out["qs2"] = jnp.where(done[None], qt.fixed_row(out["Q2"], start, A), qn2)
         if dyna:
             # Model: the last transition seen from (s, a). A state seen for the first time
             # joins the lane's list of observed states, an action first taken in s the
             # list of s's tried actions; planning samples from both.
             idx = s * A + a
-            new = learn & (_take(c["M_next"], idx, lane) < 0)
-            n_a_s = _take(c["n_a"], s, lane)
+            new = learn & (qt.get(c["M_next"], idx) < 0)
+            n_a_s = st.get(c["n_a"], s)
             new_state = new & (n_a_s == 0)
             model = (
-                _set_at(c["obs_s"], c["n_s"], s, new_state, lane),
+                st.set(c["obs_s"], c["n_s"], s, new_state),
                 c["n_s"] + new_state.astype(jnp.int32),
-                _set_at(c["obs_a"], s * A + n_a_s, a, new, lane),
-                _set_at(c["n_a"], s, n_a_s + 1, new, lane),
-                _set_at(c["M_r"], idx, r, learn, lane),
-                _set_at(c["M_next"], idx, s2 * 2 + term.astype(jnp.int32), learn, lane),
+                qt.set(c["obs_a"], s * A + n_a_s, a, new),
+                st.set(c["n_a"], s, n_a_s + 1, new),
+                qt.set(c["M_r"], idx, r, learn),
+                qt.set(c["M_next"], idx, s2 * 2 + term.astype(jnp.int32), learn),
             )
             for name, v in zip(("obs_s", "n_s", "obs_a", "n_a", "M_r", "M_next"), model,
                                strict=True):
                 out[name] = v
             out["Q"] = plan(out["Q"], model, learn, t)
-            out["qs"] = _gather_rows(out["Q"], out["s"], S, A)
+            out["qs"] = qt.row(out["Q"], out["s"], A)
         if sarsa:
             # A new episode's first action is chosen from the updated Q-table.
-            a0, e0 = epsilon_greedy_action(spec, out["qs"], k0, k1, t + 1, out["eps"])
+            a0, e0 = epsilon_greedy_action(spec, out["qs"].T, k0, k1, t + 1, out["eps"])
             out["a"] = jnp.where(done, a0, extra["a"])
             out["explore_next"] = jnp.where(done, e0, extra["explore_next"])
         out["t"] = t + jnp.uint32(1)
         return out
 
-    E_disc = E if spec.discounted else 0
     ep0 = jnp.where(x.live, 0, E).astype(jnp.int32)
-    q0 = x.q0.T  # lane-major [S*A, B]
+    q0 = qt.from_lanes(x.q0)
     c = {
         "Q": q0,
         "s": jnp.full((B,), start, jnp.int32),
-        "qs": _row_values(q0, start, A),
+        "qs": qt.fixed_row(q0, start, A),
         "ep": ep0,
         "tep": jnp.zeros((B,), jnp.int32),
         "ret": jnp.zeros((B,), jnp.float32),
-        "eps": eps_of(ep0),
+        "eps": eps_table[x.eps_row, jnp.minimum(ep0, E - 1)],
         "t": jnp.uint32(0),
-        "returns": jnp.zeros((E, B), jnp.float32),
-        "lengths": jnp.zeros((E, B), jnp.int32),
-        "discounted": jnp.zeros((E_disc, B), jnp.float32),
+        "rbuf": jnp.zeros((K, B), jnp.float32),  # records of the episodes ended since the
+        "lbuf": jnp.zeros((K, B), jnp.int32),  # last flush, slot j = j-th of them
+        "dbuf": jnp.zeros((K if spec.discounted else 0, B), jnp.float32),
+        "nbuf": jnp.zeros((B,), jnp.int32),  # slots in use
+        "epsbuf": jnp.zeros((K, B), jnp.float32),  # epsilon after the j+1-th episode end
         "explore": jnp.zeros((B,), jnp.int32),
         "steps": jnp.zeros((B,), jnp.int32),
         "visited": visit_bits(jnp.full((B,), start, jnp.int32)),
@@ -471,27 +538,52 @@ def run_block(spec: LoopSpec, x: LaneInputs, eps_table: jax.Array, max_steps, on
         c["Q2"] = q0
         c["qs2"] = c["qs"]
     if dyna:
-        c["obs_s"] = jnp.zeros((S, B), jnp.int32)  # observed states, in order of discovery
+        c["obs_s"] = st.full(0, jnp.int32)  # observed states, in order of discovery
         c["n_s"] = jnp.zeros((B,), jnp.int32)
-        c["obs_a"] = jnp.zeros((S * A, B), jnp.int32)  # row s*A + j: j-th action tried in s
-        c["n_a"] = jnp.zeros((S, B), jnp.int32)
-        c["M_r"] = jnp.zeros((S * A, B), jnp.float32)
-        c["M_next"] = jnp.full((S * A, B), -1, jnp.int32)  # s' * 2 + terminal; -1 unseen
+        c["obs_a"] = qt.full(0, jnp.int32)  # entry s*A + j: j-th action tried in s
+        c["n_a"] = st.full(0, jnp.int32)
+        c["M_r"] = qt.full(0, jnp.float32)
+        c["M_next"] = qt.full(-1, jnp.int32)  # s' * 2 + terminal; -1 unseen
     if sarsa:
-        a0, e0 = epsilon_greedy_action(spec, c["qs"], k0, k1, jnp.uint32(0), c["eps"])
+        a0, e0 = epsilon_greedy_action(spec, c["qs"].T, k0, k1, jnp.uint32(0), c["eps"])
         c["a"], c["explore_next"] = a0, e0
 
-    c = lax.while_loop(lambda c: jnp.any(c["ep"] < E), step, c)
-    q = (c["Q"] + c["Q2"]) * 0.5 if double else c["Q"]
+    def run_until_flush(c):
+        return lax.while_loop(
+            lambda c: jnp.any(c["ep"] < E) & jnp.all(c["nbuf"] < K), step, c)
+
+    def flush(rec, c):
+        first = c["ep"] - c["nbuf"]  # episode index of slot 0
+        target = jnp.where(slots < c["nbuf"][None], first[None] + slots, E)  # E: dropped
+        at = (lane.astype(jnp.uint32)[None], target.astype(jnp.uint32))
+        returns, lengths, disc = rec  # lane-first [B, E], as the results are returned
+        returns = returns.at[at].set(c["rbuf"], mode="drop")
+        lengths = lengths.at[at].set(c["lbuf"], mode="drop")
+        if spec.discounted:
+            disc = disc.at[at].set(c["dbuf"], mode="drop")
+        return returns, lengths, disc
+
+    def outer(oc):
+        c, rec = oc
+        upcoming = jnp.minimum(c["ep"][None] + 1 + slots, E - 1)
+        c = run_until_flush(dict(c, epsbuf=eps_table[x.eps_row[None], upcoming]))
+        return dict(c, nbuf=jnp.zeros_like(c["nbuf"])), flush(rec, c)
+
+    rec0 = (jnp.zeros((B, E), jnp.float32), jnp.zeros((B, E), jnp.int32),
+            jnp.zeros((B, E if spec.discounted else 0), jnp.float32))
+    c, rec = lax.while_loop(lambda oc: jnp.any(oc[0]["ep"] < E), outer, (c, rec0))
+    q = qt.to_lanes((c["Q"] + c["Q2"]) * 0.5 if double else c["Q"])
     visited = sum(lax.population_count(c["visited"][w]) for w in range(n_words))
     return LaneOutputs(
-        returns=c["returns"].T,
-        lengths=c["lengths"].T,
-        discounted=c["discounted"].T,
-        q=q.T,
+        returns=rec[0],
+        lengths=rec[1],
+        discounted=rec[2],
+        q=q,
         explore=c["explore"],
         visited=visited.astype(jnp.int32),
         steps=c["steps"],
+        finite_returns=jnp.all(jnp.isfinite(rec[0]), axis=1),
+        finite_q=jnp.all(jnp.isfinite(q), axis=1),
     )
 
 

@@ -37,9 +37,10 @@ from typing import Any
 import numpy as np
 
 from jaxgrid import io as jio
+from jaxgrid.memory import require
 from jaxgrid.result import Result
 from jaxgrid.trainer import DEFAULT_MEMORY_BUDGET, Plan
-from jaxgrid.validation import check_int
+from jaxgrid.validation import check_int, plural
 
 __all__ = ["merge", "run_sweep", "sweep_status"]
 
@@ -75,6 +76,16 @@ class _Plan(Plan):
             )
         self.summary_only = bool(summary_only)
         self.final_last = check_int("final_last", final_last, minimum=1)
+        what = (f"run_sweep of {plural(n_set, 'setting')} x {plural(self.n_seeds, 'seed')} x "
+                f"{plural(self.n_episodes, 'episode')}")
+        # One chunk at a time: its device buffers and its host arrays.
+        require(self.lanes * self.lane_bytes + self.host_bytes(self.lanes),
+                f"{what} (chunks of {self.chunk_seeds} seeds)", "lower chunk_seeds")
+        if not self.summary_only:  # merging holds every chunk's arrays at once
+            require(self.host_bytes(self.n_lanes) + self.host_bytes(self.lanes),
+                    f"{what} (merged into one result)",
+                    "use summary_only=True (`jaxgrid sweep --summary-only`), which keeps "
+                    "per-episode aggregates instead of per-seed records, or fewer seeds")
 
     def identity(self) -> dict[str, Any]:
         """What a resumed run must agree on: config, exact inputs and chunk layout."""
@@ -191,16 +202,26 @@ def _locked(out_dir: Path) -> Iterator[None]:
 
 
 def _read_manifest(out_dir: Path) -> dict[str, Any] | None:
+    """The folder's manifest, ``None`` if there is none; errors name the file."""
     path = out_dir / MANIFEST
     if not path.exists():
         return None
     try:
         data = json.loads(path.read_text())
-    except (OSError, ValueError) as err:
-        raise ValueError(f"{path} is not a readable jaxgrid manifest ({err}); remove it or "
-                         "use another output folder") from None
-    if data.get("format") != _FORMAT:
-        raise ValueError(f"{path} was not written by jaxgrid.sweep")
+    except OSError as err:
+        raise OSError(err.errno, f"{path}: cannot read the sweep manifest: "
+                                 f"{err.strerror}") from None
+    except ValueError as err:
+        raise jio.DamagedFileError(path, f"the sweep manifest is damaged or truncated ({err}); "
+                                         "remove the folder to start over") from None
+    if not isinstance(data, dict) or data.get("format") != _FORMAT:
+        raise jio.NotAResultError(path, "not a jaxgrid sweep manifest (no 'format': "
+                                        f"{_FORMAT!r}); use another output folder")
+    jio.check_format_version(path, data.get("format_version"), _FORMAT_VERSION,
+                             "this sweep manifest")
+    if not isinstance(data.get("chunks"), dict) or "n_chunks" not in data:
+        raise jio.DamagedFileError(path, "the sweep manifest lacks its chunk list; remove the "
+                                         "folder to start over")
     return data
 
 
@@ -306,12 +327,17 @@ def _write_chunk(out_dir: Path, index: int, arrays: dict[str, np.ndarray],
 def _read_chunk(out_dir: Path, entry: dict[str, Any], index: int) -> dict[str, np.ndarray]:
     path = _chunk_path(out_dir, index)
     if not path.exists():
-        raise ValueError(f"chunk {index} is missing: {path}")
+        raise FileNotFoundError(f"{path}: chunk {index} of the sweep is missing; rerun the "
+                                "sweep command to recompute it")
     if _file_sha256(path) != entry["sha256"]:
-        raise ValueError(f"chunk {index} ({path}) fails its checksum; rerun the sweep to "
-                         "recompute it")
-    with np.load(path, allow_pickle=False) as z:
-        return {k: z[k] for k in z.files}
+        raise jio.DamagedFileError(path, f"chunk {index} fails its checksum (damaged or "
+                                         "truncated); rerun the sweep command to recompute it")
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            return {k: z[k] for k in z.files}
+    except (OSError, ValueError) as err:
+        raise jio.DamagedFileError(path, f"chunk {index} cannot be read ({err}); rerun the "
+                                         "sweep command to recompute it") from None
 
 
 def _parse_shard(shard: Any) -> tuple[int, int]:
@@ -465,6 +491,18 @@ def merge(out_dir: str | os.PathLike):
     shape = tuple(len(coords[a]) for a in axes)
     n_seeds = int(config["n_seeds"])
     entries = [manifest["chunks"][str(c)] for c in range(n_chunks)]
+    # The merged arrays (the chunk files are uncompressed) plus one chunk being read; a
+    # summary keeps only its per-seed arrays (at most 32 bytes a seed) beside the running
+    # aggregates.
+    sizes = [int(e.get("bytes", 0)) for e in entries]
+    if manifest["identity"].get("summary_only"):
+        need = 32 * int(np.prod(shape, dtype=np.int64)) * n_seeds + 2 * max(sizes, default=0)
+    else:
+        need = sum(sizes) + max(sizes, default=0)
+    require(need, f"merging the {n_chunks} chunks of {out}",
+            "merge on a machine with more memory, or run the sweep with summary_only=True "
+            "(`jaxgrid sweep --summary-only`), which keeps per-episode aggregates instead of "
+            "per-seed records")
     wall = float(sum(e.get("wall_time", 0.0) for e in entries))
     if manifest["identity"].get("summary_only"):
         return _merge_summary(out, entries, config, axes, coords, shape, n_seeds, wall)

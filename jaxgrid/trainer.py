@@ -10,7 +10,12 @@ from typing import Any
 import jax
 import numpy as np
 
-from jaxgrid import algorithms, episodic, loop
+try:  # NumPy >= 2
+    from numpy._core import multiarray as _np_multiarray
+except ImportError:  # pragma: no cover - NumPy 1.x
+    from numpy.core import multiarray as _np_multiarray
+
+from jaxgrid import algorithms, episodic, loop, memory
 from jaxgrid.envs import REGISTRY, Environment, make
 from jaxgrid.result import Result
 from jaxgrid.schedules import Schedule, as_schedule
@@ -20,10 +25,15 @@ from jaxgrid.validation import (
     check_env_params,
     check_in_range,
     check_int,
+    plural,
 )
 
-#: Default budget for per-episode records held at once (bytes); larger sweeps are chunked.
-DEFAULT_MEMORY_BUDGET = 2 * 1024**3
+#: Default budget (bytes) for what one compiled call holds on the device (its lanes'
+#: records and tables); larger sweeps run as several equal calls. Calls of at most 256
+#: MiB reuse their device buffers instead of touching fresh memory: 10^5 seeds x 1000
+#: episodes of the 4x4 grid took 4.3-4.6 s in calls of 128-512 MiB and 5.0-7.1 s in one
+#: 830 MiB call.
+DEFAULT_MEMORY_BUDGET = 256 * 1024**2
 
 
 def resolve_env(env: Environment | str) -> Environment:
@@ -319,7 +329,7 @@ class Plan:
     @property
     def lane_unit(self) -> int:
         """Lanes per call are a multiple of this (one vector quantum per device)."""
-        return loop.LANE_QUANTUM * len(self.devices)
+        return loop.LANES_PER_BLOCK * len(self.devices)
 
     def call_size(self, n_lanes: int) -> int:
         """Padded lane count of a compiled call that trains ``n_lanes`` lanes."""
@@ -327,13 +337,20 @@ class Plan:
             return -(-n_lanes // self.lane_unit) * self.lane_unit
         return loop.block_layout(n_lanes, len(self.devices))[1]
 
-    def run_lanes(self, lanes: np.ndarray, call_size: int) -> dict[str, np.ndarray]:
+    def run_lanes(self, lanes: np.ndarray, call_size: int,
+                  into: dict[str, np.ndarray] | None = None) -> dict[str, np.ndarray]:
         """Train the global lanes ``lanes`` in one compiled call of ``call_size`` lanes.
 
         Returns host arrays with a leading axis ``len(lanes)``: ``returns``, ``lengths``,
         ``discounted`` (if recorded), ``q`` ``[n, S*A]``, ``explore``, ``visited``,
-        ``steps``. Calls with the same ``call_size`` reuse one compilation.
+        ``steps``, written into the arrays of ``into`` where given. Calls with the same
+        ``call_size`` reuse one compilation.
         """
+        return self.collect(self.launch(lanes, call_size), into)
+
+    def launch(self, lanes: np.ndarray, call_size: int) -> tuple[np.ndarray, Any]:
+        """Start the compiled call of :meth:`run_lanes` and return without waiting for it
+        (JAX dispatches asynchronously); :meth:`collect` copies its results to the host."""
         n = len(lanes)
         pad = np.concatenate([lanes, np.full(call_size - n, lanes[-1])])
         setting_idx = pad // self.n_seeds
@@ -361,26 +378,44 @@ class Plan:
             x = loop.lane_inputs(self.env, s, setting_idx, seed_idx, self.seed, q0, live)
             runner = loop.compiled_runner(spec, self.devices)
             out = runner(x, eps_table, np.int32(self.max_steps), np.int32(1))
-        arrays = {
-            "returns": np.asarray(out.returns)[:n],
-            "lengths": np.asarray(out.lengths)[:n],
-            "q": np.asarray(out.q)[:n],
-            "explore": np.asarray(out.explore)[:n].astype(np.int64),
-            "visited": np.asarray(out.visited)[:n],
-            "steps": np.asarray(out.steps)[:n].astype(np.int64),
-        }
-        if self.discounted:
-            arrays["discounted"] = np.asarray(out.discounted)[:n]
-        for what, key in (("returns", "returns"), ("values", "q")):
-            bad = ~np.isfinite(arrays[key])
+        return lanes, out
+
+    def collect(self, launched: tuple[np.ndarray, Any],
+                into: dict[str, np.ndarray] | None = None) -> dict[str, np.ndarray]:
+        """Wait for a :meth:`launch`, check finiteness and copy its outputs to the host."""
+        lanes, out = launched
+        n = len(lanes)
+        for what, flag in (("returns", out.finite_returns), ("values", out.finite_q)):
+            bad = ~to_host(flag, n)
             if bad.any():
-                k = int(lanes[int(np.argwhere(bad)[0][0])])
+                k = int(lanes[int(np.argmax(bad))])
                 raise FloatingPointError(
                     f"non-finite {what} for setting {self.sweep.describe(k // self.n_seeds)}, "
                     f"seed {self.first_seed + k % self.n_seeds}; check the step sizes, "
                     "rewards and q_init"
                 )
+        arrays = self.empty_arrays(n) if into is None else into
+        for name, device in (("returns", out.returns), ("lengths", out.lengths), ("q", out.q),
+                             ("explore", out.explore), ("visited", out.visited),
+                             ("steps", out.steps), ("discounted", out.discounted)):
+            if name in arrays:
+                to_host(device, n, arrays[name])
         return arrays
+
+    def host_bytes(self, n: int) -> int:
+        """Bytes of the host arrays :meth:`empty_arrays` makes for ``n`` lanes."""
+        E, SA = self.n_episodes, self.env.n_states * self.env.n_actions
+        return n * (E * (12 if self.discounted else 8) + 4 * SA + 20)
+
+    def empty_arrays(self, n: int) -> dict[str, np.ndarray]:
+        """Host arrays for the outputs of ``n`` lanes (see :meth:`run_lanes`)."""
+        E, SA = self.n_episodes, self.env.n_states * self.env.n_actions
+        shapes = {"returns": ((E,), np.float32), "lengths": ((E,), np.int32),
+                  "q": ((SA,), np.float32), "explore": ((), np.int64),
+                  "visited": ((), np.int32), "steps": ((), np.int64)}
+        if self.discounted:
+            shapes["discounted"] = ((E,), np.float32)
+        return {k: host_empty((n, *shape), dtype) for k, (shape, dtype) in shapes.items()}
 
     def result(self, arrays: dict[str, np.ndarray], n_seeds: int, wall_time: float) -> Result:
         """A :class:`Result` from lane-first arrays over every setting x ``n_seeds`` seeds."""
@@ -502,24 +537,35 @@ def train(
     # last call is not mostly padding (every call has one shape: one compilation).
     n_calls = -(-plan.n_lanes // chunk)
     chunk = plan.call_size(-(-plan.n_lanes // n_calls))
+    # The results are held at once on the host, and one call's buffers on the device.
+    memory.require(
+        plan.host_bytes(plan.n_lanes) + chunk * per_lane,
+        f"train() of {plural(plan.sweep.n_settings, 'setting')} x "
+        f"{plural(plan.n_seeds, 'seed')} x {plural(plan.n_episodes, 'episode')}",
+        "train fewer seeds or episodes per call, or stream the sweep to disk with "
+        "jaxgrid.sweep.run_sweep(..., summary_only=True) (`jaxgrid sweep --summary-only`), "
+        "which keeps per-episode aggregates instead of per-seed records")
 
     n_lanes = plan.n_lanes
-    arrays: dict[str, np.ndarray] = {}
+    # Filled in place, chunk by chunk, straight from the device buffers: the records are
+    # copied once and never held twice on the host.
+    arrays = plan.empty_arrays(n_lanes)
     starts = list(range(0, n_lanes, chunk))
     bar = _progress_bar(len(starts), progress, n_lanes)
     try:
-        for lo in starts:
-            hi = min(lo + chunk, n_lanes)
-            out = plan.run_lanes(np.arange(lo, hi), chunk)
-            for k, v in out.items():
-                # Filled in place: the records are never held twice on the host.
-                if k not in arrays:
-                    arrays[k] = v if hi - lo == n_lanes else np.empty((n_lanes, *v.shape[1:]),
-                                                                       v.dtype)
-                if hi - lo < n_lanes:
-                    arrays[k][lo:hi] = v
-            if bar is not None:
-                bar.update(1)
+        # Call k+1 is launched before call k's results are copied: the copy (memory-bound)
+        # overlaps the next call's compute instead of leaving the devices idle.
+        pending = None
+        for lo in [*starts, None]:
+            launched = None
+            if lo is not None:
+                launched = (plan.launch(np.arange(lo, min(lo + chunk, n_lanes)), chunk), lo)
+            if pending is not None:
+                (done, plo) = pending
+                plan.collect(done, {k: v[plo:plo + len(done[0])] for k, v in arrays.items()})
+                if bar is not None:
+                    bar.update(1)
+            pending = launched
     finally:
         if bar is not None:
             bar.close()
@@ -584,6 +630,44 @@ def _initial_tables(q_init: Any, S: int, A: int, n_lanes: int) -> np.ndarray:
             "(settings x seeds)"
         )
     return flat
+
+
+def to_host(x: jax.Array, n: int, into: np.ndarray | None = None) -> np.ndarray:
+    """The first ``n`` lanes of a lane-sharded device array, as a host array.
+
+    Each device's buffer is read through a zero-copy view (CPU) and copied once into
+    ``into`` (or a new array); ``np.asarray`` of the sharded array would assemble it in a
+    buffer of its own first.
+    """
+    if into is None:
+        into = host_empty((n, *x.shape[1:]), x.dtype)
+    for shard in x.addressable_shards:
+        lo = (shard.index[0].start or 0) if shard.index else 0
+        if lo >= n:
+            continue
+        view = np.asarray(shard.data)
+        m = min(n - lo, view.shape[0])
+        into[lo:lo + m] = view[:m]
+    return into
+
+
+def host_empty(shape: tuple[int, ...], dtype: Any) -> np.ndarray:
+    """``np.empty`` without NumPy's transparent-huge-page advice for this allocation.
+
+    NumPy advises the kernel to back large arrays with huge pages. Where the kernel then
+    compacts memory synchronously at each fault and gets none (THP ``defrag=madvise`` on
+    the development VMs), first touch of fresh memory is 5x slower: 400 MB filled in
+    0.93 s with the advice, 0.18 s without. Result arrays are written once, front to
+    back, so they gain little from huge pages anyway.
+    """
+    toggle = getattr(_np_multiarray, "_set_madvise_hugepage", None)
+    if toggle is None:
+        return np.empty(shape, dtype)
+    previous = toggle(False)
+    try:
+        return np.empty(shape, dtype)
+    finally:
+        toggle(previous)
 
 
 def _progress_bar(total: int, progress: bool | None, n_lanes: int):

@@ -28,6 +28,11 @@ def suggest(name: str, known: Iterable[str]) -> str:
     return f" (did you mean {match[0]!r}?)" if match else ""
 
 
+def plural(n: int, noun: str) -> str:
+    """``plural(1, "seed") == "1 seed"``, ``plural(3, "seed") == "3 seeds"``."""
+    return f"{n} {noun}" + ("" if n == 1 else "s")
+
+
 def check_int(name: str, value: Any, *, minimum: int | None = None) -> int:
     """``value`` as an ``int`` (bools and non-integral floats rejected)."""
     if isinstance(value, bool) or not isinstance(value, Integral | np.integer):

@@ -226,13 +226,15 @@ def test_result_arrays_convert_with_numpy():
     assert res.lengths.dtype == np.int32 and res.returns.dtype == np.float32
 
 
-def test_select_and_scatter_table_updates_agree_bitwise(monkeypatch):
-    """Small tables are updated with masked selects, large ones with scatters: same numbers."""
+@pytest.mark.parametrize("algo", ["double_q_learning", "dyna_q"])
+def test_select_and_scatter_table_updates_agree_bitwise(monkeypatch, algo):
+    """Small tables are read and updated with selects, large ones lane-first with gathers
+    and scatters: same numbers."""
     runs = []
     for threshold in (128, 1):
-        monkeypatch.setattr(loop, "ONE_HOT_MAX_ENTRIES", threshold)
+        monkeypatch.setattr(loop, "SELECT_MAX_ENTRIES", threshold)
+        monkeypatch.setattr(loop, "TAKE_SELECT_MAX_ENTRIES", threshold)
         monkeypatch.setattr(loop, "_COMPILED", {})
-        runs.append(
-            jaxgrid.train("stochastic", algo="double_q_learning", n_episodes=50, n_seeds=64)
-        )
+        extra = {"planning_steps": 3} if algo == "dyna_q" else {}
+        runs.append(jaxgrid.train("stochastic", algo=algo, n_episodes=50, n_seeds=64, **extra))
     _assert_same(runs[0], runs[1])

@@ -339,18 +339,33 @@ def test_cli_sweeps_a_new_learner_with_its_flags(tmp_path, capsys):
 
 
 def test_compilation_cache_folder(tmp_path):
-    """``enable_compilation_cache`` writes compiled programs where it is told; off with 0."""
+    """``enable_compilation_cache`` writes compiled programs where it is told, a second
+    process loads them (cache hits, no new entry, same numbers), and ``JAXGRID_CACHE_DIR=0``
+    turns it off.
+
+    ``min_compile_secs=0`` caches every program, so the test does not depend on how fast
+    this machine compiles.
+    """
     script = textwrap.dedent("""
-        import os, sys, jaxgrid
-        path = jaxgrid.enable_compilation_cache(sys.argv[1])
-        jaxgrid.train("simple", n_seeds=8, n_episodes=5)
-        print(path, len(os.listdir(path)))
+        import os, sys, jax.monitoring, jaxgrid
+        hits = []
+        jax.monitoring.register_event_listener(
+            lambda name, **kw: hits.append(name) if name.endswith("cache_hits") else None)
+        path = jaxgrid.enable_compilation_cache(sys.argv[1], min_compile_secs=0)
+        res = jaxgrid.train("simple", n_seeds=8, n_episodes=5)
+        print(path, len(os.listdir(path)), len(hits), float(res.returns.sum()))
         os.environ["JAXGRID_CACHE_DIR"] = "0"
         print(jaxgrid.enable_compilation_cache())
     """)
     cache = tmp_path / "xla"
-    done = subprocess.run([sys.executable, "-c", script, str(cache)], cwd=ROOT, check=True,
-                          capture_output=True, text=True)
-    first, second = done.stdout.split("\n")[:2]
-    assert first.startswith(str(cache)) and int(first.split()[-1]) >= 1
-    assert second == "None"
+    runs = []
+    for _ in range(2):
+        done = subprocess.run([sys.executable, "-c", script, str(cache)], cwd=ROOT, check=True,
+                              capture_output=True, text=True)
+        first, second = done.stdout.split("\n")[:2]
+        path, entries, hits, total = first.split()
+        runs.append((int(entries), int(hits), total))
+        assert path == str(cache) and second == "None"
+    (written, hits0, total0), (entries1, hits1, total1) = runs
+    assert written >= 1 and hits0 == 0, runs
+    assert hits1 >= 1 and entries1 == written and total1 == total0, runs

@@ -69,8 +69,9 @@ CASES = [
     (train(memory_budget=1000), ValueError, "memory_budget=1000 bytes is too small"),
     (train(memory_budget="1GB"), TypeError, "memory_budget must be an integer"),
     (train(memory_budget=0), ValueError, "memory_budget must be"),
-    # the episodic learners' episode buffers count too: 256 lanes x 2 x 16 x 4000 B > 16 MiB
-    (train(algo="mc_control", max_steps=4000, memory_budget=2**24), ValueError,
+    # the episodic learners' episode buffers count too: even one device's smallest call,
+    # 64 lanes x 2 x 16 x 10^4 B, is over 16 MiB
+    (train(algo="mc_control", max_steps=10_000, memory_budget=2**24), ValueError,
      "memory_budget=16777216 bytes is too small"),
     (train(first_seed=2**32 - 1), ValueError, "first_seed + n_seeds must be at most 2**32"),
     (train(q_init=float("inf")), ValueError, "q_init must be finite"),

@@ -1,0 +1,57 @@
+"""The XLA options jaxgrid sets on import: checked against jaxlib, off on request."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+from jaxgrid import _platform
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _flags_after_import(**env: str) -> str:
+    """``XLA_FLAGS`` in a fresh process after ``import jaxgrid`` with ``env`` set."""
+    environ = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
+    environ.update(env)
+    done = subprocess.run(
+        [sys.executable, "-c", "import os, jaxgrid; print(os.environ.get('XLA_FLAGS', ''))"],
+        cwd=ROOT, env=environ, capture_output=True, text=True, check=True, timeout=600)
+    return done.stdout.strip()
+
+
+def test_every_option_is_known_to_the_installed_jaxlib():
+    names = {n for o in _platform.XLA_OPTIONS for n in o.names}
+    assert _platform.known_option_names(names) == names
+    assert _platform.tuning_options() == list(_platform.XLA_OPTIONS)
+
+
+def test_an_unknown_option_name_is_never_set(monkeypatch):
+    bogus = _platform.XlaOption("--xla_cpu_no_such_option=1", ("xla_cpu_no_such_option",),
+                                (0, 1), "a name jaxlib does not have")
+    assert _platform.known_option_names({"xla_cpu_no_such_option"}) == set()
+    monkeypatch.setattr(_platform, "XLA_OPTIONS", (*_platform.XLA_OPTIONS, bogus))
+    assert bogus not in _platform.tuning_options()
+    too_new = _platform.XlaOption(_platform.XLA_OPTIONS[0].flag, _platform.XLA_OPTIONS[0].names,
+                                  (99, 0), "measured on a jaxlib that does not exist yet")
+    monkeypatch.setattr(_platform, "XLA_OPTIONS", (too_new,))
+    assert _platform.tuning_options() == []
+
+
+def test_import_sets_the_options_and_tuning_zero_sets_none():
+    tuned = _flags_after_import(JAXGRID_CPU_DEVICES="2")
+    for option in _platform.XLA_OPTIONS:
+        assert option.flag in tuned
+    assert "--xla_force_host_platform_device_count=2" in tuned
+    plain = _flags_after_import(JAXGRID_CPU_DEVICES="2", JAXGRID_XLA_TUNING="0")
+    assert plain == "--xla_force_host_platform_device_count=2"
+    assert _flags_after_import(JAXGRID_CPU_DEVICES="0") == ""
+
+
+def test_user_flags_win():
+    mine = "--xla_cpu_use_fusion_emitters=true --xla_backend_extra_options=foo=1"
+    flags = _flags_after_import(JAXGRID_CPU_DEVICES="2", XLA_FLAGS=mine)
+    assert flags.count("xla_cpu_use_fusion_emitters") == 1 and mine in flags
+    assert flags.count("--xla_backend_extra_options") == 1
