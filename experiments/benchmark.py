@@ -70,6 +70,7 @@ def peak_rss_mib() -> float:
 def jaxgrid_runner(cfg: dict, n_seeds: int):
     kwargs = {k: cfg[k] for k in ("alpha", "gamma", "epsilon", "n_episodes", "max_steps")}
     kwargs["n_seeds"] = n_seeds
+    kwargs["progress"] = False
     if cfg["env"] == "stochastic":
         kwargs["env_params"] = {"p_success": cfg["p_success"]}
     for key in ("algo", "planning_steps"):
