@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import os
-import tempfile
 from collections.abc import Callable
 from typing import Any
 
@@ -12,15 +11,24 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
-# The experiments and the CLI keep compiled programs on disk; in tests, in a fresh
-# temporary folder shared by the test processes (never the user's cache).
-os.environ.setdefault("JAXGRID_CACHE_DIR", tempfile.mkdtemp(prefix="jaxgrid-test-xla-"))
+# Two host devices whatever the core count, so that the device-count tests (one device
+# against two, bitwise) run on a one-core machine too.
+os.environ.setdefault("JAXGRID_CPU_DEVICES", "2")
 
 import jaxgrid  # noqa: E402, F401  (configures the host devices before JAX starts)
 from jaxgrid.envs.base import Environment  # noqa: E402
 from jaxgrid.rng import uniform24  # noqa: E402
 
 _SAMPLERS: dict[Environment, Callable] = {}
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _compilation_cache(tmp_path_factory):
+    """The experiments and the CLI keep compiled programs on disk; in tests, in this
+    session's temporary folder (shared with the test's subprocesses), never the user's."""
+    if "JAXGRID_CACHE_DIR" not in os.environ:
+        os.environ["JAXGRID_CACHE_DIR"] = str(tmp_path_factory.mktemp("xla-cache"))
+    yield
 
 
 def _sampler(env: Environment) -> Callable:

@@ -8,15 +8,16 @@ import pytest
 import jaxgrid
 from jaxgrid import loop, solvers
 from tests import reference
+from tests.budget import Z_MAX
+from tests.budget import welch_z as _welch_z
 
 N_REF_SEEDS = 200
 REF_EPISODES = 300
-Z_MAX = 4.4  # two-sided normal tail 1.1e-5: the false-failure rate of each agreement check
-
-
-def _welch_z(x: np.ndarray, y: np.ndarray) -> float:
-    se = np.sqrt(x.var(ddof=1) / x.size + y.var(ddof=1) / y.size)
-    return float((x.mean() - y.mean()) / se)
+#: Fraction of seeds whose greedy policy must be optimal, per test (see tests/README.md for
+#: each threshold's false-failure rate, measured with ``python -m tests.calibrate``).
+OPTIMAL_4X4 = 0.97  # of 256 seeds, Q-learning 1000 episodes
+OPTIMAL_WINDY = 0.95  # of 128 seeds, the 15-step path
+OPTIMAL_TD = 0.9  # of 128 seeds, SARSA / Expected SARSA / Double Q, 600 episodes
 
 
 @pytest.fixture(scope="module")
@@ -58,6 +59,8 @@ def _train_simple(**kw):
 
 
 def test_agrees_with_sequential_reference(reference_runs):
+    """Four |z| < Z_MAX checks (false-failure rate 4e-6 each with t tails at 199 degrees of
+    freedom)."""
     ours = _metrics(_train_simple())
     for key in ("first1", "last100", "first100", "explore"):
         z = _welch_z(ours[key], reference_runs[key])
@@ -67,8 +70,10 @@ def test_agrees_with_sequential_reference(reference_runs):
 def test_agreement_check_has_power(reference_runs):
     """The same check must reject an agent that breaks ties at random or explores less.
 
-    Random tie-breaking shortens the first episode (about 41 vs 53 steps; z ~ 9 here) while
-    leaving later averages unchanged, so the first-episode length is part of the check.
+    Random tie-breaking shortens the first episode (about 41 vs 53 steps; expected z = 9.8,
+    so this check fails falsely with probability 6e-7) while leaving later averages
+    unchanged, so the first-episode length is part of the check; epsilon 0.15 moves the
+    last-100 return by an expected z = 24.
     """
     for changed in (dict(tie_break="random"), dict(epsilon=0.15)):
         ours = _metrics(_train_simple(**changed))
@@ -97,7 +102,7 @@ def test_greedy_policy_is_optimal_and_max_q_approaches_q_star():
     model = env.model()
     v_star, q_star, _ = solvers.value_iteration(model.P, model.R, model.terminal, 0.99)
     lengths = _greedy_path_lengths(env, res.q, model)
-    assert np.mean(lengths == 6) > 0.99
+    assert np.mean(lengths == 6) >= OPTIMAL_4X4
     start_max = res.q[:, env.start_state].max(-1)
     assert abs(start_max.mean() - float(v_star[env.start_state])) < 0.01
 
@@ -109,7 +114,7 @@ def test_windy_greedy_path_is_fifteen_steps():
     )
     model = env.model()
     lengths = _greedy_path_lengths(env, res.q, model)
-    assert np.mean(lengths == 15) > 0.95, np.bincount(np.minimum(lengths, 40))
+    assert np.mean(lengths == 15) >= OPTIMAL_WINDY, np.bincount(np.minimum(lengths, 40))
 
 
 def _greedy_path_lengths(env, q: np.ndarray, model, limit: int = 200) -> np.ndarray:
@@ -217,7 +222,7 @@ def test_algorithms_learn_the_optimal_policy():
             n_seeds=128,
         )
         lengths = _greedy_path_lengths(env, res.q, model)
-        assert np.mean(lengths == 6) > 0.9, (algo, np.bincount(np.minimum(lengths, 20)))
+        assert np.mean(lengths == 6) >= OPTIMAL_TD, (algo, np.bincount(np.minimum(lengths, 20)))
 
 
 def test_result_arrays_convert_with_numpy():

@@ -2,8 +2,9 @@
 
 Statistical tests use fixed keys/seeds, so they are deterministic; the thresholds are
 chosen so that a *correct* implementation would fail with the stated probability over
-the choice of seed (the false-failure rate). Multiple (s, a) pairs inside one test are
-Bonferroni-corrected, so the stated rate is per test, not per pair.
+the choice of seed (the false-failure rate). Multiple (s, a) pairs inside one family of
+checks are Bonferroni-corrected, so ALPHA is the rate of a family, not of a pair; each
+test states how many families it has.
 """
 
 from __future__ import annotations
@@ -26,9 +27,10 @@ from jaxgrid.envs import (
     TabularMDP,
     WindyGridWorld,
 )
+from tests import budget
 
-#: False-failure rate of each statistical test (Bonferroni over the pairs it checks).
-ALPHA = 1e-4
+#: False-failure rate of each family of checks (Bonferroni over the pairs it checks).
+ALPHA = budget.ALPHA
 #: Draws per (s, a) pair for the sampled-vs-exact comparison.
 N_DRAWS = 20_000
 
@@ -140,7 +142,7 @@ def _check_sampled_against_model(sample_step, env, params, s, a, n, key):
       round-off; pairs whose sampled reward is constant must equal ``R`` exactly (to
       float32 precision).
 
-    False-failure rate of one call: <= 3 * ALPHA (three checks at ALPHA each).
+    False-failure rate of one call: <= 3 * ALPHA (three families at ALPHA each).
     """
     m = env.model(params)
     S = env.n_states
@@ -256,7 +258,8 @@ def test_gymnax_step_matches_model():
     ]
     n = STEP_BATCH
     n_pairs = sum(len(c[2]) for c in cases)
-    # Bonferroni over all pairs of this test: false-failure rate <= ALPHA for each check.
+    # Bonferroni over all pairs of this test: false-failure rate <= ALPHA for each of the
+    # two families (next-state chi-square, reward z).
     z = stats.norm.isf(ALPHA / (2 * n_pairs))
     for env, kw, pairs in cases:
         params = env.make_params(**kw)
@@ -511,8 +514,13 @@ def test_cliffwalking_model_equals_gymnasium(slippery):
     np.testing.assert_allclose(m.R, R, rtol=0, atol=1e-12)
 
 
-def _jax_random_rollouts(env, params, n: int, horizon: int, seed: int):
-    """Returns and lengths of ``n`` uniformly random episodes through ``reset``/``step``.
+#: The rollouts' policy: the same action probabilities in every state, skewed so that the
+#: slip model matters (under a uniform policy every slip model gives the same walk).
+ROLLOUT_POLICY = np.array([0.1, 0.4, 0.4, 0.1])
+
+
+def _jax_rollouts(env, params, n: int, horizon: int, seed: int):
+    """Returns and lengths of ``n`` episodes of ROLLOUT_POLICY through ``reset``/``step``.
 
     Episodes are truncated after ``horizon`` steps, like Gymnasium's ``TimeLimit``.
     """
@@ -523,9 +531,10 @@ def _jax_random_rollouts(env, params, n: int, horizon: int, seed: int):
     ret = np.zeros(n)
     length = np.zeros(n, np.int64)
     step = _batched_step(env)
+    logits = jnp.log(jnp.asarray(ROLLOUT_POLICY))
     for _ in range(horizon):
         key, ka, ke = jax.random.split(key, 3)
-        a = jax.random.randint(ka, (n,), 0, env.n_actions)
+        a = jax.random.categorical(ka, logits, shape=(n,)).astype(jnp.int32)
         _, state, r, term, _, _ = step(jax.random.split(ke, n), state, a, params)
         live = ~done
         ret += np.where(live, np.asarray(r, np.float64), 0.0)
@@ -536,7 +545,7 @@ def _jax_random_rollouts(env, params, n: int, horizon: int, seed: int):
     return ret, length.astype(np.float64)
 
 
-def _gym_random_rollouts(genv, n: int, seed: int):
+def _gym_rollouts(genv, n: int, seed: int):
     rng = np.random.default_rng(seed)
     genv.reset(seed=seed)
     rets, lens = [], []
@@ -544,7 +553,7 @@ def _gym_random_rollouts(genv, n: int, seed: int):
         genv.reset()
         done, ret, length = False, 0.0, 0
         while not done:
-            _, r, term, trunc, _ = genv.step(int(rng.integers(genv.action_space.n)))
+            _, r, term, trunc, _ = genv.step(int(rng.choice(4, p=ROLLOUT_POLICY)))
             ret += r
             length += 1
             done = term or trunc
@@ -553,16 +562,42 @@ def _gym_random_rollouts(genv, n: int, seed: int):
     return np.asarray(rets, np.float64), np.asarray(lens, np.float64)
 
 
-def _assert_same_mean(x, y, what):
-    """Two-sample z-test (Welch) at two-sided level ALPHA: false-failure rate 1e-4 per call."""
-    se = np.sqrt(x.var(ddof=1) / len(x) + y.var(ddof=1) / len(y))
-    if se == 0:
-        assert x.mean() == y.mean(), what
+def _exact_expectations(env, params, horizon: int) -> tuple[float, float, float]:
+    """Expected return, expected length and probability of terminating before the horizon
+    (within ``horizon - 1`` steps, i.e. length < horizon) of ROLLOUT_POLICY episodes, from
+    the exact model."""
+    m = env.model(params)
+    pi = np.tile(ROLLOUT_POLICY, (env.n_states, 1))
+
+    def value(reward: np.ndarray, steps: int) -> float:
+        v = jaxgrid.solvers.finite_horizon_evaluation(m.P, reward, m.terminal, pi, 1.0, steps)
+        return float(np.asarray(v)[m.start])
+
+    live = ~m.terminal[:, None]
+    into_terminal = np.where(live, m.P[:, :, m.terminal].sum(-1), 0.0)
+    one_per_step = np.where(live, 1.0, 0.0) * np.ones_like(m.R)
+    return (value(m.R, horizon), value(one_per_step, horizon),
+            value(into_terminal, horizon - 1))
+
+
+def _assert_count_is(k: int, n: int, p: float, what: str) -> None:
+    """``k`` successes of ``n`` against Binomial(n, p), exactly, at two-sided level ALPHA."""
+    pvalue = stats.binomtest(k, n, min(max(p, 0.0), 1.0)).pvalue
+    assert pvalue > ALPHA, f"{what}: {k / n:.5f} vs exact {p:.5f} (binomial p={pvalue:.2g})"
+
+
+def _assert_mean_is(x: np.ndarray, mu: float, what: str) -> None:
+    """The sample mean of ``x`` is ``mu``, at two-sided level ALPHA (1e-6 per call).
+
+    Returns that are 0/1 (reaching FrozenLake's goal) are tested exactly, their successes
+    against Binomial(n, mu); anything else with the sample's z (n >= 4000, bounded values).
+    """
+    if np.all((x == 0) | (x == 1)):
+        _assert_count_is(int(x.sum()), x.size, mu, what)
         return
-    z = (x.mean() - y.mean()) / se
+    z = (x.mean() - mu) / (x.std(ddof=1) / np.sqrt(x.size))
     assert abs(z) < stats.norm.isf(ALPHA / 2), (
-        f"{what}: {x.mean():.4f} vs {y.mean():.4f}, z={z:.2f}"
-    )
+        f"{what}: {x.mean():.4f} vs exact {mu:.4f}, z={z:.2f}")
 
 
 @pytest.mark.parametrize(
@@ -575,10 +610,14 @@ def _assert_same_mean(x, y, what):
         ("CliffWalking-v1", {"is_slippery": True}, 30),
     ],
 )
-def test_random_policy_episodes_match_gymnasium(gym_id, kwargs, horizon):
-    """Mean return and length of uniformly random episodes (truncated at ``horizon``).
-
-    Two z-tests per case at ALPHA each: false-failure rate <= 2e-4 per case.
+def test_policy_episodes_match_gymnasium_and_the_exact_model(gym_id, kwargs, horizon):
+    """Episodes of a fixed stochastic policy, truncated at ``horizon``, through jaxgrid's
+    ``reset``/``step`` and through Gymnasium's environment: both mean returns and both
+    mean lengths equal the exact expectations from jaxgrid's model (whose tables equal
+    Gymnasium's, tested above), and so do both counts of episodes that end before the
+    horizon (exact binomial tests; the mean length is left to them where so few episodes
+    end early that the normal approximation would not hold). At most six checks at
+    ALPHA: false-failure rate 6e-6 per case.
     """
     gym = pytest.importorskip("gymnasium")
     genv = gym.make(gym_id, max_episode_steps=horizon, **kwargs)
@@ -588,11 +627,17 @@ def test_random_policy_episodes_match_gymnasium(gym_id, kwargs, horizon):
     else:
         env = CliffWalking(is_slippery=kwargs["is_slippery"])
         params = env.default_params()
-    g_ret, g_len = _gym_random_rollouts(genv, 1000, seed=11)
-    j_ret, j_len = _jax_random_rollouts(env, params, STEP_BATCH, horizon, seed=11)
+    exact_ret, exact_len, p_end = _exact_expectations(env, params, horizon)
+    g_ret, g_len = _gym_rollouts(genv, 4000, seed=11)
+    j_ret, j_len = _jax_rollouts(env, params, STEP_BATCH, horizon, seed=11)
     assert j_len.max() <= horizon and j_len.min() >= 1
-    _assert_same_mean(j_ret, g_ret, f"{gym_id} {kwargs} return")
-    _assert_same_mean(j_len, g_len, f"{gym_id} {kwargs} length")
+    for who, ret, length in (("jaxgrid", j_ret, j_len), ("Gymnasium", g_ret, g_len)):
+        what = f"{who} {gym_id} {kwargs}"
+        _assert_mean_is(ret, exact_ret, f"{what} return")
+        _assert_count_is(int(np.sum(length < horizon)), length.size, p_end,
+                         f"{what} episodes ending before the horizon")
+        if length.size * p_end * (1 - p_end) >= 100:  # else the count above says it all
+            _assert_mean_is(length, exact_len, f"{what} length")
 
 
 @pytest.mark.parametrize(

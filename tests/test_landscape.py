@@ -8,6 +8,8 @@ import pytest
 import jaxgrid
 from jaxgrid import algorithms, stats
 from tests import reference
+from tests.budget import Z_MAX
+from tests.budget import welch_z as _welch_z
 
 ENV = jaxgrid.make("simple")
 #: (algorithm, keyword arguments) that learn the 4x4 grid within 300 episodes.
@@ -17,8 +19,9 @@ LEARNERS = [
     ("reinforce", {"alpha": 0.5}),
     ("actor_critic", {"alpha": 0.5, "alpha_critic": 0.5}),
 ]
-#: Fraction of seeds whose greedy policy must reach the goal in the optimal 6 steps.
-OPTIMAL_FRACTION = 0.9
+#: Fraction of 100 seeds whose greedy policy must reach the goal in the optimal 6 steps
+#: (measured rates and false-failure rates: tests/README.md, ``python -m tests.calibrate``).
+OPTIMAL_FRACTION = {"dyna_q": 0.9, "mc_control": 0.7, "reinforce": 0.9, "actor_critic": 0.9}
 
 
 def greedy_steps(q: np.ndarray, limit: int = 30) -> np.ndarray:
@@ -47,7 +50,7 @@ def test_greedy_policy_is_optimal_and_seeds_reproducible(algo, kw):
     r = jaxgrid.train("simple", algo=algo, n_seeds=100, n_episodes=300, **kw)
     assert r.returns.shape == (100, 300) and r.q.shape == (100, 16, 4)
     steps = greedy_steps(r.q)
-    assert np.mean(steps == 6) >= OPTIMAL_FRACTION, (algo, np.bincount(steps + 1))
+    assert np.mean(steps == 6) >= OPTIMAL_FRACTION[algo], (algo, np.bincount(steps + 1))
     assert np.all(r.lengths >= 6) and np.all(r.lengths <= 100)
     assert r.total_steps == int(r.lengths.sum())
     assert np.all(r.states_visited <= 16) and np.all(r.explore_counts >= 0)
@@ -152,7 +155,6 @@ def test_dyna_q_without_planning_is_bitwise_q_learning(env, kw):
 # --------------------------------------------------------------------------- NumPy reference
 
 REF_EPISODES = 60
-Z_MAX = 4.4  # two-sided normal tail 1.1e-5: the false-failure rate of each agreement check
 #: learner: (reference run(seed, **changes), train() keywords, reference seeds, a changed
 #: setting the check must reject).
 AGREEMENT = {
@@ -169,13 +171,8 @@ AGREEMENT = {
     "actor_critic": (
         lambda s: reference.run_actor_critic("simple", REF_EPISODES, 100, 0.5, 0.99, 0.5, 1.0,
                                              s),
-        {"alpha": 0.5, "alpha_critic": 0.5}, 100, {"alpha_critic": 0.3}),
+        {"alpha": 0.5, "alpha_critic": 0.5}, 100, {"alpha_critic": 0.1}),
 }
-
-
-def _welch_z(x: np.ndarray, y: np.ndarray) -> float:
-    se = np.sqrt(x.var(ddof=1) / x.size + y.var(ddof=1) / y.size)
-    return float((x.mean() - y.mean()) / se)
 
 
 def _curve_metrics(lengths: np.ndarray) -> dict[str, np.ndarray]:
@@ -189,24 +186,26 @@ def test_agrees_with_sequential_reference(algo):
     """Per-seed learning-curve summaries match the one-agent NumPy implementation.
 
     jaxgrid runs 20x the reference's seeds, so the Welch z is dominated by the reference's
-    noise. Each |z| < 4.4 check fails falsely with probability 1.1e-5 (12 checks: 1.3e-4).
-    The same check rejects a run with one setting changed (|z| > 4.4 on some summary:
-    planning 2 instead of 5 gives z = 12, no baseline z = -19, critic step 0.3 z = 5.5,
-    epsilon 0.2 for Monte Carlo control z = 8).
+    noise. Each |z| < Z_MAX check fails falsely with probability 4e-6 (t tails at 99
+    degrees of freedom). A summary on which the reference has no spread (Monte Carlo
+    control's first episode: truncated at 100 steps in all but about 1e-4 of seeds) says
+    nothing about agreement and is left out. The same check must reject a run with one
+    setting changed; expected |z| of the most sensitive summary (``python -m
+    tests.calibrate``): planning 2 instead of 5 z = 11, epsilon 0.2 for Monte Carlo control
+    z = 15, no baseline z = 20, critic step 0.1 instead of 0.5 z = 15; each power
+    check fails falsely with probability below 1e-6.
     """
     run, kw, n_ref, changed = AGREEMENT[algo]
     ref = _curve_metrics(np.array([run(s)["lengths"] for s in range(n_ref)]))
     common = dict(algo=algo, gamma=0.99, epsilon=0.1, n_episodes=REF_EPISODES, max_steps=100,
                   n_seeds=20 * n_ref, seed=3)
     ours = _curve_metrics(jaxgrid.train("simple", **{**common, **kw}).lengths)
-    for key in ours:
-        if ref[key].var() == 0:  # Monte Carlo's first episode is always truncated at 100
-            np.testing.assert_array_equal(ours[key], ref[key][0])
-            continue
+    informative = [k for k in ours if ref[k].var() > 0]
+    for key in informative:
         z = _welch_z(ours[key], ref[key])
         assert abs(z) < Z_MAX, (key, ours[key].mean(), ref[key].mean(), z)
     other = _curve_metrics(jaxgrid.train("simple", **{**common, **kw, **changed}).lengths)
-    zs = {k: _welch_z(other[k], ref[k]) for k in other if ref[k].var() > 0}
+    zs = {k: _welch_z(other[k], ref[k]) for k in informative}
     assert max(abs(z) for z in zs.values()) > Z_MAX, (changed, zs)
 
 
@@ -227,10 +226,8 @@ def _greedy_gap(env, params, policies: np.ndarray, horizon: int) -> np.ndarray:
 
 
 #: learner: minimum fraction of 200 seeds whose greedy policy is within 5% of optimal on
-#: the stochastic grid (p_success=0.8, 300 episodes). Measured (seed 11): Dyna-Q 0.78,
-#: MC control 0.74, REINFORCE 0.98, actor-critic 1.0. Thresholds sit below the lower end
-#: of the measured rate's 95% interval by a margin that makes a false failure less likely
-#: than 1e-4: P(Binomial(200, 0.675) < 0.55 * 200) = 9e-5 for MC control.
+#: the stochastic grid (p_success=0.8, 300 episodes); per-seed rates and false-failure
+#: rates in tests/README.md.
 STOCHASTIC_MIN = {"dyna_q": 0.6, "mc_control": 0.55, "reinforce": 0.9, "actor_critic": 0.95}
 
 
@@ -245,12 +242,14 @@ def test_stochastic_grid_greedy_policies_near_optimal(algo, kw):
     assert np.mean(gap <= 0.05) >= STOCHASTIC_MIN[algo], (algo, np.quantile(gap, [0.5, 0.9]))
 
 
+#: Fraction of 200 seeds that must learn the windy grid (see the test below).
+WINDY_MIN = {"dyna_q": 0.95, "actor_critic": 0.85}
+
+
 def test_windy_grid_dyna_q_and_actor_critic_learn():
     """On the windy grid (150 episodes of at most 200 steps) Dyna-Q(5) finds the optimal
-    15-step path in every one of 200 seeds (required: >= 95%; measured 100%, a false
-    failure needs 10 of 200 to fail), and actor-critic's greedy policy is within 5% of
-    optimal in >= 90% (measured 98%; P(Binomial(200, 0.95) < 180) = 1.2e-3 at the lower end
-    of its interval, 9e-10 at the measured rate).
+    15-step path, and actor-critic's greedy policy comes within 5% of optimal, in at least
+    WINDY_MIN of 200 seeds (per-seed rates and false-failure rates: tests/README.md).
 
     Monte Carlo control and REINFORCE are left out: with -1 per step and episodes
     truncated at 200 steps they do not learn this task in 500 episodes (the NumPy
@@ -258,13 +257,13 @@ def test_windy_grid_dyna_q_and_actor_critic_learn():
     Carlo methods here.
     """
     env = jaxgrid.make("windy")
-    for algo, kw, need in (("dyna_q", {"alpha": 0.5, "planning_steps": 5}, 0.95),
-                           ("actor_critic", {"alpha": 0.5, "alpha_critic": 0.5}, 0.9)):
+    for algo, kw in (("dyna_q", {"alpha": 0.5, "planning_steps": 5}),
+                     ("actor_critic", {"alpha": 0.5, "alpha_critic": 0.5})):
         r = jaxgrid.train(env, algo=algo, n_seeds=200, n_episodes=150, max_steps=200, seed=11,
                           **kw)
         gap = _greedy_gap(env, None, r.greedy_policy(), 200)
         tol = 1e-6 if algo == "dyna_q" else 0.05
-        assert np.mean(gap <= tol) >= need, (algo, np.quantile(gap, [0.5, 0.9]))
+        assert np.mean(gap <= tol) >= WINDY_MIN[algo], (algo, np.quantile(gap, [0.5, 0.9]))
 
 
 def test_episodic_lanes_do_not_depend_on_the_device_count():

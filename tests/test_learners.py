@@ -11,6 +11,7 @@ import pytest
 from scipy import stats
 
 from jaxgrid import learners as _learners
+from tests import budget
 
 # The functions under test, jitted (one fused compile per shape is much cheaper than
 # running their op-by-op slice chains eagerly); shape checks run at trace time.
@@ -164,7 +165,7 @@ def test_argmax_random_never_picks_a_non_maximiser():
     "row", [[1.0, 1.0, 0.0, 1.0], [2.0, 2.0, 2.0, 2.0], [0.0, 3.0, -1.0, 3.0], [5.0, 1.0, 1.0, 0.0]]
 )
 def test_argmax_random_is_uniform_over_ties(row):
-    """Chi-square goodness of fit at alpha=1e-4: false-failure rate 1e-4 per row."""
+    """Chi-square goodness of fit at budget.ALPHA: false-failure rate 1e-6 per row."""
     n = 20_000
     q = np.tile(np.asarray(row, np.float32), (n, 1))
     u = np.random.default_rng(sum(map(int, row))).random(n).astype(np.float32)
@@ -174,7 +175,7 @@ def test_argmax_random_is_uniform_over_ties(row):
     assert counts.sum() == counts[ties].sum() == n
     if len(ties) > 1:
         res = stats.chisquare(counts[ties])
-        assert res.pvalue > 1e-4, (row, counts)
+        assert res.pvalue > budget.ALPHA, (row, counts)
 
 
 def test_argmax_random_maps_u_to_the_kth_tie():

@@ -18,7 +18,10 @@ import jaxgrid
 from jaxgrid.envs import FrozenLake, StochasticGridWorld, TabularMDP, WindyGridWorld
 from jaxgrid.rng import uniform24
 
-SETTINGS = settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+# derandomize: the same examples on every run (the suite is repeatable); deadline=None: no
+# wall-clock limit per example (the suite must not depend on the speed of the machine).
+SETTINGS = settings(max_examples=12, deadline=None, derandomize=True,
+                    suppress_health_check=[HealthCheck.too_slow])
 #: Sampled steps per (s, a) pair in the support checks.
 DRAWS = 128
 
@@ -168,7 +171,8 @@ def train_setups(draw):
     return name, env_params, hyper
 
 
-@settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=8, deadline=None, derandomize=True,
+          suppress_health_check=[HealthCheck.too_slow])
 @given(setup=train_setups(), seed=st.integers(0, 1000))
 def test_short_training_run_is_well_formed(setup, seed):
     name, env_params, hyper = setup

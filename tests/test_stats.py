@@ -1,4 +1,4 @@
-"""Tests for jaxgrid.stats against SciPy (and rliable when installed).
+"""Tests for jaxgrid.stats against SciPy and rliable.
 
 Tolerances: closed-form quantities (t interval, trimmed mean, U statistic, Welch t) are
 compared to SciPy at floating-point precision.  Bootstrap intervals are compared twice:
@@ -20,6 +20,7 @@ pytest.importorskip("scipy")
 import scipy.stats as sst  # noqa: E402
 
 from jaxgrid import stats  # noqa: E402
+from tests import budget  # noqa: E402
 
 SCIPY_STAT = {
     "mean": np.mean,
@@ -78,19 +79,18 @@ def test_mean_ci_scalar_and_axis_none():
 
 
 def test_mean_ci_coverage_normal():
-    # 2000 independent replications of a 95% t interval with n=10 normal samples.
-    # Coverage ~ Binomial(2000, 0.95)/2000: sd = sqrt(.95*.05/2000) = 0.0049.  The +-0.02
-    # band is 4.1 sd, so the false-failure rate (fresh seeds) is ~4e-5.
+    """20000 replications of t intervals from n=10 normal samples cover the mean at their
+    level: the covered count must lie in the central 1 - 1e-6 of Binomial(20000, level)
+    (false-failure rate 1e-6 per level, exact)."""
     rng = np.random.default_rng(12345)
-    mu = 1.5
-    x = rng.normal(mu, 3.0, size=(2000, 10))
-    _, lo, hi = stats.mean_ci(x, axis=-1, level=0.95)
-    cover = np.mean((lo <= mu) & (mu <= hi))
-    assert abs(cover - 0.95) < 0.02, cover
-    # 80% interval, same replications: sd = sqrt(.8*.2/2000) = 0.0089; +-0.036 is 4 sd.
-    _, lo, hi = stats.mean_ci(x, axis=-1, level=0.8)
-    cover = np.mean((lo <= mu) & (mu <= hi))
-    assert abs(cover - 0.80) < 0.036, cover
+    mu, reps = 1.5, 20_000
+    x = rng.normal(mu, 3.0, size=(reps, 10))
+    for level in (0.95, 0.8):
+        _, lo, hi = stats.mean_ci(x, axis=-1, level=level)
+        covered = int(np.sum((lo <= mu) & (mu <= hi)))
+        low, high = sst.binom.ppf(budget.ALPHA / 2, reps, level), sst.binom.isf(
+            budget.ALPHA / 2, reps, level)
+        assert low <= covered <= high, (level, covered / reps)
 
 
 # --------------------------------------------------------------------------------------
@@ -349,7 +349,7 @@ def test_mann_whitney_matches_scipy(alternative):
 def test_paired_difference(test):
     rng = np.random.default_rng(4)
     common = rng.normal(size=(3, 40))  # common random numbers shared by seed index
-    x = common + 0.2 + 0.3 * rng.normal(size=(3, 40))
+    x = common + 0.5 + 0.3 * rng.normal(size=(3, 40))
     y = common + 0.3 * rng.normal(size=(3, 40))
     r = stats.paired_difference(x, y, test=test, level=0.9)
     m, lo, hi = stats.mean_ci(x - y, level=0.9)
@@ -359,7 +359,10 @@ def test_paired_difference(test):
     np.testing.assert_allclose(r.pvalue, ref.pvalue, rtol=1e-12)
     np.testing.assert_allclose(r.cohens_dz, m / (x - y).std(-1, ddof=1), rtol=1e-13)
     assert r.n == 40
-    # pairing is far more powerful than an unpaired test on the same data
+    # Pairing is far more powerful than an unpaired test on the same data: the common
+    # part cancels in the pairs (paired p about 1e-8) but not in Welch's variances (p about
+    # 0.03). In 500,000 simulated rows the paired p (t or Wilcoxon) was at most 0.055 times
+    # Welch's, so a false failure is far rarer than 1e-6.
     assert np.all(r.pvalue < stats.welch_t(x, y).pvalue)
     with pytest.raises(ValueError, match="paired samples must have identical shapes"):
         stats.paired_difference(x, y[:, :-1])
@@ -371,7 +374,7 @@ def test_paired_difference(test):
 
 
 def test_against_rliable():
-    metrics = pytest.importorskip("rliable.metrics")
+    from rliable import metrics  # in the test extra: a missing rliable fails, not skips
     rng = np.random.default_rng(0)
     scores = rng.gamma(2.0, 0.4, size=(25, 6))  # (runs, tasks)
     other = rng.gamma(2.0, 0.35, size=(20, 6))

@@ -30,6 +30,9 @@ from jaxgrid.cli import _build_parser, _sweep_options, main  # noqa: E402
 KW = dict(env="simple", alpha=[0.1, 0.5], n_episodes=20, max_steps=30, n_seeds=600)
 CHUNK = 256  # -> chunks of 256, 256 and 88 seeds
 ROOT = Path(__file__).resolve().parents[1]
+#: Seconds after which a subprocess is taken to hang: a guard, not a speed requirement
+#: (the processes need seconds; a slow or busy machine must not fail the test).
+HANG_GUARD_S = 900
 ARRAYS = ("returns", "lengths", "q", "explore_counts", "states_visited")
 
 
@@ -77,10 +80,10 @@ def test_resume_after_sigkill(tmp_path, reference):
         import sys, time
         import jaxgrid.sweep as sw
         write = sw._write_chunk
-        def slow(*args, **kwargs):  # leave time to kill the run after its first chunk
+        def slow(*args, **kwargs):  # stop after the first chunk until the test kills us
             entry = write(*args, **kwargs)
-            time.sleep(120)
-            return entry
+            while True:
+                time.sleep(1)
         sw._write_chunk = slow
         sw.run_sweep(sys.argv[1], chunk_seeds={CHUNK}, progress=False, **{KW!r})
     """)
@@ -88,12 +91,10 @@ def test_resume_after_sigkill(tmp_path, reference):
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     first = out / "chunks" / "chunk-00000.npz"
     try:
-        deadline = time.monotonic() + 90
-        while not first.exists():
+        # A guard against a hang, not a speed requirement: the child needs a few seconds.
+        deadline = time.monotonic() + HANG_GUARD_S
+        while not first.exists() or '"0"' not in (out / "manifest.json").read_text():
             assert proc.poll() is None, proc.stderr.read().decode()
-            assert time.monotonic() < deadline, "no chunk appeared"
-            time.sleep(0.05)
-        while '"0"' not in (out / "manifest.json").read_text():
             assert time.monotonic() < deadline, "chunk 0 never recorded"
             time.sleep(0.05)
     finally:
@@ -191,7 +192,7 @@ def test_help_everywhere(capsys):
         assert exc.value.code == 0
         assert "examples:" in capsys.readouterr().out
     proc = subprocess.run([sys.executable, "-m", "jaxgrid.cli", "sweep", "--help"], cwd=ROOT,
-                          capture_output=True, text=True, timeout=120)
+                          capture_output=True, text=True, timeout=HANG_GUARD_S)
     assert proc.returncode == 0 and "--chunk-seeds" in proc.stdout
 
 
@@ -274,7 +275,7 @@ def test_two_processes_share_a_sweep(tmp_path, reference):
                               stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
              for i in range(2)]
     for p in procs:
-        _, err = p.communicate(timeout=300)
+        _, err = p.communicate(timeout=HANG_GUARD_S)
         assert p.returncode == 0, err.decode()
     assert main(["merge", str(out)]) == 0
     assert_bitwise(io.load(out), reference)
