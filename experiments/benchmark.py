@@ -37,7 +37,7 @@ from pathlib import Path
 import numpy as np
 
 import jaxgrid
-from jaxgrid import _platform
+from jaxgrid import host
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
@@ -224,7 +224,7 @@ def main(argv: list[str] | None = None) -> dict:
             "jax": __import__("jax").__version__,
             "devices": [str(d) for d in __import__("jax").devices()],
             "xla_flags": os.environ.get("XLA_FLAGS", ""),
-            "xla_tuning": [o.flag for o in _platform.tuning_options()]
+            "xla_tuning": [o.flag for o in host.tuning_options()]
             if os.environ.get("JAXGRID_XLA_TUNING", "1") != "0" else [],
         },
         "repeats": args.repeats,

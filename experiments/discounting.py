@@ -124,7 +124,7 @@ def patience_tests(args, report) -> dict:
     for a in (0, 1):
         q0 = np.zeros((env.n_states, 2), np.float32)
         q0[:, a] = 1.0
-        res = jaxgrid.train(env, epsilon=0.0, gamma=PATIENCE_GAMMAS, q_init=q0, _learn=False,
+        res = jaxgrid.train(env, epsilon=0.0, gamma=PATIENCE_GAMMAS, q_init=q0, learn=False,
                             discounted=True, max_steps=10, n_episodes=args.episodes,
                             n_seeds=args.seeds)
         d = res.discounted_returns  # (gamma, seed, episode)

@@ -19,7 +19,7 @@
 # All four schedules train in ONE `jaxgrid.train` call (a list of epsilons is a sweep axis);
 # seed i of every schedule uses the same random key, so schedules are compared paired by
 # seed (common random numbers). The greedy test replays each learned table with learning
-# off (`_learn=False`, epsilon=0, `q_init` = the learned tables).
+# off (`learn=False`, epsilon=0, `q_init` = the learned tables).
 #
 # Run: `python experiments/epsilon_decay.py [--seeds N] [--episodes N] [--out DIR]`.
 
@@ -65,7 +65,7 @@ def train(args) -> tuple[jaxgrid.Result, jaxgrid.Result]:
     test = jaxgrid.train(
         "simple", alpha=ALPHA, gamma=GAMMA, epsilon=0.0, n_episodes=TEST_EPISODES,
         max_steps=MAX_STEPS, n_seeds=res.q[..., 0, 0].size, seed=1,
-        q_init=res.q.reshape(-1, S, A), _learn=False,
+        q_init=res.q.reshape(-1, S, A), learn=False,
     )
     return res, test
 

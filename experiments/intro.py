@@ -159,7 +159,7 @@ def tutorial_rl_demo() -> tuple[list[float], int]:
 
 
 def rl_demo(args, report) -> dict:
-    res = jaxgrid.train(ENV, epsilon=1.0, _learn=False, n_episodes=DEMO_EPISODES,
+    res = jaxgrid.train(ENV, epsilon=1.0, learn=False, n_episodes=DEMO_EPISODES,
                         max_steps=DEMO_STEPS, n_seeds=args.seeds, seed=0)
     report["data"] += save_results(args.out, "rl_demo_random", res)
     model = ENV.model()

@@ -65,7 +65,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent if "__file__" in globals(
 import _common as C  # noqa: E402
 
 import jaxgrid  # noqa: E402
-from jaxgrid import algorithms, solvers, stats  # noqa: E402
+from jaxgrid import solvers, stats  # noqa: E402
 
 GAMMA, EPSILON = 0.99, 0.1
 #: (learner, train() keywords, family). One setting per learner, known to learn the 4x4 grid.
@@ -186,7 +186,7 @@ def train_all(args) -> tuple[dict[str, dict[str, Any]], dict[str, dict[str, floa
     jobs = [(g, a, kw) for a, kw, _ in learners(args)
             for g in (("grid",) if grid else ()) + (("windy",) if "windy" in args.envs else ())]
     # Longest first, so that the two workers finish together.
-    jobs.sort(key=lambda j: j[1] not in algorithms.EPISODIC_ALGORITHMS)
+    jobs.sort(key=lambda j: not jaxgrid.learners.get(j[1]).episodic)
     runs: dict[str, dict[str, Any]] = {e: {} for e in args.envs}
     wall: dict[str, dict[str, float]] = {"grid": {}, "windy": {}}
     with ThreadPoolExecutor(max(1, args.jobs)) as pool:

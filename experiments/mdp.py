@@ -10,7 +10,7 @@
 # gamma = 0.9) and prints the average discounted return of one run. Here:
 #
 # 1. each policy's Monte Carlo return is measured for `--seeds` independent repetitions of
-#    the tutorial's 1000-episode run (`jaxgrid.train` with `_learn=False`, a one-hot
+#    the tutorial's 1000-episode run (`jaxgrid.train` with `learn=False`, a one-hot
 #    `q_init` encoding the policy, epsilon = 0, `discounted=True`, `max_steps=20`), at the
 #    tutorial's gamma = 0.9 and at a low gamma = 0.3;
 # 2. beside the exact values from `jaxgrid.solvers`: the 20-step finite-horizon value (what
@@ -110,7 +110,7 @@ def simulate(args, report) -> dict[str, np.ndarray]:
     per_seed = {}
     for name, q in zip(NAMES, ONE_HOT, strict=True):
         res = jaxgrid.train(
-            ENV, epsilon=0.0, gamma=[GAMMA_TUTORIAL, GAMMA_LOW], q_init=q, _learn=False,
+            ENV, epsilon=0.0, gamma=[GAMMA_TUTORIAL, GAMMA_LOW], q_init=q, learn=False,
             discounted=True, max_steps=HORIZON, n_episodes=args.episodes, n_seeds=args.seeds,
         )
         assert res.explore_counts.max() == 0  # epsilon = 0: the fixed policy only

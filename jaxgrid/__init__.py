@@ -10,9 +10,12 @@ parameter of a sweep train together in one compiled call::
     print(result.summary())
 """
 
-from jaxgrid._platform import configure_host_devices, enable_compilation_cache
+from jaxgrid.host import configure_host, enable_compilation_cache
 
-configure_host_devices()  # must run before JAX creates its CPU backend
+# The one process-wide side effect of importing jaxgrid (jaxgrid.host documents it): one
+# CPU device per core and the XLA options of jaxgrid.host.XLA_OPTIONS, set before JAX
+# creates its CPU backend. JAXGRID_CPU_DEVICES=0 leaves XLA_FLAGS alone.
+configure_host()
 
 from jaxgrid import envs, learners, schedules, solvers, stats  # noqa: E402
 from jaxgrid.envs import (  # noqa: E402
@@ -28,7 +31,7 @@ from jaxgrid.envs import (  # noqa: E402
 )
 from jaxgrid.io import load, save  # noqa: E402
 from jaxgrid.result import Result  # noqa: E402
-from jaxgrid.trainer import train  # noqa: E402
+from jaxgrid.training import train  # noqa: E402
 
 
 def devices() -> list:

@@ -106,31 +106,9 @@ class Result:
 
     def summary(self, last: int = 100) -> str:
         """A plain-text table: mean final return with a 95% t-interval per setting."""
-        from jaxgrid.stats import mean_ci
+        from jaxgrid.report.tables import summary_table
 
-        final = self.final_return(last)
-        rows = []
-        header = [*self.axes, f"return(last {last})", "95% CI", "len(first 100)", "explore"]
-        flat = final.reshape(-1, self.n_seeds)
-        lens = self.lengths[..., : min(100, self.n_episodes)].mean(-1).reshape(-1, self.n_seeds)
-        expl = self.explore_counts.reshape(-1, self.n_seeds)
-        settings = self.settings() if self.axes else [{}]
-        for i, setting in enumerate(settings):
-            m, lo, hi = mean_ci(flat[i])
-            rows.append(
-                [
-                    *(str(setting[a]) for a in self.axes),
-                    f"{m:.4f}",
-                    f"[{lo:.4f}, {hi:.4f}]",
-                    f"{lens[i].mean():.2f}",
-                    f"{expl[i].mean():.1f}",
-                ]
-            )
-        widths = [max(len(h), *(len(r[j]) for r in rows)) for j, h in enumerate(header)]
-        lines = ["  ".join(h.rjust(w) for h, w in zip(header, widths, strict=True))]
-        lines += ["  ".join(c.rjust(w) for c, w in zip(r, widths, strict=True)) for r in rows]
-        lines.append(f"({self.n_seeds} seeds per setting, {self.n_episodes} episodes each)")
-        return "\n".join(lines)
+        return summary_table(self, last)
 
     def __repr__(self) -> str:
         sweep = ", ".join(f"{a}={len(self.coords[a])}" for a in self.axes) or "no sweep"

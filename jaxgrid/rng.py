@@ -8,6 +8,17 @@ on chunking or on the device count, which is what makes results bitwise
 reproducible. Settings share streams by seed index (common random numbers), so
 comparisons between settings are paired by seed.
 
+Streams, numbered here once for every loop and learner:
+
+* ``AGENT`` (0): the behaviour policy; epsilon-greedy takes the epsilon coin from bits
+  31..8 and the random action from bits 7..0 (when the number of actions divides 256),
+  a softmax policy its uniform; Double Q-learning its table coin from bit 0;
+* ``ACTION`` (1): the random action when the number of actions does not divide 256;
+* ``TIE`` (2): random tie-breaking;
+* ``ENV`` (3) and up: the environment's uniforms, one stream each;
+* :func:`learner_stream` and up: the learner's own (Dyna-Q's planning draws), never
+  overlapping the environment's.
+
 ``threefry2x32`` is the Threefry-2x32 block cipher with 20 rounds (Salmon et al.,
 2011), bit-identical to :func:`jax.extend.random.threefry_2x32` (tested). It is
 written here as plain unrolled ``uint32`` arithmetic because that lowers to a single
@@ -20,6 +31,16 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 import numpy as np
+
+AGENT, ACTION, TIE, ENV = 0, 1, 2, 3
+#: The learners' streams start here, or after the environment's if it has more uniforms.
+LEARNER_STREAM = 16
+
+
+def learner_stream(n_env_uniforms: int) -> int:
+    """First stream a learner may draw from, for an environment with ``n_env_uniforms``."""
+    return max(LEARNER_STREAM, ENV + n_env_uniforms)
+
 
 _ROTATIONS = ((13, 15, 26, 6), (17, 29, 16, 24))
 _PARITY = np.uint32(0x1BD11BDA)

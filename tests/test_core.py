@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 import jaxgrid
-from jaxgrid import loop, solvers
+from jaxgrid import solvers
+from jaxgrid.engine import lanes, tables
 from tests import reference
 from tests.budget import Z_MAX
 from tests.budget import welch_z as _welch_z
@@ -170,13 +171,13 @@ def test_new_values_of_traced_settings_do_not_recompile():
     kw = dict(n_episodes=40, max_steps=30, n_seeds=64)
     env = jaxgrid.StochasticGridWorld()
     jaxgrid.train(env, alpha=0.1, gamma=0.9, epsilon=0.1, env_params={"p_success": 0.9}, **kw)
-    before = len(loop._COMPILED)
-    runner = next(v for k, v in loop._COMPILED.items() if k[0].env == env)
+    before = len(lanes._COMPILED)
+    runner = next(v for k, v in lanes._COMPILED.items() if k[1].env == env)
     size = runner._cache_size()
     jaxgrid.train(
         env, alpha=0.3, gamma=0.5, epsilon="exp:1:0.9", env_params={"p_success": 0.6}, **kw
     )
-    assert len(loop._COMPILED) == before
+    assert len(lanes._COMPILED) == before
     assert runner._cache_size() == size
 
 
@@ -237,9 +238,9 @@ def test_select_and_scatter_table_updates_agree_bitwise(monkeypatch, algo):
     and scatters: same numbers."""
     runs = []
     for threshold in (128, 1):
-        monkeypatch.setattr(loop, "SELECT_MAX_ENTRIES", threshold)
-        monkeypatch.setattr(loop, "TAKE_SELECT_MAX_ENTRIES", threshold)
-        monkeypatch.setattr(loop, "_COMPILED", {})
+        monkeypatch.setattr(tables, "SELECT_MAX_ENTRIES", threshold)
+        monkeypatch.setattr(tables, "TAKE_SELECT_MAX_ENTRIES", threshold)
+        monkeypatch.setattr(lanes, "_COMPILED", {})
         extra = {"planning_steps": 3} if algo == "dyna_q" else {}
         runs.append(jaxgrid.train("stochastic", algo=algo, n_episodes=50, n_seeds=64, **extra))
     _assert_same(runs[0], runs[1])

@@ -10,8 +10,10 @@ import numpy as np
 import pytest
 
 import jaxgrid
-from jaxgrid import io, loop, memory, sweep
-from jaxgrid.cli import main, write_figures
+from jaxgrid import io, memory, sweep
+from jaxgrid.cli import main
+from jaxgrid.engine import lanes
+from jaxgrid.report.figures import write_figures
 
 KW = dict(env="simple", alpha=0.1, n_episodes=10, max_steps=20, n_seeds=40)
 
@@ -173,14 +175,14 @@ def test_interrupted_save_and_figures_leave_no_file(saved, tmp_path, monkeypatch
 # --- memory planned before running ------------------------------------------------------
 def test_oversized_train_is_refused_before_compiling(monkeypatch):
     monkeypatch.setattr(memory, "available_bytes", lambda: 2**30)
-    compiled = len(loop._COMPILED)
+    compiled = len(lanes._COMPILED)
     with pytest.raises(memory.InsufficientMemoryError) as err:
         jaxgrid.train("simple", n_seeds=10**6, n_episodes=1000)
     msg = str(err.value)
     assert "1000000 seeds x 1000 episodes needs about" in msg
     assert f"{err.value.needed} bytes" in msg and f"{2**30} bytes" in msg
     assert "summary_only=True" in msg and err.value.needed > 8 * 10**9
-    assert len(loop._COMPILED) == compiled
+    assert len(lanes._COMPILED) == compiled
     assert isinstance(err.value, MemoryError)
 
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import jaxgrid
-from jaxgrid import algorithms, stats
+from jaxgrid import learners, stats
 from tests import reference
 from tests.budget import Z_MAX
 from tests.budget import welch_z as _welch_z
@@ -37,12 +37,21 @@ def greedy_steps(q: np.ndarray, limit: int = 30) -> np.ndarray:
     return np.asarray(out)
 
 
-def test_algorithm_lists():
-    assert jaxgrid.learners.ALGORITHMS == (
-        "q_learning", "sarsa", "expected_sarsa", "double_q_learning"
-    )
-    assert algorithms.LOOP_ALGORITHMS == jaxgrid.learners.ALGORITHMS + ("dyna_q",)
-    assert algorithms.EPISODIC_ALGORITHMS == ("reinforce", "actor_critic", "mc_control")
+def test_registry_lists_every_learner_and_its_loop():
+    assert list(learners.REGISTRY) == [
+        "q_learning", "sarsa", "expected_sarsa", "double_q_learning", "dyna_q", "q_lambda",
+        "sarsa_lambda", "actor_critic", "reinforce", "mc_control"]
+    episodic = [n for n, lr in learners.REGISTRY.items() if lr.episodic]
+    assert episodic == ["reinforce", "mc_control"]
+
+
+def test_frozen_learners_keep_their_tables():
+    """learn=False runs every learner, the episode learners too, without updating q_init."""
+    q0 = np.random.default_rng(0).normal(size=(16, 4)).astype(np.float32)
+    for algo in ("reinforce", "mc_control", "actor_critic", "q_lambda"):
+        r = jaxgrid.train("simple", algo=algo, n_seeds=8, n_episodes=5, q_init=q0, learn=False)
+        np.testing.assert_array_equal(r.q, np.broadcast_to(q0, r.q.shape), algo)
+        assert r.config["learn"] is False
 
 
 @pytest.mark.parametrize(("algo", "kw"), LEARNERS, ids=[a for a, _ in LEARNERS])
@@ -112,7 +121,6 @@ def test_sweeps_of_new_arguments():
         ({"algo": "reinforce", "alpha_baseline": 1.5}, "alpha_baseline must be in"),
         ({"algo": "actor_critic", "alpha_critic": 0.0}, "alpha_critic must be in"),
         ({"algo": "actor_critic", "epsilon": [0.1, 0.2]}, "epsilon is not used"),
-        ({"algo": "reinforce", "_learn": False}, "_learn=False"),
         ({"algo": "dyna_qq"}, "did you mean 'dyna_q'"),
     ],
 )

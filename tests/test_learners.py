@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from jaxgrid import learners as _learners
+from jaxgrid.learners import td as _learners
 from tests import budget
 
 # The functions under test, jitted (one fused compile per shape is much cheaper than

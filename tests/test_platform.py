@@ -7,7 +7,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from jaxgrid import _platform
+from jaxgrid import host as _platform
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -79,12 +79,12 @@ def test_resume_after_sigkill(tmp_path, reference):
     script = textwrap.dedent(f"""
         import sys, time
         import jaxgrid.sweep as sw
-        write = sw._write_chunk
+        write = sw.write_chunk
         def slow(*args, **kwargs):  # stop after the first chunk until the test kills us
             entry = write(*args, **kwargs)
             while True:
                 time.sleep(1)
-        sw._write_chunk = slow
+        sw.write_chunk = slow
         sw.run_sweep(sys.argv[1], chunk_seeds={CHUNK}, progress=False, **{KW!r})
     """)
     proc = subprocess.Popen([sys.executable, "-c", script, str(out)], cwd=ROOT,

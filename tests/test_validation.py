@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 import jaxgrid
-from jaxgrid import loop, schedules
+from jaxgrid import schedules
+from jaxgrid.engine import lanes
 from jaxgrid.envs import FrozenLake, StochasticGridWorld, TabularMDP, WindyGridWorld
 
 SMALL = dict(n_episodes=5, max_steps=5, n_seeds=2)
@@ -112,11 +113,11 @@ CASES = [
 
 @pytest.mark.parametrize(("fn", "exc", "fragment"), CASES, ids=[c[2][:40] for c in CASES])
 def test_bad_input_is_rejected_before_compiling(fn, exc, fragment):
-    compiled = len(loop._COMPILED)
+    compiled = len(lanes._COMPILED)
     with pytest.raises(exc) as info:
         fn()
     assert fragment in str(info.value), str(info.value)
-    assert len(loop._COMPILED) == compiled, "an invalid call must not compile anything"
+    assert len(lanes._COMPILED) == compiled, "an invalid call must not compile anything"
 
 
 def test_case_count():

@@ -26,6 +26,7 @@ built on top of the sampled step.
 from __future__ import annotations
 
 import dataclasses
+import inspect
 from typing import Any, ClassVar
 
 import jax
@@ -86,6 +87,8 @@ class Environment:
     name: ClassVar[str] = "environment"
     #: Number of uniforms the sampled step consumes (0 for deterministic dynamics).
     n_uniforms: int = 0
+    #: Number of event codes ``transition`` returns (``0 .. n_events - 1``).
+    n_events: int = 1
     n_states: int
     n_actions: int
     start_state: int
@@ -95,6 +98,25 @@ class Environment:
     grid_shape: tuple[int, int] | None = None
 
     params_type: ClassVar[type] = NoParams
+
+    def __new__(cls, *args: Any, **kwargs: Any) -> Environment:
+        # Remember the constructor's arguments, so a saved result can rebuild its env.
+        obj = super().__new__(cls)
+        try:
+            bound = inspect.signature(cls.__init__).bind(obj, *args, **kwargs)
+            bound.apply_defaults()
+            obj._init_args = dict(list(bound.arguments.items())[1:])
+        except TypeError:
+            obj._init_args = None
+        return obj
+
+    def init_args(self) -> dict[str, Any] | None:
+        """The constructor arguments as JSON-able values (so ``make(name, **args)``
+        rebuilds the environment), or ``None`` when they are not (arrays, objects)."""
+        args = getattr(self, "_init_args", None)
+        if args is None or not all(_plain(v) for v in args.values()):
+            return None
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in args.items()}
 
     # --- params -------------------------------------------------------------------
     def default_params(self) -> Any:
@@ -126,8 +148,9 @@ class Environment:
     ) -> tuple[Array, Array]:
         """``(s2, event)`` for states ``s``, actions ``a`` and uniforms ``u``.
 
-        ``event`` is a small non-negative int32 (< 4) that the reward may depend on
-        beyond ``(s, a, s2)``, e.g. "fell off the cliff"; most environments return 0.
+        ``event`` is a small non-negative int32 (below ``n_events``) that the reward may
+        depend on beyond ``(s, a, s2)``, e.g. "fell off the cliff"; most environments
+        return 0.
         """
         raise NotImplementedError
 
@@ -209,6 +232,26 @@ class Environment:
 
     def __hash__(self) -> int:
         return hash(self.structure_key())
+
+
+def _plain(v: Any) -> bool:
+    if isinstance(v, list | tuple):
+        return all(_plain(x) for x in v)
+    return v is None or isinstance(v, bool | int | float | str)
+
+
+def from_record(config: dict[str, Any]) -> Environment | None:
+    """The environment of a saved run (its ``env_name`` and ``env_args``), or ``None`` if
+    it cannot be rebuilt (a ``TabularMDP`` of arrays, an environment of your own)."""
+    from jaxgrid.envs import REGISTRY
+
+    cls, args = REGISTRY.get(str(config.get("env_name", ""))), config.get("env_args")
+    if cls is None or not isinstance(args, dict):
+        return None
+    try:
+        return cls(**args)
+    except (TypeError, ValueError):
+        return None
 
 
 # --- grid helpers -------------------------------------------------------------------

@@ -41,6 +41,7 @@ class CliffWalking(GoalEnvironment):
     name = "cliffwalking"
     params_type = CliffParams
     action_glyphs = ARROWS
+    n_events = 2  # 0, or FELL
 
     def __init__(self, is_slippery: bool = False) -> None:
         self.is_slippery = bool(is_slippery)

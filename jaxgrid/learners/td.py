@@ -86,13 +86,18 @@ def epsilon_greedy_probs(q: Array, epsilon: Array) -> Array:
     return eps / n + (1.0 - eps) * onehot
 
 
+def q_learning_target(r_t: Array, discount_t: Array, q_t: Array) -> Array:
+    """Q-learning's TD target ``r_t + discount_t * max_a q_t[a]``."""
+    return r_t + discount_t * max_value(q_t)
+
+
 def q_learning(q_tm1: Array, a_tm1: Array, r_t: Array, discount_t: Array, q_t: Array) -> Array:
     """Q-learning TD error (Watkins 1989; Sutton & Barto 2018, eq. 6.8).
 
     ``td = r_t + discount_t * max_a q_t[a] - q_tm1[a_tm1]``.
     """
     _check(q_tm1, a_tm1, r_t, discount_t)
-    return r_t + discount_t * max_value(q_t) - take(q_tm1, a_tm1)
+    return q_learning_target(r_t, discount_t, q_t) - take(q_tm1, a_tm1)
 
 
 def sarsa(
@@ -134,5 +139,3 @@ def double_q_learning(
     _check(q_tm1, a_tm1, r_t, discount_t)
     return r_t + discount_t * take(q_t_value, argmax_first(q_t_selector)) - take(q_tm1, a_tm1)
 
-
-ALGORITHMS = ("q_learning", "sarsa", "expected_sarsa", "double_q_learning")

@@ -138,7 +138,7 @@ def requested_cpu_devices() -> int:
     return os.cpu_count() or 1
 
 
-def configure_host_devices() -> None:
+def configure_host() -> None:
     """Add jaxgrid's CPU settings to ``XLA_FLAGS``, leaving alone what the user set.
 
     The device count (``JAXGRID_CPU_DEVICES``, default: one device per core; 0 leaves

@@ -1,0 +1,155 @@
+"""The episode loop over a block of lanes, for learners that learn from whole episodes.
+
+A block's lanes play their episodes in lockstep: episode ``e`` of every lane starts
+together at the start state, each lane steps until it terminates or reaches
+``max_steps`` (lanes that are done wait, their state unchanged), then the learner's
+``end_episode`` learns from the block's :class:`~jaxgrid.learners.Episode` buffers and
+the next episode begins. Every lane's random stream advances only with its own steps, so
+a lane's numbers do not depend on the other lanes (tested bitwise). Because all lanes are
+at the same step of an episode, the buffers and records are written at one index for the
+whole block: no scatter.
+
+Step semantics are the step loop's (:mod:`jaxgrid.engine.step_loop`): epsilon per
+episode, truncation at ``max_steps`` is not termination, undiscounted (and with
+``discounted=True`` discounted) returns, distinct states seen, exploration actions as
+``Action.explore`` says.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+from jax import lax
+
+from jaxgrid import rng
+from jaxgrid.engine.lanes import (
+    LaneInputs,
+    LaneOutputs,
+    barrier,
+    component_major,
+    context,
+    count_visited,
+    from_component_major,
+    visit_bits,
+)
+from jaxgrid.engine.step_loop import Packing
+from jaxgrid.envs.base import Environment
+from jaxgrid.learners.protocol import Episode, Learner
+
+Array = jax.Array
+
+
+@dataclasses.dataclass(frozen=True)
+class EpisodeSpec:
+    """Static structure of a compiled episode loop (with the devices, its cache key)."""
+
+    env: Environment
+    learner: Learner
+    n_episodes: int
+    max_steps: int  # static: the episode buffers have max_steps rows
+    tie_break: str = "first"
+    learn: bool = True
+    discounted: bool = False
+
+    def __post_init__(self) -> None:
+        Packing.of(self.env)
+
+
+class Lanes(NamedTuple):
+    """What carries over from episode to episode."""
+
+    learner: Any
+    t: Array  # uint32 [B]: each lane's steps so far (its random-stream index)
+    explore: Array  # int32 [B]
+    visited: Array  # uint32 [W, B]
+    records: tuple  # returns [B, E], lengths [B, E], discounted [B, E or 0]
+
+
+class Play(NamedTuple):
+    """State of one episode of the block."""
+
+    s: Array  # int32 [B]
+    i: Array  # int32 []: step index within the episode (the same for every active lane)
+    done: Array  # bool [B]
+    length: Array  # int32 [B]
+    ret: Array  # float32 [B]
+    dret: Array  # float32 [B] ([0] unless discounted)
+    dpow: Array  # float32 [B] ([0] unless discounted)
+    t: Array  # uint32 [B]
+    explore: Array  # int32 [B]
+    visited: Array  # uint32 [W, B]
+    buffers: tuple  # states, actions, rewards [T, B]
+
+
+def run_block(spec: EpisodeSpec, x: LaneInputs, eps_table: Array, one) -> LaneOutputs:
+    """Train every lane of one block for ``n_episodes`` episodes."""
+    env, learner, packing = spec.env, spec.learner, Packing.of(spec.env)
+    S, E, T = env.n_states, spec.n_episodes, spec.max_steps
+    B = x.k0.shape[0]
+    pT = component_major(x.env_params)
+    gamma = x.hp["gamma"]
+    ctx = context(spec, x, eps_table[x.eps_row, 0], one)
+    disc_shape = (B,) if spec.discounted else (0,)
+
+    def step(c: Play, state: Any, eps: Array) -> Play:
+        p = from_component_major(pT)
+        active = ~c.done
+        act = learner.act(ctx, state, c.s, c.t, eps)
+        u = tuple(ctx.uniform(c.t, rng.ENV + j) for j in range(env.n_uniforms))
+        s2, event = env.transition(c.s, act.a, u, p)
+        a, explore, event, s2 = packing.unpack(
+            barrier(packing.pack(act.a, act.explore, event, s2), one))
+        r = env.reward(c.s, a, s2, event, p).astype(jnp.float32)
+        term = env.is_terminal(s2, p)
+        states, actions, rewards = c.buffers
+        dret, dpow = c.dret, c.dpow
+        if spec.discounted:
+            dret = jnp.where(active, c.dret + c.dpow * r, c.dret)
+            dpow = jnp.where(active, c.dpow * gamma, c.dpow)
+        length = c.length + active.astype(jnp.int32)
+        return Play(
+            s=jnp.where(active, s2, c.s), i=c.i + 1,
+            done=c.done | (active & (term | (length >= T))), length=length,
+            ret=jnp.where(active, c.ret + r, c.ret), dret=dret, dpow=dpow,
+            t=c.t + active.astype(jnp.uint32),
+            explore=c.explore + (explore & active).astype(jnp.int32),
+            visited=c.visited | jnp.where(active[None], visit_bits(s2, S), jnp.uint32(0)),
+            buffers=(states.at[c.i].set(c.s), actions.at[c.i].set(a), rewards.at[c.i].set(r)))
+
+    def episode(e: Array, g: Lanes) -> Lanes:
+        eps = eps_table[x.eps_row, e]
+        play = Play(
+            s=jnp.full((B,), env.start_state, jnp.int32), i=jnp.int32(0), done=~x.live,
+            length=jnp.zeros((B,), jnp.int32), ret=jnp.zeros((B,), jnp.float32),
+            dret=jnp.zeros(disc_shape, jnp.float32), dpow=jnp.ones(disc_shape, jnp.float32),
+            t=g.t, explore=g.explore, visited=g.visited,
+            buffers=(jnp.zeros((T, B), jnp.int32), jnp.zeros((T, B), jnp.int32),
+                     jnp.zeros((T, B), jnp.float32)))
+        play = lax.while_loop(lambda c: jnp.any(~c.done), lambda c: step(c, g.learner, eps),
+                              play)
+        state = g.learner
+        if spec.learn:
+            state = learner.end_episode(ctx, state, Episode(*play.buffers, play.length, play.i))
+        returns, lengths, disc = g.records
+        records = (returns.at[:, e].set(play.ret), lengths.at[:, e].set(play.length),
+                   disc.at[:, e].set(play.dret) if spec.discounted else disc)
+        return Lanes(state, play.t, play.explore, play.visited, records)
+
+    first = Lanes(
+        learner=learner.init(ctx), t=jnp.zeros((B,), jnp.uint32),
+        explore=jnp.zeros((B,), jnp.int32),
+        visited=visit_bits(jnp.full((B,), env.start_state, jnp.int32), S),
+        records=(jnp.zeros((B, E), jnp.float32), jnp.zeros((B, E), jnp.int32),
+                 jnp.zeros((B, E if spec.discounted else 0), jnp.float32)))
+    g = lax.fori_loop(0, E, episode, first)
+    returns, lengths, disc = g.records
+    q = learner.values(ctx, g.learner)
+    return LaneOutputs(
+        returns=returns, lengths=lengths, discounted_returns=disc, q=q,
+        explore_counts=g.explore, states_visited=count_visited(g.visited),
+        steps=g.t.astype(jnp.int32),
+        finite_returns=jnp.all(jnp.isfinite(returns), axis=1),
+        finite_q=jnp.all(jnp.isfinite(q), axis=1))

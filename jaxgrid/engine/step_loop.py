@@ -1,0 +1,258 @@
+"""The auto-resetting step loop over a block of lanes, for step learners.
+
+Every lane runs its own episodes back to back: a lane that finishes an episode starts the
+next one on the following step, and the block ends when every lane has played
+``n_episodes`` episodes. A lane therefore never waits for the slowest episode of the
+block, only for the block's total work. The learner (a
+:class:`jaxgrid.learners.Learner` with ``evaluate`` and ``apply``) is called in three
+phases per step, separated by fusion barriers (:func:`jaxgrid.engine.lanes.barrier`):
+act (policy, then the environment), evaluate (TD errors), apply (updates), then this
+loop's own bookkeeping.
+
+Step semantics, the same for every learner:
+
+* ``eps`` is the lane's epsilon schedule at its current episode (one value per episode).
+* An episode ends when the environment terminates or after ``max_steps`` steps
+  (truncation); truncation is not termination (``Transition.discount`` bootstraps
+  through it, as the tutorial's agent, which does not know the time limit), and the next
+  episode starts at the start state.
+* ``returns`` are undiscounted sums of rewards (the tutorial's ``total_reward``),
+  ``lengths`` the number of steps; with ``discounted=True`` the discounted return
+  ``sum_k gamma^k r_k`` of each episode is recorded too.
+* ``states_visited`` counts distinct states seen (the start state and every ``s'``),
+  what the tutorial's ``len(agent.q_values)`` measures; ``explore_counts`` the steps
+  whose ``Action.explore`` was set.
+
+Why the loop is shaped as it is: under XLA:CPU's thunk runtime every operation of a
+``while`` body is dispatched separately (about 1.5 us per step of a block), so blocks had
+to be large and their tables streamed through L2 every step. XLA:CPU can instead compile a
+whole loop into one kernel (``jaxgrid.host.XLA_OPTIONS``), but only a loop with no scatter
+in it. So the step loop has none: small tables (:class:`~jaxgrid.engine.tables.Table`)
+are read and updated with selects, episode records go to a few per-lane slots and are
+flushed to the record arrays between step loops, and the next episodes' epsilons are
+preloaded at each flush. Large tables are stored lane-first and use gathers and scatters
+(with the tuning options XLA expands those scatters into loops, which hoist too). The
+step function is long because the barriers split it into phases that must each see the
+whole step's values; each phase is a few lines.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+from jax import lax
+
+from jaxgrid import rng
+from jaxgrid.engine.lanes import (
+    LaneInputs,
+    LaneOutputs,
+    barrier,
+    component_major,
+    context,
+    count_visited,
+    from_component_major,
+    visit_bits,
+)
+from jaxgrid.engine.tables import Table
+from jaxgrid.envs.base import Environment
+from jaxgrid.learners.protocol import Learner, Transition
+
+#: Episode records buffered per lane between flushes to the record arrays: writing the
+#: record arrays needs a scatter, which would keep the step loop from being hoisted.
+RECORD_SLOTS = 4
+
+Array = jax.Array
+
+
+def _bits(n: int) -> int:
+    """Bits that hold the integers ``0 .. n - 1``."""
+    return max(1, math.ceil(math.log2(n)))
+
+
+@dataclasses.dataclass(frozen=True)
+class Packing:
+    """The act phase's integers packed into one int32 for its barrier: action, exploration
+    flag, environment event and next state, in that order from bit 0."""
+
+    a_bits: int
+    event_bits: int
+
+    @classmethod
+    def of(cls, env: Environment) -> Packing:
+        a_bits, e_bits, s_bits = _bits(env.n_actions), _bits(env.n_events), _bits(env.n_states)
+        if a_bits + 1 + e_bits + s_bits > 31:
+            raise ValueError(
+                f"{env!r} has too many states, actions or events for the step loop: "
+                f"{env.n_states} states, {env.n_actions} actions and {env.n_events} event "
+                f"codes need {a_bits + 1 + e_bits + s_bits} bits, at most 31 fit")
+        return cls(a_bits, e_bits)
+
+    def pack(self, a, explore, event, s2):
+        e0 = self.a_bits + 1
+        return (a | (explore.astype(jnp.int32) << self.a_bits) | (event << e0)
+                | (s2 << (e0 + self.event_bits)))
+
+    def unpack(self, packed):
+        e0 = self.a_bits + 1
+        a = packed & ((1 << self.a_bits) - 1)
+        explore = ((packed >> self.a_bits) & 1).astype(bool)
+        event = (packed >> e0) & ((1 << self.event_bits) - 1)
+        return a, explore, event, packed >> (e0 + self.event_bits)
+
+
+@dataclasses.dataclass(frozen=True)
+class StepSpec:
+    """Static structure of a compiled step loop (with the devices, its compile-cache key)."""
+
+    env: Environment
+    learner: Learner
+    n_episodes: int
+    tie_break: str = "first"
+    learn: bool = True
+    discounted: bool = False
+
+    def __post_init__(self) -> None:
+        Packing.of(self.env)  # refuse what does not fit, before tracing
+
+
+class Records(NamedTuple):
+    """Episodes ended since the last flush, per lane."""
+
+    returns: Array  # float32 [K, B]: slot j holds the j-th of them
+    lengths: Array  # int32 [K, B]
+    discounted: Array  # float32 [K, B] ([0, B] unless discounted=True)
+    n: Array  # int32 [B]: slots in use
+    eps: Array  # float32 [K, B]: epsilon after the (j+1)-th episode end (preloaded)
+
+
+class Carry(NamedTuple):
+    """State of the step loop."""
+
+    learner: Any  # the learner's state
+    s: Array  # int32 [B]: current state
+    t: Array  # uint32 []: the step's index in every lane's random streams
+    ep: Array  # int32 [B]: episodes finished (E: the lane is done, or padding)
+    tep: Array  # int32 [B]: steps of the current episode so far
+    ret: Array  # float32 [B]: its return so far
+    dret: Array  # float32 [B]: its discounted return so far ([0] unless discounted)
+    dpow: Array  # float32 [B]: gamma^tep ([0] unless discounted)
+    eps: Array  # float32 [B]: epsilon of the current episode
+    records: Records
+    explore: Array  # int32 [B]: exploration actions
+    steps: Array  # int32 [B]: steps taken
+    visited: Array  # uint32 [W, B]: bit set of the states seen
+
+
+def run_block(spec: StepSpec, x: LaneInputs, eps_table: Array, max_steps, one) -> LaneOutputs:
+    """Train every lane of one block to completion; arrays have a lane axis of size B.
+
+    Two nested loops: ``run_until_flush`` steps every lane until some lane has filled its
+    ``RECORD_SLOTS`` episode records (or every lane is done). It contains no scatter, so
+    XLA:CPU can compile it into one kernel. The outer loop flushes the records into the
+    ``[B, E]`` record arrays (the one scatter) and preloads the next episodes' epsilons.
+    """
+    env, learner, packing = spec.env, spec.learner, Packing.of(spec.env)
+    S, E, K = env.n_states, spec.n_episodes, RECORD_SLOTS
+    B = x.k0.shape[0]
+    start = env.start_state
+    slots = jnp.arange(K, dtype=jnp.int32)[:, None]
+    kt = Table(K, B)
+    pT = component_major(x.env_params)
+    gamma = x.hp["gamma"]
+    ep0 = jnp.where(x.live, 0, E).astype(jnp.int32)
+    eps0 = eps_table[x.eps_row, jnp.minimum(ep0, E - 1)]
+    ctx = context(spec, x, eps0, one)
+
+    def step(c: Carry) -> Carry:
+        p = from_component_major(pT)
+        t, s, active = c.t, c.s, c.ep < E
+        # --- act: policy and environment -------------------------------------------
+        act = learner.act(ctx, c.learner, s, t, c.eps)
+        u = tuple(ctx.uniform(t, rng.ENV + j) for j in range(env.n_uniforms))
+        s2, event = env.transition(s, act.a, u, p)
+        packed, extra = barrier((packing.pack(act.a, act.explore, event, s2), act.extra), one)
+        a, explore, event, s2 = packing.unpack(packed)
+        # --- evaluate: the learner's TD errors -------------------------------------------
+        r = env.reward(s, a, s2, event, p)
+        term = env.is_terminal(s2, p)
+        tep = c.tep + 1
+        done = term | (tep >= max_steps)
+        end = done & active
+        eps_next = jnp.where(end, kt.get(c.records.eps, c.records.n), c.eps)
+        tr = Transition(
+            t=t, s=s, a=a, r=r, s2=s2, terminated=term,
+            discount=gamma * (1.0 - term.astype(jnp.float32)), eps=c.eps,
+            learn=active & jnp.asarray(spec.learn), done=done,
+            s_next=jnp.where(done, start, s2), eps_next=eps_next, extra=extra)
+        ev = barrier(learner.evaluate(ctx, c.learner, tr), one)
+        # --- apply: the learner's updates, then the loop's bookkeeping -----------------
+        state = learner.apply(ctx, c.learner, tr, ev)
+        ret = c.ret + r
+        # Records go to a small per-lane buffer by a select; flush() moves them on.
+        put = end[None] & (slots == c.records.n[None])
+        rec = c.records
+        dret, dpow, disc = c.dret, c.dpow, rec.discounted
+        if spec.discounted:
+            dret = c.dret + c.dpow * r
+            disc = jnp.where(put, dret[None], rec.discounted)
+            dret, dpow = jnp.where(done, 0.0, dret), jnp.where(done, 1.0, c.dpow * gamma)
+        records = rec._replace(
+            returns=jnp.where(put, ret[None], rec.returns),
+            lengths=jnp.where(put, tep[None], rec.lengths),
+            discounted=disc, n=rec.n + end.astype(jnp.int32))
+        return Carry(
+            learner=state, s=tr.s_next, t=t + jnp.uint32(1), ep=c.ep + end.astype(jnp.int32),
+            tep=jnp.where(done, 0, tep), ret=jnp.where(done, 0.0, ret), dret=dret, dpow=dpow,
+            eps=eps_next, records=records,
+            explore=c.explore + (explore & active).astype(jnp.int32),
+            steps=c.steps + active.astype(jnp.int32),
+            visited=c.visited | jnp.where(active[None], visit_bits(s2, S), jnp.uint32(0)))
+
+    Kd, Bd = (K, B) if spec.discounted else (0, 0)
+    carry = Carry(
+        learner=learner.init(ctx), s=jnp.full((B,), start, jnp.int32), t=jnp.uint32(0),
+        ep=ep0, tep=jnp.zeros((B,), jnp.int32), ret=jnp.zeros((B,), jnp.float32),
+        dret=jnp.zeros((Bd,), jnp.float32), dpow=jnp.ones((Bd,), jnp.float32), eps=eps0,
+        records=Records(jnp.zeros((K, B), jnp.float32), jnp.zeros((K, B), jnp.int32),
+                        jnp.zeros((Kd, B), jnp.float32), jnp.zeros((B,), jnp.int32),
+                        jnp.zeros((K, B), jnp.float32)),
+        explore=jnp.zeros((B,), jnp.int32), steps=jnp.zeros((B,), jnp.int32),
+        visited=visit_bits(jnp.full((B,), start, jnp.int32), S))
+
+    def run_until_flush(c: Carry) -> Carry:
+        return lax.while_loop(lambda c: jnp.any(c.ep < E) & jnp.all(c.records.n < K), step, c)
+
+    def flush(out: tuple, c: Carry) -> tuple:
+        rec = c.records
+        first = c.ep - rec.n  # episode index of slot 0
+        target = jnp.where(slots < rec.n[None], first[None] + slots, E)  # E: dropped
+        at = (jnp.arange(B, dtype=jnp.uint32)[None], target.astype(jnp.uint32))
+        returns, lengths, disc = out  # lane-first [B, E], as the results are returned
+        returns = returns.at[at].set(rec.returns, mode="drop")
+        lengths = lengths.at[at].set(rec.lengths, mode="drop")
+        if spec.discounted:
+            disc = disc.at[at].set(rec.discounted, mode="drop")
+        return returns, lengths, disc
+
+    def outer(oc: tuple) -> tuple:
+        c, out = oc
+        upcoming = jnp.minimum(c.ep[None] + 1 + slots, E - 1)
+        c = run_until_flush(c._replace(records=c.records._replace(
+            eps=eps_table[x.eps_row[None], upcoming])))
+        return c._replace(records=c.records._replace(n=jnp.zeros_like(c.records.n))), flush(
+            out, c)
+
+    out0 = (jnp.zeros((B, E), jnp.float32), jnp.zeros((B, E), jnp.int32),
+            jnp.zeros((B, E if spec.discounted else 0), jnp.float32))
+    c, (returns, lengths, disc) = lax.while_loop(lambda oc: jnp.any(oc[0].ep < E), outer,
+                                                 (carry, out0))
+    q = learner.values(ctx, c.learner)
+    return LaneOutputs(
+        returns=returns, lengths=lengths, discounted_returns=disc, q=q,
+        explore_counts=c.explore, states_visited=count_visited(c.visited), steps=c.steps,
+        finite_returns=jnp.all(jnp.isfinite(returns), axis=1),
+        finite_q=jnp.all(jnp.isfinite(q), axis=1))

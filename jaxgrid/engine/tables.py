@@ -1,0 +1,125 @@
+"""Per-lane tables inside a block of lanes, and how they are read and updated.
+
+A learner's tables (Q-values, a second Q-table, eligibility traces, a model, logits) hold
+``n`` entries per lane. Inside a block they are stored so that every read and update is
+vectorised over the block's lanes without a scatter in the step loop (see
+:mod:`jaxgrid.engine.step_loop` for why): :class:`Table` picks the layout from the table's
+size and gives every access one name, so a learner never indexes a table by hand.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+from jax import lax
+
+#: Per-lane tables of at most this many entries are stored lane-minor ``[n, B]`` and read
+#: and updated with selects over all entries (vectorised over lanes, no scatter); larger
+#: ones are stored lane-first ``[B, n]`` (a lane's Q-row is contiguous) and use gathers
+#: and scatters, whose cost does not grow with the table (windy grid, 280 entries:
+#: 1.26x Numba lane-first vs 1.09x lane-minor).
+SELECT_MAX_ENTRIES = 64
+#: Single entries of lane-minor tables larger than this are gathered (one load per lane)
+#: rather than selected (one select per entry): Dyna-Q's model look-ups, 1.0x vs 0.24x.
+TAKE_SELECT_MAX_ENTRIES = 16
+
+
+@dataclasses.dataclass(frozen=True)
+class Table:
+    """Layout of a per-lane table of ``n`` entries in a block of ``B`` lanes.
+
+    Small tables (``n <= SELECT_MAX_ENTRIES``) are lane-minor ``[n, B]`` and accessed with
+    selects over all entries; large ones are lane-first ``[B, n]`` and accessed with
+    gathers and scatters. Indices are converted to unsigned, so that indexing adds no
+    negative-index wrap. Both layouts give identical numbers (tested bitwise).
+    """
+
+    n: int
+    B: int
+
+    @property
+    def lane_first(self) -> bool:
+        return self.n > SELECT_MAX_ENTRIES
+
+    def _lanes(self) -> jax.Array:
+        return jnp.arange(self.B, dtype=jnp.uint32)
+
+    def from_lanes(self, x: jax.Array) -> jax.Array:
+        """The table from a lane-first array ``[B, n]``."""
+        return x if self.lane_first else x.T
+
+    def to_lanes(self, T: jax.Array) -> jax.Array:
+        """The lane-first array ``[B, n]`` of the table."""
+        return T if self.lane_first else T.T
+
+    def full(self, value: Any, dtype: Any) -> jax.Array:
+        shape = (self.B, self.n) if self.lane_first else (self.n, self.B)
+        return jnp.full(shape, value, dtype)
+
+    def row(self, T: jax.Array, s: jax.Array, width: int) -> jax.Array:
+        """Entries ``s * width + j`` for ``j < width`` of every lane, as ``[width, B]``."""
+        if self.lane_first:
+            base = (s * width).astype(jnp.uint32)
+            rows = jax.vmap(lambda t, b: lax.dynamic_slice(t, (b,), (width,)))(T, base)
+            return rows.T
+        n_rows = self.n // width
+        hit = [s == i for i in range(n_rows)]  # shared by the columns
+        cols = []
+        for j in range(width):
+            v = T[j]
+            for i in range(1, n_rows):
+                v = jnp.where(hit[i], T[i * width + j], v)
+            cols.append(v)
+        return jnp.stack(cols)
+
+    def fixed_row(self, T: jax.Array, s: int, width: int) -> jax.Array:
+        """Row ``s`` (a Python int, the same for every lane) as ``[width, B]``."""
+        if self.lane_first:
+            return jnp.stack([T[:, s * width + j] for j in range(width)])
+        return jnp.stack([T[s * width + j] for j in range(width)])
+
+    def get(self, T: jax.Array, idx: jax.Array) -> jax.Array:
+        """``T[idx[l]]`` of every lane ``l``."""
+        if self.lane_first:
+            return T[self._lanes(), idx.astype(jnp.uint32)]
+        if self.n > TAKE_SELECT_MAX_ENTRIES:
+            return T[idx.astype(jnp.uint32), self._lanes()]
+        v = T[0]
+        for i in range(1, self.n):
+            v = jnp.where(idx == i, T[i], v)
+        return v
+
+    def add(self, T: jax.Array, idx: jax.Array, delta: jax.Array) -> jax.Array:
+        """``T[idx[l]] += delta[l]`` for every lane ``l``."""
+        if self.lane_first:
+            return T.at[self._lanes(), idx.astype(jnp.uint32)].add(
+                delta, mode="promise_in_bounds")
+        rows = jnp.arange(self.n, dtype=jnp.int32)[:, None]
+        return jnp.where(rows == idx[None], T + delta[None], T)
+
+    def set(self, T: jax.Array, idx: jax.Array, value: jax.Array, mask: jax.Array) -> jax.Array:
+        """``T[idx[l]] = value[l]`` for every lane ``l`` where ``mask[l]``."""
+        value = value.astype(T.dtype)
+        if self.lane_first:
+            target = jnp.where(mask, idx, self.n).astype(jnp.uint32)  # n: dropped
+            return T.at[self._lanes(), target].set(value, mode="drop")
+        rows = jnp.arange(self.n, dtype=jnp.int32)[:, None]
+        return jnp.where((rows == idx[None]) & mask[None], value[None], T)
+
+    def lanes(self, x: jax.Array) -> jax.Array:
+        """A per-lane value ``[B]`` shaped to broadcast against the table."""
+        return x[:, None] if self.lane_first else x[None]
+
+    def row_add(self, T: jax.Array, s: jax.Array, delta: jax.Array, width: int) -> jax.Array:
+        """``T[s * width + j] += delta[j]`` for ``j < width`` and every lane (``delta``
+        ``[width, B]``): one pass over a small table, one scatter into a large one."""
+        if self.lane_first:
+            cols = (s * width).astype(jnp.uint32)[:, None] + jnp.arange(width, dtype=jnp.uint32)
+            return T.at[self._lanes()[:, None], cols].add(delta.T, mode="promise_in_bounds")
+        rows = jnp.arange(self.n, dtype=jnp.int32)[:, None]
+        tiled = jnp.tile(delta, (self.n // width, 1))  # entry i gets delta[i % width]
+        return jnp.where(rows // width == s[None], T + tiled, T)
+

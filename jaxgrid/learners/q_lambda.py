@@ -1,0 +1,55 @@
+"""Watkins's Q(lambda) (Sutton & Barto 2018, Sec. 12.10), written on the public protocol.
+
+Each step: if the action taken is not greedy (``Q(s, a) < max Q(s, .)``), the traces are
+cut to 0; then ``E(s, a) += 1`` (``trace="accumulating"``) or ``E(s, a) = 1``
+(``"replacing"``), ``Q += alpha * delta * E`` with Q-learning's ``delta``, and ``E *=
+gamma * lam``; traces are 0 at the start of every episode. ``lam=0`` is Q-learning.
+"""
+
+from typing import NamedTuple
+
+import jax.numpy as jnp
+
+from jaxgrid.learners import Action, Hyperparam, Learner, choice, real, register, td
+
+LAM = Hyperparam("lam", 0.9, real(0.0, 1.0), "trace decay lambda (default 0.9)")
+TRACE = Hyperparam("trace", "accumulating", choice(("accumulating", "replacing")),
+                   "eligibility traces: accumulating or replacing", dtype=jnp.int32,
+                   choices=("accumulating", "replacing"))
+
+
+class State(NamedTuple):
+    q: jnp.ndarray  # Q-table (ctx.q_table layout)
+    e: jnp.ndarray  # eligibility traces (ctx.q_table layout)
+    row: jnp.ndarray  # [A, B]: Q(s, .) of the current state
+
+
+def init(ctx):
+    q = ctx.q_table.from_lanes(ctx.q0)
+    return State(q, ctx.q_table.full(0.0, jnp.float32),
+                 ctx.q_table.fixed_row(q, ctx.start_state, ctx.n_actions))
+
+
+def act(ctx, st, s, t, eps):
+    return Action(*ctx.epsilon_greedy(st.row, t, eps))
+
+
+def evaluate(ctx, st, tr):
+    q_next = ctx.barrier(ctx.q_table.row(st.q, tr.s2, ctx.n_actions))
+    return jnp.where(tr.learn, td.q_learning(st.row.T, tr.a, tr.r, tr.discount, q_next.T), 0.0)
+
+
+def apply(ctx, st, tr, delta):
+    qt, idx = ctx.q_table, tr.s * ctx.n_actions + tr.a
+    greedy = td.take(st.row.T, tr.a) == td.max_value(st.row.T)
+    e = jnp.where(qt.lanes(greedy), st.e, 0.0)
+    one, replacing = jnp.ones_like(delta), qt.lanes(ctx.hp["trace"] == 1)
+    e = jnp.where(replacing, qt.set(e, idx, one, tr.learn), qt.add(e, idx, one))
+    q = st.q + qt.lanes(ctx.hp["alpha"] * delta) * e
+    e = e * qt.lanes(jnp.where(tr.done, 0.0, ctx.hp["gamma"] * ctx.hp["lam"]))
+    return State(q, e, qt.row(q, tr.s_next, ctx.n_actions))
+
+
+LEARNER = register(Learner(
+    name="q_lambda", init=init, act=act, evaluate=evaluate, apply=apply,
+    values=lambda ctx, st: ctx.q_table.to_lanes(st.q), hyperparams=(LAM, TRACE), doc=__doc__))

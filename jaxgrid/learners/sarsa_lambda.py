@@ -1,0 +1,55 @@
+"""SARSA(lambda) (Sutton & Barto 2018, Sec. 12.7), written on the public protocol.
+
+Each step: ``E(s, a) += 1`` (``trace="accumulating"``) or ``E(s, a) = 1``
+(``"replacing"``), ``Q += alpha * delta * E`` with SARSA's ``delta`` (the next action
+chosen epsilon-greedily from ``Q(s', .)`` before the update), then ``E *= gamma * lam``;
+traces are 0 at the start of every episode, whose first action is chosen from the
+updated table. ``lam=0`` is SARSA.
+"""
+
+from typing import NamedTuple
+
+import jax.numpy as jnp
+
+from jaxgrid.learners import Action, Learner, register, td
+from jaxgrid.learners.q_lambda import LAM, TRACE
+
+
+class State(NamedTuple):
+    q: jnp.ndarray  # Q-table (ctx.q_table layout)
+    e: jnp.ndarray  # eligibility traces (ctx.q_table layout)
+    row: jnp.ndarray  # [A, B]: Q(s, .) of the current state
+    a: jnp.ndarray  # [B]: the action taken next, and whether it explores
+    explore: jnp.ndarray
+
+
+def init(ctx):
+    q = ctx.q_table.from_lanes(ctx.q0)
+    row = ctx.q_table.fixed_row(q, ctx.start_state, ctx.n_actions)
+    return State(q, ctx.q_table.full(0.0, jnp.float32), row,
+                 *ctx.epsilon_greedy(row, jnp.uint32(0), ctx.eps0))
+
+
+def evaluate(ctx, st, tr):
+    q_next = ctx.barrier(ctx.q_table.row(st.q, tr.s2, ctx.n_actions))
+    a2, explore2 = ctx.epsilon_greedy(q_next, tr.t + 1, tr.eps)
+    delta = td.sarsa(st.row.T, tr.a, tr.r, tr.discount, q_next.T, a2)
+    return jnp.where(tr.learn, delta, 0.0), a2, explore2
+
+
+def apply(ctx, st, tr, ev):
+    delta, a2, explore2 = ev
+    qt, idx, one = ctx.q_table, tr.s * ctx.n_actions + tr.a, jnp.ones_like(delta)
+    e = jnp.where(qt.lanes(ctx.hp["trace"] == 1), qt.set(st.e, idx, one, tr.learn),
+                  qt.add(st.e, idx, one))
+    q = st.q + qt.lanes(ctx.hp["alpha"] * delta) * e
+    e = e * qt.lanes(jnp.where(tr.done, 0.0, ctx.hp["gamma"] * ctx.hp["lam"]))
+    row = qt.row(q, tr.s_next, ctx.n_actions)
+    a0, explore0 = ctx.epsilon_greedy(row, tr.t + 1, tr.eps_next)
+    return State(q, e, row, jnp.where(tr.done, a0, a2), jnp.where(tr.done, explore0, explore2))
+
+
+LEARNER = register(Learner(
+    name="sarsa_lambda", init=init, act=lambda ctx, st, s, t, eps: Action(st.a, st.explore),
+    evaluate=evaluate, apply=apply, values=lambda ctx, st: ctx.q_table.to_lanes(st.q),
+    hyperparams=(LAM, TRACE), doc=__doc__))

@@ -1,0 +1,139 @@
+"""Figures of results: learning curves, final-performance intervals, greedy-policy maps.
+
+Built with matplotlib's object API (``matplotlib.figure.Figure``), so no backend is set
+or needed: a notebook shows the returned figures inline, a script saves them with
+:func:`save_figure` (atomically: an interrupted save leaves no partial file).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from jaxgrid.report.tables import setting_labels
+
+ARROW_GLYPHS = {"^": "\u2191", ">": "\u2192", "v": "\u2193", "<": "\u2190"}
+
+
+def _figure(**kwargs: Any):
+    try:
+        from matplotlib.figure import Figure
+    except ImportError:
+        raise ImportError("figures need matplotlib: `pip install jaxgrid[plot]`") from None
+    return Figure(**kwargs)
+
+
+def save_figure(fig: Any, path: str | Path, dpi: int = 120) -> Path:
+    """Write ``fig`` as a PNG at ``path`` atomically; returns the path."""
+    from jaxgrid.io import atomic_write
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write(path, lambda tmp: fig.savefig(tmp, format="png", dpi=dpi))
+    return path
+
+
+def majority_policy(policies: np.ndarray, n_actions: int) -> tuple[np.ndarray, np.ndarray]:
+    """Most common greedy action per state across seeds (``policies`` ``[..., seed, S]``,
+    seeds on axis -2) and the fraction of seeds choosing it."""
+    counts = np.stack([(policies == a).sum(-2) for a in range(n_actions)], -1)
+    return counts.argmax(-1), counts.max(-1) / policies.shape[-2]
+
+
+def learning_curves(result: Any, window: int | None = None):
+    """Mean return per setting against episode, with 95% bands across seeds."""
+    from jaxgrid import stats
+
+    labels = setting_labels(result)
+    n, E = result.n_seeds, result.n_episodes
+    returns = result.returns.reshape(-1, n, E)
+    window = min(window or max(1, E // 100), E)
+    fig = _figure(figsize=(7, 4.2), layout="tight")
+    ax = fig.subplots()
+    for i, label in enumerate(labels):
+        if n >= 2:
+            curve = stats.learning_curve(returns[i], axis_seed=0, window=window)
+            x, mean, lo, hi = curve.episodes, curve.mean, curve.lo, curve.hi
+        else:
+            nb = E // window
+            x = np.arange(nb) * window + (window - 1) / 2
+            mean = lo = hi = returns[i, 0, : nb * window].reshape(nb, window).mean(-1)
+        (line,) = ax.plot(x, mean, label=label, lw=1.4)
+        ax.fill_between(x, lo, hi, color=line.get_color(), alpha=0.25, lw=0)
+    ax.set_xlabel("episode")
+    ax.set_ylabel("return" + (f" (mean of {window} episodes)" if window > 1 else ""))
+    ax.set_title(f"{result.config.get('env', '')} {result.config.get('algo', '')}: "
+                 f"mean over {n} seeds, 95% band", fontsize=9)
+    if len(labels) > 1:
+        ax.legend(fontsize=7, loc="best")
+    return fig
+
+
+def final_performance(result: Any, last: int = 100):
+    """Mean final return per setting with its 95% interval, and the IQM."""
+    from jaxgrid import stats
+
+    labels = setting_labels(result)
+    n = result.n_seeds
+    last = max(1, min(last, result.n_episodes))
+    final = result.final_return(last).reshape(-1, n)
+    fig = _figure(figsize=(7, 0.45 * len(labels) + 1.4), layout="tight")
+    ax = fig.subplots()
+    y = np.arange(len(labels))
+    for i in range(len(labels)):
+        m, lo, hi = stats.mean_ci(final[i]) if n >= 2 else (float(final[i].mean()),) * 3
+        ax.errorbar([m], [y[i]], xerr=[[m - lo], [hi - m]], fmt="o", color="C0", capsize=4,
+                    label="mean, 95% CI" if i == 0 else None)
+        ax.plot([stats.iqm(final[i])], [y[i]], "x", color="C3", label="IQM" if i == 0 else None)
+    ax.set_yticks(y, labels, fontsize=7)
+    ax.invert_yaxis()
+    ax.set_xlabel(f"final return (mean of last {last} episodes)")
+    ax.legend(fontsize=7, loc="best")
+    return fig
+
+
+def policy_map(env: Any, result: Any):
+    """Majority greedy action per cell of a grid environment, shaded by agreement."""
+    rows, cols = env.grid_shape
+    S, A = env.n_states, env.n_actions
+    labels = setting_labels(result)
+    majority, share = majority_policy(result.greedy_policy().reshape(-1, result.n_seeds, S), A)
+    terminal = np.asarray(env.model().terminal, bool)
+    glyphs = [ARROW_GLYPHS.get(g, g) for g in env.action_glyphs] or [str(a) for a in range(A)]
+    k = min(len(labels), 12)
+    ncol = min(k, 3)
+    nrow = -(-k // ncol)
+    fig = _figure(figsize=(ncol * (cols * 0.45 + 0.6), nrow * (rows * 0.45 + 0.8)),
+                  layout="tight")
+    axes = fig.subplots(nrow, ncol, squeeze=False)
+    for i in range(nrow * ncol):
+        ax = axes[i // ncol][i % ncol]
+        ax.axis("off")
+        if i >= k:
+            continue
+        ax.imshow(share[i].reshape(rows, cols), cmap="Greens", vmin=0, vmax=1)
+        for s in range(S):
+            r, c = divmod(s, cols)
+            ax.text(c, r, "\u25a0" if terminal[s] else glyphs[majority[i, s]], ha="center",
+                    va="center", fontsize=10)
+        ax.set_title(labels[i], fontsize=7)
+    fig.suptitle("greedy action (majority over seeds; shade = agreement)", fontsize=8)
+    return fig
+
+
+def write_figures(result: Any, folder: str | Path, last: int = 100,
+                  window: int | None = None) -> list[Path]:
+    """``learning_curves.png``, ``final_performance.png`` and, for grid environments that
+    can be rebuilt from the result's config, ``policy.png`` in ``folder``."""
+    from jaxgrid.envs.base import from_record
+
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    written = [save_figure(learning_curves(result, window), folder / "learning_curves.png"),
+               save_figure(final_performance(result, last), folder / "final_performance.png")]
+    env = from_record(result.config)
+    if env is not None and env.grid_shape is not None:
+        written.append(save_figure(policy_map(env, result), folder / "policy.png"))
+    return written
