@@ -351,11 +351,6 @@ def _sweep_options(args: argparse.Namespace, extra: list[str]) -> dict[str, Any]
 def _cmd_sweep(args: argparse.Namespace, extra: list[str]) -> int:
     from jaxgrid import sweep
 
-    for module in args.imports:
-        try:
-            importlib.import_module(module)
-        except ImportError as err:
-            raise CLIError(f"--import {module}: {err}") from None
     kwargs = _sweep_options(args, extra)
     out = kwargs.pop("out_dir")
     shard = kwargs.get("shard")
@@ -420,8 +415,20 @@ def _cmd_report(args: argparse.Namespace) -> int:
     return 0
 
 
+def _import_modules(argv: list[str] | None) -> None:
+    """Import the ``--import`` modules first: the learners they register add their flags."""
+    early = argparse.ArgumentParser(add_help=False, allow_abbrev=False)
+    early.add_argument("--import", dest="imports", action="append", default=[])
+    for module in early.parse_known_args(argv)[0].imports:
+        try:
+            importlib.import_module(module)
+        except ImportError as err:
+            sys.exit(f"jaxgrid: error: --import {module}: {err}")
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``jaxgrid`` command; returns the exit status."""
+    _import_modules(argv)
     parser = _build_parser()
     args, extra = parser.parse_known_args(argv)
     if args.command is None:

@@ -67,7 +67,8 @@ def power(name: str, base: dict, changed: dict, n_ours: int, n_ref: int) -> None
 
 
 def main() -> None:
-    from tests import test_core, test_landscape
+    from tests import test_core
+    from tests.learners import test_landscape
 
     simple = jaxgrid.make("simple")
     # tests/test_core.py
@@ -91,13 +92,13 @@ def main() -> None:
                           max_steps=100, n_seeds=N, seed=SEED)
         report(f"core {algo} greedy optimal", greedy_path(simple, r.q) == 6, 128,
                test_core.OPTIMAL_TD)
-    # tests/test_landscape.py: greedy optimal on the 4x4 grid
+    # tests/learners/test_landscape.py: greedy optimal on the 4x4 grid
     learners = test_landscape.LEARNERS
     for algo, kw in learners:
         r = jaxgrid.train(simple, algo=algo, n_seeds=N, n_episodes=300, seed=SEED, **kw)
         report(f"landscape {algo} greedy optimal", greedy_path(simple, r.q, 30) == 6, 100,
                test_landscape.OPTIMAL_FRACTION[algo])
-    # tests/test_landscape.py: stochastic and windy grids, greedy gap
+    # tests/learners/test_landscape.py: stochastic and windy grids, greedy gap
     STOCHASTIC_MIN, _greedy_gap = test_landscape.STOCHASTIC_MIN, test_landscape._greedy_gap
 
     stoch = jaxgrid.make("stochastic")
@@ -114,7 +115,7 @@ def main() -> None:
                           seed=SEED, **kw)
         gap = _greedy_gap(windy, None, r.greedy_policy(), 200)
         report(f"landscape windy {algo}", gap <= tol, 200, need)
-    # tests/test_landscape.py::test_dyna_planning_is_more_sample_efficient on fresh seeds
+    # tests/learners/test_landscape.py::test_dyna_planning_is_more_sample_efficient on fresh seeds
     opt = 0.95
     for seed in (SEED, SEED + 1, SEED + 2):
         r = jaxgrid.train("simple", algo="dyna_q", n_seeds=120, n_episodes=60,
@@ -124,7 +125,8 @@ def main() -> None:
         p = jaxgrid.stats.mann_whitney(e[1], e[0], alternative="less").pvalue
         print(f"landscape Dyna-Q(10) vs (0), seed {seed}: medians {np.median(e[1])} vs "
               f"{np.median(e[0])}, Mann-Whitney p = {p:.2g} (the test needs < 1e-6)", flush=True)
-    # Power of the agreement checks against their changed settings (tests/test_landscape.py)
+    # Power of the agreement checks against their changed settings
+    # (tests/learners/test_landscape.py)
     for algo, (_, kw, n_ref, changed) in test_landscape.AGREEMENT.items():
         _curve_metrics = test_landscape._curve_metrics
         common = dict(algo=algo, gamma=0.99, epsilon=0.1, n_episodes=test_landscape.REF_EPISODES,

@@ -241,6 +241,56 @@ def run_dyna_q(
     return {"returns": returns, "lengths": lengths, "q": q}
 
 
+def run_lambda(
+    algo: str, env: str, n_episodes: int, max_steps: int, alpha: float, gamma: float,
+    epsilon: float, lam: float, trace: str, seed: int, p_success: float = 1.0,
+) -> dict[str, np.ndarray]:
+    """Watkins's Q(lambda) (``algo="q"``) or SARSA(lambda) (``"sarsa"``) with accumulating
+    or replacing traces (Sutton & Barto 2018, Secs. 12.7 and 12.10), one agent, written
+    from the book independently of jaxgrid.
+
+    Per step: choose ``a`` (Q: epsilon-greedy now; SARSA: the ``a'`` chosen at the previous
+    step, or epsilon-greedy at an episode's start); step; ``delta = r + gamma * Q(s', a*)
+    - Q(s, a)`` with ``a* = argmax Q(s')`` (Q) or ``a'`` epsilon-greedy from ``Q(s')``
+    (SARSA, chosen before the update), 0 bootstrap at the goal; Q(lambda) first cuts the
+    traces to 0 if ``a`` is not greedy (``Q(s, a) < max Q(s)``); ``E(s, a) += 1`` or ``= 1``;
+    ``Q += alpha * delta * E``; ``E *= gamma * lam``; traces reset each episode.
+    """
+    rng = np.random.RandomState(seed)
+    n_states, start = env_layout(env)
+    step = make_step(env, 4, p_success, rng)
+    q = np.zeros((n_states, N_ACTIONS))
+    returns, lengths = np.zeros(n_episodes), np.zeros(n_episodes, np.int64)
+    for episode in range(n_episodes):
+        e = np.zeros_like(q)
+        state, total, steps = start, 0.0, 0
+        action, _ = _epsilon_greedy(q[state], epsilon, rng)
+        for _ in range(max_steps):
+            if algo == "q" and steps > 0:
+                action, _ = _epsilon_greedy(q[state], epsilon, rng)
+            nxt, reward, done = step(state, action)
+            if algo == "q":
+                if q[state, action] < q[state].max():
+                    e[:] = 0.0
+                boot = np.max(q[nxt])
+            else:
+                next_action, _ = _epsilon_greedy(q[nxt], epsilon, rng)
+                boot = q[nxt, next_action]
+            delta = reward + (0.0 if done else gamma * boot) - q[state, action]
+            e[state, action] = 1.0 if trace == "replacing" else e[state, action] + 1.0
+            q += alpha * delta * e
+            e *= gamma * lam
+            total += reward
+            state = nxt
+            steps += 1
+            if algo == "sarsa":
+                action = next_action
+            if done:
+                break
+        returns[episode], lengths[episode] = total, steps
+    return {"returns": returns, "lengths": lengths, "q": q}
+
+
 def _episode(policy, state: int, step: StepFn, max_steps: int):
     """Play one episode; ``policy(s) -> a``. Returns the lists of s, a, r."""
     ss, aa, rr = [], [], []

@@ -41,8 +41,11 @@ def _register_builtins() -> None:
 
 
 _register_builtins()
+#: The built-in learners' names (each defined in ``jaxgrid/learners/<name>.py``).
+BUILTINS = tuple(REGISTRY)
 
 __all__ = [
+    "BUILTINS",
     "REGISTRY",
     "Action",
     "Context",

@@ -194,11 +194,12 @@ class Context:
             rand_a = jnp.minimum(jnp.floor(u * A).astype(jnp.int32), A - 1)
         return jnp.where(explore, rand_a, self.greedy(rows, t)), explore
 
-    def softmax(self, logits: Array, temperature: Array, t: Array) -> tuple[Array, Array]:
-        """An action sampled from ``softmax(logits / temperature)`` (``logits`` ``[A, B]``)
-        by inversion with one uniform (stream ``AGENT``), and whether it differs from the
-        most probable action (first maximum): a softmax policy's exploration actions."""
-        pi = jax.nn.softmax(logits.T / temperature[:, None], axis=-1)  # [B, A]
+    def softmax(self, logits: Array, tau: Array, t: Array) -> tuple[Array, Array]:
+        """An action sampled from ``softmax(logits / tau)`` (``logits`` ``[A, B]``, ``tau``
+        ``[B]``) by inversion with one uniform (stream ``AGENT``), and whether it differs
+        from the most probable action (first maximum): a softmax policy's exploration
+        actions."""
+        pi = jax.nn.softmax(logits.T / tau[:, None], axis=-1)  # [B, A]
         u = self.uniform(t, rng.AGENT)
         a = jnp.minimum(jnp.sum(jnp.cumsum(pi, axis=-1) <= u[:, None], axis=-1), self.n_actions - 1)
         a = a.astype(jnp.int32)

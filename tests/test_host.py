@@ -7,7 +7,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from jaxgrid import host as _platform
+from jaxgrid import host
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -23,26 +23,26 @@ def _flags_after_import(**env: str) -> str:
 
 
 def test_every_option_is_known_to_the_installed_jaxlib():
-    names = {n for o in _platform.XLA_OPTIONS for n in o.names}
-    assert _platform.known_option_names(names) == names
-    assert _platform.tuning_options() == list(_platform.XLA_OPTIONS)
+    names = {n for o in host.XLA_OPTIONS for n in o.names}
+    assert host.known_option_names(names) == names
+    assert host.tuning_options() == list(host.XLA_OPTIONS)
 
 
 def test_an_unknown_option_name_is_never_set(monkeypatch):
-    bogus = _platform.XlaOption("--xla_cpu_no_such_option=1", ("xla_cpu_no_such_option",),
+    bogus = host.XlaOption("--xla_cpu_no_such_option=1", ("xla_cpu_no_such_option",),
                                 (0, 1), "a name jaxlib does not have")
-    assert _platform.known_option_names({"xla_cpu_no_such_option"}) == set()
-    monkeypatch.setattr(_platform, "XLA_OPTIONS", (*_platform.XLA_OPTIONS, bogus))
-    assert bogus not in _platform.tuning_options()
-    too_new = _platform.XlaOption(_platform.XLA_OPTIONS[0].flag, _platform.XLA_OPTIONS[0].names,
+    assert host.known_option_names({"xla_cpu_no_such_option"}) == set()
+    monkeypatch.setattr(host, "XLA_OPTIONS", (*host.XLA_OPTIONS, bogus))
+    assert bogus not in host.tuning_options()
+    too_new = host.XlaOption(host.XLA_OPTIONS[0].flag, host.XLA_OPTIONS[0].names,
                                   (99, 0), "measured on a jaxlib that does not exist yet")
-    monkeypatch.setattr(_platform, "XLA_OPTIONS", (too_new,))
-    assert _platform.tuning_options() == []
+    monkeypatch.setattr(host, "XLA_OPTIONS", (too_new,))
+    assert host.tuning_options() == []
 
 
 def test_import_sets_the_options_and_tuning_zero_sets_none():
     tuned = _flags_after_import(JAXGRID_CPU_DEVICES="2")
-    for option in _platform.XLA_OPTIONS:
+    for option in host.XLA_OPTIONS:
         assert option.flag in tuned
     assert "--xla_force_host_platform_device_count=2" in tuned
     plain = _flags_after_import(JAXGRID_CPU_DEVICES="2", JAXGRID_XLA_TUNING="0")

@@ -38,10 +38,11 @@ def greedy_steps(q: np.ndarray, limit: int = 30) -> np.ndarray:
 
 
 def test_registry_lists_every_learner_and_its_loop():
-    assert list(learners.REGISTRY) == [
+    assert learners.BUILTINS == (
         "q_learning", "sarsa", "expected_sarsa", "double_q_learning", "dyna_q", "q_lambda",
-        "sarsa_lambda", "actor_critic", "reinforce", "mc_control"]
-    episodic = [n for n, lr in learners.REGISTRY.items() if lr.episodic]
+        "sarsa_lambda", "actor_critic", "reinforce", "mc_control")
+    assert list(learners.REGISTRY)[:len(learners.BUILTINS)] == list(learners.BUILTINS)
+    episodic = [n for n in learners.BUILTINS if learners.get(n).episodic]
     assert episodic == ["reinforce", "mc_control"]
 
 
