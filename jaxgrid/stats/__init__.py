@@ -1,0 +1,70 @@
+"""Statistics across seeds for batched RL experiments.
+
+Every function reduces over one *sample* axis (the seed axis, ``axis``) and is vectorized
+over all other axes with NumPy, so a whole grid of settings is summarised in one call.
+Inputs are converted to ``float64`` and NaN inputs are rejected; randomised procedures
+(bootstrap) are deterministic for a given ``rng``.  The package depends only on NumPy and
+SciPy (imported lazily; install the ``jaxgrid[stats]`` extra) and imports nothing else
+from ``jaxgrid``.
+
+Modules
+-------
+``intervals``
+    Confidence intervals: Student t (:func:`mean_ci`) and bootstrap percentile and BCa
+    (:func:`bootstrap_ci`, :func:`bootstrap_distribution`).
+``aggregates``
+    Aggregate scores: interquartile mean (:func:`iqm`), :func:`optimality_gap`.
+``comparisons``
+    Comparing settings: :func:`welch_t`, :func:`mann_whitney`, :func:`paired_difference`,
+    :func:`probability_of_improvement`.
+``curves``
+    :func:`learning_curve` with a confidence band, :func:`episodes_to_threshold`.
+``summary``
+    :func:`summarize`: n, mean, sd, sem, t interval, median, IQM, min and max at once.
+"""
+
+from __future__ import annotations
+
+# Axis, RNGLike, Statistic and DEFAULT_CHUNK_BYTES are public names outside ``__all__``.
+from jaxgrid.stats._inputs import Axis as Axis
+from jaxgrid.stats._inputs import RNGLike as RNGLike
+from jaxgrid.stats.aggregates import iqm, optimality_gap
+from jaxgrid.stats.comparisons import (
+    MannWhitneyResult,
+    PairedResult,
+    WelchResult,
+    mann_whitney,
+    paired_difference,
+    probability_of_improvement,
+    welch_t,
+)
+from jaxgrid.stats.curves import LearningCurve, episodes_to_threshold, learning_curve
+from jaxgrid.stats.intervals import (
+    CI,
+    bootstrap_ci,
+    bootstrap_distribution,
+    mean_ci,
+)
+from jaxgrid.stats.intervals import DEFAULT_CHUNK_BYTES as DEFAULT_CHUNK_BYTES
+from jaxgrid.stats.intervals import Statistic as Statistic
+from jaxgrid.stats.summary import summarize
+
+__all__ = [
+    "CI",
+    "LearningCurve",
+    "MannWhitneyResult",
+    "PairedResult",
+    "WelchResult",
+    "bootstrap_ci",
+    "bootstrap_distribution",
+    "episodes_to_threshold",
+    "iqm",
+    "learning_curve",
+    "mann_whitney",
+    "mean_ci",
+    "optimality_gap",
+    "paired_difference",
+    "probability_of_improvement",
+    "summarize",
+    "welch_t",
+]
