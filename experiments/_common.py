@@ -30,7 +30,7 @@ from scipy import stats as sst  # noqa: E402
 
 import jaxgrid  # noqa: E402
 from jaxgrid import io as jio  # noqa: E402
-from jaxgrid import stats  # noqa: E402
+from jaxgrid.stats import compare_paired, holm, rate_test  # noqa: E402, F401  (C.holm, ...)
 
 #: Significance level of every verdict.
 ALPHA = 0.05
@@ -165,55 +165,6 @@ def fmt_p(p: float) -> str:
 def sig(p: float) -> bool:
     """Significant at :data:`ALPHA`; a NaN p-value (a test on constant data) is not."""
     return bool(np.isfinite(p) and p < ALPHA)
-
-
-def holm(pvalues: Sequence[float]) -> np.ndarray:
-    """Holm-Bonferroni adjusted p-values (family-wise error control; NaN treated as 1)."""
-    p = np.nan_to_num(np.asarray(pvalues, float), nan=1.0)
-    order = np.argsort(p)
-    adj = np.empty_like(p)
-    running = 0.0
-    for rank, i in enumerate(order):
-        running = max(running, (len(p) - rank) * p[i])
-        adj[i] = min(1.0, running)
-    return adj
-
-
-def rate_test(k: int, n: int, threshold: float) -> float:
-    """One-sided exact binomial p-value for H0: success rate <= ``threshold``.
-
-    The exercise scripts read a claim about "the" learned agent as "more than
-    ``threshold`` of the seeds show it".
-    """
-    return float(sst.binomtest(int(k), int(n), threshold, alternative="greater").pvalue)
-
-
-def compare_paired(x: np.ndarray, y: np.ndarray) -> dict[str, float]:
-    """``x`` better than ``y`` (matched by seed index): one-sided paired t and Mann-Whitney.
-
-    Returns the mean difference with its 95% CI, the paired t p-value (one-sided,
-    ``x > y``), the Welch and Mann-Whitney p-values (one-sided, unpaired), Cohen's d_z
-    of the paired differences and the probability of improvement P(x > y). When every
-    paired difference is zero the tests are undefined; p is reported as 1.
-    """
-    x = np.asarray(x, float)
-    y = np.asarray(y, float)
-    d = x - y
-    if np.all(d == 0):
-        return {"diff": 0.0, "lo": 0.0, "hi": 0.0, "p_paired": 1.0, "p_welch": 1.0,
-                "p_mw": 1.0, "dz": 0.0, "poi": 0.5, "identical": True}
-    pr = stats.paired_difference(x, y, alternative="greater")
-    if np.std(x) == 0 and np.std(y) == 0:
-        p_welch = 0.0 if x.mean() > y.mean() else 1.0
-    else:
-        p_welch = float(stats.welch_t(x, y, alternative="greater").pvalue)
-    mw = stats.mann_whitney(x, y, alternative="greater")
-    return {
-        "diff": float(pr.mean_diff), "lo": float(pr.lo), "hi": float(pr.hi),
-        "p_paired": float(np.nan_to_num(pr.pvalue, nan=1.0)), "p_welch": p_welch,
-        "p_mw": float(mw.pvalue), "dz": float(np.nan_to_num(pr.cohens_dz, nan=0.0)),
-        "poi": float(mw.cles), "identical": False,
-    }
 
 
 # --------------------------------------------------------------------------- saving

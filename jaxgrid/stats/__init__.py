@@ -16,7 +16,8 @@ Modules
     Aggregate scores: interquartile mean (:func:`iqm`), :func:`optimality_gap`.
 ``comparisons``
     Comparing settings: :func:`welch_t`, :func:`mann_whitney`, :func:`paired_difference`,
-    :func:`probability_of_improvement`.
+    :func:`probability_of_improvement`, :func:`compare_paired`, :func:`rate_test`, and the
+    Holm-Bonferroni adjustment :func:`holm`.
 ``curves``
     :func:`learning_curve` with a confidence band, :func:`episodes_to_threshold`.
 ``summary``
@@ -33,9 +34,12 @@ from jaxgrid.stats.comparisons import (
     MannWhitneyResult,
     PairedResult,
     WelchResult,
+    compare_paired,
+    holm,
     mann_whitney,
     paired_difference,
     probability_of_improvement,
+    rate_test,
     welch_t,
 )
 from jaxgrid.stats.curves import LearningCurve, episodes_to_threshold, learning_curve
@@ -57,7 +61,9 @@ __all__ = [
     "WelchResult",
     "bootstrap_ci",
     "bootstrap_distribution",
+    "compare_paired",
     "episodes_to_threshold",
+    "holm",
     "iqm",
     "learning_curve",
     "mann_whitney",
@@ -65,6 +71,7 @@ __all__ = [
     "optimality_gap",
     "paired_difference",
     "probability_of_improvement",
+    "rate_test",
     "summarize",
     "welch_t",
 ]

@@ -1,14 +1,17 @@
-"""Comparisons of two settings across seeds.
+"""Comparisons of two settings across seeds, and corrections for testing many at once.
 
-Two-sample tests with effect sizes (Welch t, Mann-Whitney U, probability of improvement)
-and the paired comparison of settings trained with the same seeds
-(:func:`paired_difference`).
+Two-sample tests with effect sizes (Welch t, Mann-Whitney U, probability of improvement),
+paired comparisons of settings trained with the same seeds (:func:`paired_difference`,
+:func:`compare_paired`), the exact test of a success rate (:func:`rate_test`) and the
+Holm-Bonferroni adjustment for a family of tests (:func:`holm`).
 
 References
 ----------
 .. [A21] R. Agarwal, M. Schwarzer, P. S. Castro, A. Courville and M. G. Bellemare (2021).
    Deep reinforcement learning at the edge of the statistical precipice. *NeurIPS*.
    (Probability of improvement; ``rliable``.)
+.. [H79] S. Holm (1979). A simple sequentially rejective multiple test procedure.
+   *Scandinavian Journal of Statistics* 6(2), 65-70.
 .. [H81] L. V. Hedges (1981). Distribution theory for Glass's estimator of effect size
    and related estimators. *J. Educational Statistics* 6(2), 107-128.
 .. [MG92] K. O. McGraw and S. P. Wong (1992). A common language effect size statistic.
@@ -20,6 +23,7 @@ References
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -318,3 +322,110 @@ def paired_difference(
         int(n),
     )
 
+
+def compare_paired(x: Any, y: Any) -> dict[str, float | bool]:
+    r"""One-sided comparison "``x`` is better than ``y``" of two 1-D samples matched by seed.
+
+    A summary of :func:`paired_difference`, :func:`welch_t` and :func:`mann_whitney` with
+    the alternative "``x`` greater", as plain floats.  With :math:`d_i = x_i - y_i`, the
+    returned dict has
+
+    * ``diff``, ``lo``, ``hi``: :math:`\bar d` and its 95% Student-t interval;
+    * ``p_paired``: one-sided paired t-test (``scipy.stats.ttest_rel``), H1:
+      :math:`E[d] > 0` (a NaN p-value is reported as 1);
+    * ``p_welch``: one-sided Welch t-test, unpaired [W47]_; where both samples are
+      constant it is 0 if :math:`\bar x > \bar y`, else 1;
+    * ``p_mw``: one-sided Mann-Whitney U test, unpaired;
+    * ``dz``: Cohen's :math:`d_z = \bar d / s_d` (NaN is reported as 0);
+    * ``poi``: probability of improvement :math:`P(X > Y) + \tfrac12 P(X = Y)` [A21]_;
+    * ``identical``: whether every :math:`d_i` is 0.  The tests are then undefined: the
+      p-values are reported as 1, ``diff``, ``lo``, ``hi`` and ``dz`` as 0 and ``poi``
+      as 0.5.
+
+    Needs at least 2 pairs.
+    """
+    x = np.asarray(x, float)
+    y = np.asarray(y, float)
+    if x.ndim != 1 or x.shape != y.shape:
+        raise ValueError(
+            "compare_paired takes two 1-D samples of the same length (matched by seed), "
+            f"got x.shape={x.shape} and y.shape={y.shape}"
+        )
+    d = x - y
+    if np.all(d == 0):
+        return {"diff": 0.0, "lo": 0.0, "hi": 0.0, "p_paired": 1.0, "p_welch": 1.0,
+                "p_mw": 1.0, "dz": 0.0, "poi": 0.5, "identical": True}
+    pr = paired_difference(x, y, alternative="greater")
+    if np.std(x) == 0 and np.std(y) == 0:
+        p_welch = 0.0 if x.mean() > y.mean() else 1.0
+    else:
+        p_welch = float(welch_t(x, y, alternative="greater").pvalue)
+    mw = mann_whitney(x, y, alternative="greater")
+    return {
+        "diff": float(pr.mean_diff), "lo": float(pr.lo), "hi": float(pr.hi),
+        "p_paired": float(np.nan_to_num(pr.pvalue, nan=1.0)), "p_welch": p_welch,
+        "p_mw": float(mw.pvalue), "dz": float(np.nan_to_num(pr.cohens_dz, nan=0.0)),
+        "poi": float(mw.cles), "identical": False,
+    }
+
+
+def rate_test(k: int, n: int, threshold: float) -> float:
+    r"""One-sided exact binomial test that a success rate exceeds ``threshold``.
+
+    With :math:`k` successes in :math:`n` independent trials (e.g. seeds that learned the
+    task), tests H0: :math:`p \le \theta` against H1: :math:`p > \theta`,
+    :math:`\theta` = ``threshold``, and returns the p-value
+
+    .. math:: P(K \ge k) = \sum_{j=k}^{n} \binom{n}{j} \theta^j (1-\theta)^{n-j},
+       \qquad K \sim \mathrm{Binomial}(n, \theta)
+
+    (``scipy.stats.binomtest(k, n, threshold, alternative="greater")``).  The test is
+    exact: under H0 the p-value is at most :math:`\alpha` with probability at most
+    :math:`\alpha`.  It reads a claim about "the" learned agent as "more than
+    ``threshold`` of the seeds show it".
+    """
+    from scipy import stats as sst
+
+    return float(sst.binomtest(int(k), int(n), threshold, alternative="greater").pvalue)
+
+
+# --------------------------------------------------------------------------------------
+# multiple comparisons
+# --------------------------------------------------------------------------------------
+
+
+def holm(pvalues: Sequence[float] | np.ndarray) -> np.ndarray:
+    r"""Holm-Bonferroni adjusted p-values of a family of tests [H79]_.
+
+    With the :math:`m` p-values sorted, :math:`p_{(1)} \le \dots \le p_{(m)}`,
+
+    .. math:: \tilde p_{(i)} = \min\Big(1,\ \max_{j \le i}\, (m - j + 1)\, p_{(j)}\Big).
+
+    Rejecting the hypotheses with :math:`\tilde p \le \alpha` is Holm's step-down
+    procedure (reject :math:`H_{(1)}, H_{(2)}, \dots` while
+    :math:`p_{(i)} \le \alpha / (m - i + 1)`), which controls the family-wise error rate
+    at :math:`\alpha` under any dependence between the tests and rejects at least what
+    Bonferroni rejects.  Tied p-values get the same adjusted value.  A NaN p-value (a test
+    on constant data) is treated as 1.  SciPy has no Holm adjustment
+    (``scipy.stats.false_discovery_control`` is Benjamini-Hochberg, which controls the
+    false discovery rate instead).
+
+    Parameters
+    ----------
+    pvalues : sequence of float
+        The family's p-values, 1-D, in [0, 1] or NaN.
+
+    Returns
+    -------
+    numpy.ndarray
+        Adjusted p-values in the input order.
+    """
+    p = np.nan_to_num(np.asarray(pvalues, float), nan=1.0)
+    if p.ndim != 1:
+        raise ValueError(f"pvalues must be 1-D (one family of tests), got shape {p.shape}")
+    if np.any((p < 0) | (p > 1)):
+        raise ValueError(f"pvalues must lie in [0, 1] (or be NaN), got {p}")
+    order = np.argsort(p)
+    adj = np.empty_like(p)
+    adj[order] = np.minimum(1.0, np.maximum.accumulate((p.size - np.arange(p.size)) * p[order]))
+    return adj
