@@ -12,24 +12,41 @@ Every function takes the tabular model used throughout jaxgrid:
 * ``gamma``: discount, scalar or ``[...]``, in ``[0, 1]``.
 
 The leading ``...`` are batch axes and broadcast against each other (NumPy rules), so a
-stack of models (e.g. one per ``p_success``) gives a stack of solutions. The core of each
-solver is written for one model and lifted with ``jnp.vectorize``.
+stack of models (e.g. one per ``p_success``) gives a stack of solutions: eager calls
+broadcast in NumPy, and the JAX cores (for traced calls) are written for one model and
+lifted with ``jnp.vectorize``.
 
 Each public function validates its inputs on the host first (shapes always; values when
 the inputs are concrete, i.e. not traced) and raises ``ValueError`` naming the offending
-parameter, before anything is compiled. The functions can also be called inside
+parameter, before anything is computed. The functions can also be called inside
 ``jax.jit`` / ``vmap``; the value checks and the host-side checks of results (see
 ``policy_evaluation``) are then skipped and undefined results are NaN.
 
-Precision. Computation runs in float64 when ``jax_enable_x64`` is on and in float32
-otherwise (x64 is never switched on here). Validation is always done in float64 NumPy.
-In float32 expect values to be accurate to roughly ``1e-6 * |V|_max / (1 - gamma)``;
-``value_iteration``'s ``tol`` is floored at ``4 * eps * max(1, |V|_max)`` (``eps`` the
-machine epsilon of the compute dtype) because a smaller sup-norm change is not
-representable. Greedy policies treat actions whose ``Q`` is within
+Precision. On concrete inputs (the usual eager call) every solver computes in float64
+NumPy on the host, whatever ``jax_enable_x64`` says, and returns NumPy arrays: float64
+values, int32 policies. These are the ground truth the tests and the normalisation of
+scores (``jaxgrid.bridges``) rely on: value iteration on Gymnasium's FrozenLake 8x8
+agrees with a float64 reference to 1e-10, where float32 was 1.4e-5 off. Traced inputs
+(inside ``jit``/``vmap``) run the same algorithms as JAX code in the dtype of the trace
+(float32 unless x64 is on), accurate to roughly ``1e-6 * |V|_max / (1 - gamma)`` in
+float32. ``value_iteration``'s ``tol`` is floored at ``4 * eps * max(1, |V|_max)``
+(``eps`` the machine epsilon of the compute dtype) because a smaller sup-norm change is
+not representable. Greedy policies treat actions whose ``Q`` is within
 ``256 * eps * max(1, |max_a Q(s, a)|)`` of the maximum as tied and pick the first
 (lowest index) of them, i.e. ``np.argmax`` semantics made robust to round-off; this
 keeps exactly-tied actions (symmetric grid worlds) deterministic.
+
+Why NumPy and not JAX under a scoped ``jax.enable_x64(True)`` (both give the same float64
+numbers, to 1e-15): measured on the 2-core development machine (jaxlib 0.10.2), value
+iteration at gamma=0.99 on a stack of 21 models of the 4x4 stochastic grid takes 25 ms
+per call in NumPy, against 0.3 s for the first JAX x64 call (compilation, again for every
+new shape) and 3 ms for later ones; on FrozenLake 8x8, 11-15 ms against 0.15-0.19 s, then
+2 ms. Policy iteration, policy evaluation and 100-step backward induction take 0.3-4 ms
+in NumPy, against 0.1-0.6 s first and 0.5-1.5 ms later in JAX. Scripts and tests solve
+each shape a few times, below the number of calls of one shape at which JAX catches up
+(about a dozen for value iteration, hundreds for the others), and NumPy compiles nothing;
+a hot loop over one shape can call ``jax.jit(value_iteration)`` under
+``jax.enable_x64(True)``, which takes the JAX path in float64.
 
 References: Sutton & Barto, *Reinforcement Learning: An Introduction*, 2nd ed. (2018),
 chapter 3 (Bellman equations) and chapter 4 (dynamic programming); Puterman, *Markov
@@ -58,6 +75,8 @@ __all__ = [
 ]
 
 Array = jax.Array
+#: What the solvers return: NumPy arrays on concrete inputs, JAX arrays when traced.
+Out = np.ndarray | Array
 
 ROW_SUM_ATOL = 1e-6
 _TIE_ULPS = 256
@@ -385,11 +404,195 @@ def _model_arrays(P, R, terminal, gamma):
 
 
 # --------------------------------------------------------------------------------------
+# Host cores: the same algorithms in float64 NumPy, batched by broadcasting (concrete
+# inputs). Each batch element follows exactly the iteration it would alone: models that
+# have converged are frozen while the others go on.
+# --------------------------------------------------------------------------------------
+
+_EPS64 = float(np.finfo(np.float64).eps)
+
+
+def _f64(x: Any) -> np.ndarray:
+    return np.asarray(x, dtype=np.float64)
+
+
+def _host_model(P, R, terminal, gamma):
+    return _f64(P), _f64(R), _check_terminal_values(terminal), _f64(gamma)
+
+
+def _matvec(M: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """``M[..., i, j] v[..., j]`` summed over ``j``, batch axes broadcast."""
+    return np.matmul(M, v[..., None])[..., 0]
+
+
+def _np_expect(P: np.ndarray, V: np.ndarray) -> np.ndarray:
+    """``sum_s' P[..., s, a, s'] V[..., s']`` as ``[..., S, A]`` (one matrix product)."""
+    S, A = P.shape[-3:-1]
+    flat = P.reshape(P.shape[:-3] + (S * A, S))
+    out = _matvec(flat, V)
+    return out.reshape(out.shape[:-1] + (S, A))
+
+
+def _np_backup(P, R, t, V, gamma):
+    Vz = np.where(t, 0.0, V)
+    Q = R + gamma[..., None, None] * _np_expect(P, Vz)
+    return np.where(t[..., None], 0.0, Q)
+
+
+def _np_backup_safe(P, R, t, V, gamma):
+    """As ``_np_backup`` but V may hold -inf: entries with P == 0 contribute exactly 0."""
+    Vz = np.where(t, 0.0, V)
+    neg = np.isneginf(Vz)
+    contrib = _np_expect(P, np.where(neg, 0.0, Vz))
+    hits = np.any((P > 0) & neg[..., None, None, :], axis=-1)
+    Q = R + gamma[..., None, None] * np.where(hits, -np.inf, contrib)
+    return np.where(t[..., None], 0.0, Q)
+
+
+def _np_greedy(Q: np.ndarray, eps: float = _EPS64) -> np.ndarray:
+    qmax = Q.max(-1, keepdims=True)
+    finite = np.isfinite(qmax)
+    scale = np.where(finite, np.maximum(1.0, np.abs(np.where(finite, qmax, 0.0))), 1.0)
+    tied = Q + _TIE_ULPS * eps * scale >= qmax
+    return np.argmax(tied, axis=-1).astype(np.int32)
+
+
+def _np_policy_model(P, R, t, pi):
+    """``P_pi[..., s, s']`` and ``R_pi[..., s]``, zero on terminal rows."""
+    live = ~t
+    P_pi = np.matmul(pi[..., :, None, :], P)[..., 0, :]
+    P_pi = np.where(live[..., None], P_pi, 0.0)
+    R_pi = np.where(live, np.sum(np.where(live[..., None], pi * R, 0.0), axis=-1), 0.0)
+    return P_pi, R_pi
+
+
+def _np_reach(edges: np.ndarray, seed: np.ndarray) -> np.ndarray:
+    """States with a path (along ``edges[..., s, s']``) into ``seed`` (seed included)."""
+    r = seed
+    while True:
+        new = r | np.any(edges & r[..., None, :], axis=-1)
+        if np.array_equal(new, r):
+            return new
+        r = new
+
+
+def _np_evaluate(P, R, t, pi, gamma):
+    """Exact V^pi by a batched linear solve; NaN where undefined (as ``_evaluate_core``)."""
+    S = P.shape[-1]
+    live = ~t
+    P_pi, R_pi = _np_policy_model(P, R, t, pi)
+    edges = (P_pi > 0) & live[..., None]
+    batch = np.broadcast_shapes(edges.shape[:-2], t.shape[:-1])
+    edges = np.broadcast_to(edges, batch + (S, S))
+    term = np.broadcast_to(t, batch + (S,))
+    stuck = ~term & ~_np_reach(edges, term)
+    undefined = _np_reach(edges, stuck) & (gamma >= 1.0)[..., None]
+    active = ~term & ~undefined
+    M = np.where(active[..., :, None] & active[..., None, :], P_pi, 0.0)
+    system = np.eye(S) - gamma[..., None, None] * M
+    b = np.where(active, R_pi, 0.0)
+    V = np.linalg.solve(system, b[..., None])[..., 0]
+    V = np.where(active, V, 0.0)
+    return np.where(undefined, np.nan, V)
+
+
+def _np_finite_evaluate(P, R, t, pi, gamma, horizon):
+    P_pi, R_pi = _np_policy_model(P, R, t, pi)
+    H = np.asarray(horizon, np.int64)
+    batch = np.broadcast_shapes(P_pi.shape[:-2], R_pi.shape[:-1], gamma.shape, H.shape)
+    V = np.zeros(batch + R_pi.shape[-1:])
+    live = ~t
+    for k in range(int(H.max(initial=0))):
+        Vn = np.where(live, R_pi + gamma[..., None] * _matvec(P_pi, V), 0.0)
+        V = np.where((k < H)[..., None], Vn, V)
+    return V
+
+
+def _np_value_iteration(P, R, t, gamma, tol, max_iter):
+    S, A = P.shape[-3:-1]
+    batch = np.broadcast_shapes(P.shape[:-3], R.shape[:-2], t.shape[:-1], gamma.shape,
+                                np.shape(max_iter))
+    limit = np.broadcast_to(np.asarray(max_iter, np.int64), batch)
+    # The sweep as few NumPy calls as possible (they dominate for small models): V is 0
+    # on terminal states throughout, so the backup needs no masking of V, and rows of
+    # terminal states (which may hold anything) are overwritten after the max.
+    flat = P.reshape(P.shape[:-3] + (S * A, S))
+    Rf = R.reshape(R.shape[:-2] + (S * A,))
+    g = gamma[..., None]
+    dead = np.broadcast_to(t, batch + (S,))
+    V = np.zeros(batch + (S,))
+    delta = np.full(batch, np.inf)
+    tol_eff = np.full(batch, float(tol))
+    active = limit > 0
+    k = 0
+    while active.any():
+        Q = _matvec(flat, V)
+        Q *= g
+        Q += Rf
+        Vn = Q.reshape(batch + (S, A)).max(-1)
+        Vn[dead] = 0.0
+        d = np.abs(Vn - V).max(-1)
+        te = np.maximum(tol, _TOL_ULPS * _EPS64 * np.maximum(1.0, np.abs(Vn).max(-1)))
+        if active.all():
+            V, delta, tol_eff = Vn, d, te
+        else:  # converged models keep their values
+            V = np.where(active[..., None], Vn, V)
+            delta = np.where(active, d, delta)
+            tol_eff = np.where(active, te, tol_eff)
+        k += 1
+        active = active & (delta >= tol_eff) & (k < limit)
+    Q = _np_backup(P, R, t, V, gamma)
+    return V, Q, _np_greedy(Q), delta < tol_eff
+
+
+def _np_policy_iteration(P, R, t, gamma, max_iter):
+    S, A = P.shape[-3:-1]
+    batch = np.broadcast_shapes(P.shape[:-3], R.shape[:-2], t.shape[:-1], gamma.shape,
+                                np.shape(max_iter))
+    limit = np.broadcast_to(np.asarray(max_iter, np.int64), batch)
+    pol = np.broadcast_to(_np_greedy(np.where(t[..., None], 0.0, R)), batch + (S,))  # myopic
+    V = np.zeros(batch + (S,))
+    Q = np.zeros(batch + (S, A))
+    stable = np.zeros(batch, bool)
+    active = limit > 0
+    eye = np.eye(A)
+    k = 0
+    while active.any():
+        Vn = _np_evaluate(P, R, t, eye[pol], gamma)
+        # Undefined values (gamma = 1, the policy may never terminate) count as -inf
+        # (stochastic-shortest-path convention), so that improvement moves away from them.
+        Vn = np.where(np.isnan(Vn), -np.inf, Vn)
+        Qn = _np_backup_safe(P, R, t, Vn, gamma)
+        new = _np_greedy(Qn)
+        V = np.where(active[..., None], Vn, V)
+        Q = np.where(active[..., None, None], Qn, Q)
+        stable = np.where(active, np.all(new == pol, axis=-1), stable)
+        pol = np.where(active[..., None], new, pol)
+        k += 1
+        active = active & ~stable & (k < limit)
+    return V, Q, pol, stable
+
+
+def _np_finite_horizon(P, R, t, gamma, horizon):
+    S, A = P.shape[-3:-1]
+    H = np.asarray(horizon, np.int64)
+    batch = np.broadcast_shapes(P.shape[:-3], R.shape[:-2], t.shape[:-1], gamma.shape, H.shape)
+    V = np.zeros(batch + (S,))
+    Q = np.zeros(batch + (S, A))
+    for k in range(int(H.max(initial=0))):
+        Qn = _np_backup(P, R, t, V, gamma)
+        step = (k < H)[..., None]
+        V = np.where(step, np.where(t, 0.0, Qn.max(-1)), V)
+        Q = np.where(step[..., None], Qn, Q)
+    return V, Q, _np_greedy(Q)
+
+
+# --------------------------------------------------------------------------------------
 # Public API.
 # --------------------------------------------------------------------------------------
 
 
-def policy_evaluation(P: Any, R: Any, terminal: Any, pi: Any, gamma: Any) -> Array:
+def policy_evaluation(P: Any, R: Any, terminal: Any, pi: Any, gamma: Any) -> Out:
     r"""Exact state values of a stochastic policy by a linear solve.
 
     Sutton & Barto (2018), section 4.1: ``v_pi`` is the unique solution of the Bellman
@@ -422,8 +625,11 @@ def policy_evaluation(P: Any, R: Any, terminal: Any, pi: Any, gamma: Any) -> Arr
     S, A = _validate_model(P, R, terminal, gamma)
     _validate_policy(pi, terminal, S, A)
     _broadcast_batch([("P", _shape(P)[:-3]), ("pi", _shape(pi)[:-2])])
-    Pj, Rj, tj, gj = _model_arrays(P, R, terminal, gamma)
-    V = _evaluate_b(Pj, Rj, tj, _as_float(pi), gj)
+    if _is_concrete(P, R, terminal, pi, gamma):
+        V = _np_evaluate(*_host_model(P, R, terminal, gamma)[:3], _f64(pi), _f64(gamma))
+    else:
+        Pj, Rj, tj, gj = _model_arrays(P, R, terminal, gamma)
+        V = _evaluate_b(Pj, Rj, tj, _as_float(pi), gj)
     if _is_concrete(V):
         bad = np.isnan(np.asarray(V))
         if bad.any():
@@ -438,7 +644,7 @@ def policy_evaluation(P: Any, R: Any, terminal: Any, pi: Any, gamma: Any) -> Arr
 
 def finite_horizon_evaluation(
     P: Any, R: Any, terminal: Any, pi: Any, gamma: Any, horizon: Any
-) -> Array:
+) -> Out:
     r"""Expected discounted return of ``pi`` over at most ``horizon`` steps.
 
     ``V_H(s) = E_pi[ sum_{t=0}^{H-1} gamma^t R_{t+1} | S_0 = s ]`` where the sum stops
@@ -461,11 +667,14 @@ def finite_horizon_evaluation(
     _validate_policy(pi, terminal, S, A)
     _validate_int("horizon", horizon, 0)
     _broadcast_batch([("P", _shape(P)[:-3]), ("pi", _shape(pi)[:-2]), ("horizon", _shape(horizon))])
+    if _is_concrete(P, R, terminal, pi, gamma, horizon):
+        Pn, Rn, tn, gn = _host_model(P, R, terminal, gamma)
+        return _np_finite_evaluate(Pn, Rn, tn, _f64(pi), gn, horizon)
     Pj, Rj, tj, gj = _model_arrays(P, R, terminal, gamma)
     return _finite_eval_b(Pj, Rj, tj, _as_float(pi), gj, jnp.asarray(horizon, jnp.int32))
 
 
-def q_from_v(P: Any, R: Any, terminal: Any, V: Any, gamma: Any) -> Array:
+def q_from_v(P: Any, R: Any, terminal: Any, V: Any, gamma: Any) -> Out:
     r"""Action values from state values by one Bellman backup.
 
     Sutton & Barto (2018), section 4.2, eq. 4.6 (with ``R`` the expected reward):
@@ -492,21 +701,31 @@ def q_from_v(P: Any, R: Any, terminal: Any, V: Any, gamma: Any) -> Array:
         bad = ~np.isfinite(v) & ~np.broadcast_to(t, np.broadcast_shapes(t.shape, v.shape))
         if bad.any():
             raise ValueError(f"V has non-finite entries at indices {_summ(bad)}")
+    if _is_concrete(P, R, terminal, V, gamma):
+        Pn, Rn, tn, gn = _host_model(P, R, terminal, gamma)
+        return _np_backup(Pn, Rn, tn, _f64(V), gn)
     Pj, Rj, tj, gj = _model_arrays(P, R, terminal, gamma)
     return _backup_b(Pj, Rj, tj, _as_float(V), gj)
 
 
-def greedy_policy(Q: Any) -> Array:
+def greedy_policy(Q: Any) -> Out:
     """Greedy deterministic policy ``argmax_a Q[..., s, a]`` with first-max ties.
 
     Actions within ``256 * eps * max(1, |max_a Q|)`` of the maximum count as tied
     (round-off), and the lowest-index one is chosen, as ``np.argmax`` does for exact
-    ties. Sutton & Barto (2018), section 4.2, eq. 4.9.
+    ties; ``eps`` is that of ``Q``'s own dtype (float32 for a trained agent's table),
+    float64's for anything else. Sutton & Barto (2018), section 4.2, eq. 4.9.
 
     Returns int32 ``[..., S]``.
     """
     if len(_shape(Q)) < 2:
         raise ValueError(f"Q must have shape [..., S, A]; got Q.shape={_shape(Q)}")
+    if _is_concrete(Q):
+        q = np.asarray(Q)
+        # Round-off of the values' own precision: a float32 Q-table (a trained agent's)
+        # keeps float32's tie tolerance.
+        low = np.issubdtype(q.dtype, np.floating) and q.dtype.itemsize < 8
+        return _np_greedy(_f64(q), float(np.finfo(q.dtype).eps) if low else _EPS64)
     return _greedy_b(_as_float(Q))
 
 
@@ -517,7 +736,7 @@ def value_iteration(
     gamma: Any,
     tol: float = 1e-10,
     max_iter: int = 100_000,
-) -> tuple[Array, Array, Array]:
+) -> tuple[Out, Out, Out]:
     r"""Optimal values by value iteration.
 
     Sutton & Barto (2018), section 4.4, eq. 4.10, from ``v_0 = 0``:
@@ -548,8 +767,13 @@ def value_iteration(
         if t.ndim != 0 or not (np.isfinite(t) and t > 0):
             raise ValueError(f"tol must be a positive finite scalar; got tol={tol!r}")
     _validate_int("max_iter", max_iter, 1)
-    Pj, Rj, tj, gj = _model_arrays(P, R, terminal, gamma)
-    V, Q, pol, converged = _vi_b(Pj, Rj, tj, gj, _as_float(tol), jnp.asarray(max_iter, jnp.int32))
+    if _is_concrete(P, R, terminal, gamma, tol, max_iter):
+        V, Q, pol, converged = _np_value_iteration(*_host_model(P, R, terminal, gamma),
+                                                   float(tol), max_iter)
+    else:
+        Pj, Rj, tj, gj = _model_arrays(P, R, terminal, gamma)
+        V, Q, pol, converged = _vi_b(Pj, Rj, tj, gj, _as_float(tol),
+                                     jnp.asarray(max_iter, jnp.int32))
     if _is_concrete(converged) and not bool(np.all(np.asarray(converged))):
         warnings.warn(
             f"value_iteration did not converge to tol={tol} within max_iter={max_iter} "
@@ -562,7 +786,7 @@ def value_iteration(
 
 def policy_iteration(
     P: Any, R: Any, terminal: Any, gamma: Any, max_iter: int = 1000
-) -> tuple[Array, Array, Array]:
+) -> tuple[Out, Out, Out]:
     r"""Optimal deterministic policy by policy iteration.
 
     Sutton & Barto (2018), section 4.3: alternate exact policy evaluation (a linear
@@ -588,8 +812,11 @@ def policy_iteration(
     """
     _validate_model(P, R, terminal, gamma)
     _validate_int("max_iter", max_iter, 1)
-    Pj, Rj, tj, gj = _model_arrays(P, R, terminal, gamma)
-    V, Q, pol, stable = _pi_b(Pj, Rj, tj, gj, jnp.asarray(max_iter, jnp.int32))
+    if _is_concrete(P, R, terminal, gamma, max_iter):
+        V, Q, pol, stable = _np_policy_iteration(*_host_model(P, R, terminal, gamma), max_iter)
+    else:
+        Pj, Rj, tj, gj = _model_arrays(P, R, terminal, gamma)
+        V, Q, pol, stable = _pi_b(Pj, Rj, tj, gj, jnp.asarray(max_iter, jnp.int32))
     if _is_concrete(V, stable):
         bad = ~np.isfinite(np.asarray(V))
         if bad.any():
@@ -610,7 +837,7 @@ def policy_iteration(
 
 def finite_horizon_value(
     P: Any, R: Any, terminal: Any, gamma: Any, horizon: Any
-) -> tuple[Array, Array, Array]:
+) -> tuple[Out, Out, Out]:
     r"""Optimal ``horizon``-step values by backward induction.
 
     ``V_0 = 0`` and for ``h = 1..H`` (Puterman 1994, section 4.5; equivalently ``H``
@@ -633,5 +860,7 @@ def finite_horizon_value(
     _validate_model(P, R, terminal, gamma)
     _validate_int("horizon", horizon, 0)
     _broadcast_batch([("P", _shape(P)[:-3]), ("horizon", _shape(horizon))])
+    if _is_concrete(P, R, terminal, gamma, horizon):
+        return _np_finite_horizon(*_host_model(P, R, terminal, gamma), horizon)
     Pj, Rj, tj, gj = _model_arrays(P, R, terminal, gamma)
     return _fh_b(Pj, Rj, tj, gj, jnp.asarray(horizon, jnp.int32))

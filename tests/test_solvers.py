@@ -496,3 +496,104 @@ def test_value_iteration_warns_when_not_converged():
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         solvers.value_iteration(P, R, terminal, 0.9)
+
+
+# --------------------------------------------------------------------------------------
+# (6) float64 ground truth: the host path, whatever jax_enable_x64 says.
+# --------------------------------------------------------------------------------------
+
+
+def gymnasium_model(genv):
+    """``P``, ``R``, ``terminal`` in float64 from Gymnasium's own transition table."""
+    S, A = genv.observation_space.n, genv.action_space.n
+    P, R, terminal = np.zeros((S, A, S)), np.zeros((S, A)), np.zeros(S, bool)
+    for s in range(S):
+        for a in range(A):
+            for prob, s2, reward, term in genv.P[s][a]:
+                P[s, a, s2] += prob
+                R[s, a] += prob * reward
+                terminal[s2] |= bool(term)
+    return P, R, terminal
+
+
+def test_value_iteration_on_gymnasium_frozenlake_8x8_to_1e_10():
+    gym = pytest.importorskip("gymnasium")
+    genv = gym.make("FrozenLake-v1", map_name="8x8", is_slippery=True).unwrapped
+    P, R, terminal = gymnasium_model(genv)  # slip probabilities 1/3 as float64
+    gamma = 0.99
+    # Reference: value iteration in float64 NumPy, run to its fixed point (no change).
+    V = np.zeros(len(terminal))
+    for _ in range(100_000):
+        V_next = np.where(terminal, 0.0, (R + gamma * P @ V).max(-1))
+        if np.array_equal(V_next, V):
+            break
+        V = V_next
+    # Stopping at a sup-norm change below tol leaves V within gamma tol / (1 - gamma)
+    # = 9.9e-11 of the fixed point (Puterman thm. 6.3.1). Float32 was 1.4e-5 off.
+    assert not jax.config.jax_enable_x64
+    Vj, Qj, pol = solvers.value_iteration(P, R, terminal, gamma, tol=1e-12)
+    assert isinstance(Vj, np.ndarray) and Vj.dtype == np.float64 and Qj.dtype == np.float64
+    np.testing.assert_allclose(Vj, V, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(Qj.max(-1), V, rtol=0, atol=1e-10)
+    Vp = np_solve_value(P, R, terminal, one_hot(pol, 4), gamma)  # the greedy policy's value
+    np.testing.assert_allclose(Vp, V, rtol=0, atol=1e-10)
+    Vi, _, pol_i = solvers.policy_iteration(P, R, terminal, gamma)
+    np.testing.assert_allclose(Vi, V, rtol=0, atol=1e-10)
+
+
+def test_every_solver_returns_float64_numpy_arrays():
+    rng = np.random.default_rng(11)
+    P, R, terminal = random_mdp(rng, N_S, N_A, batch=(2,))
+    pi = rng.dirichlet(np.ones(N_A), size=(2, N_S))
+    gamma = np.array([0.9, 0.99])
+    outs = {
+        "policy_evaluation": solvers.policy_evaluation(P, R, terminal, pi, gamma),
+        "finite_horizon_evaluation": solvers.finite_horizon_evaluation(
+            P, R, terminal, pi, gamma, np.array([3, 5])),
+        "q_from_v": solvers.q_from_v(P, R, terminal, np.ones((2, N_S)), gamma),
+        "value_iteration": solvers.value_iteration(P, R, terminal, gamma),
+        "policy_iteration": solvers.policy_iteration(P, R, terminal, gamma),
+        "finite_horizon_value": solvers.finite_horizon_value(P, R, terminal, gamma, 4),
+        "greedy_policy": solvers.greedy_policy(rng.normal(size=(2, N_S, N_A))),
+    }
+    for name, out in outs.items():
+        for x in jax.tree.leaves(out):
+            assert isinstance(x, np.ndarray), name
+            assert x.dtype in (np.float64, np.int32), (name, x.dtype)
+            assert x.shape[0] == 2, name
+    # A batched horizon stops each model at its own: the second after 5 sweeps.
+    np.testing.assert_allclose(
+        outs["finite_horizon_evaluation"][1],
+        np_iterate_value(P[1], R[1], terminal[1], pi[1], 0.99, 5), rtol=1e-13, atol=1e-13)
+
+
+def test_host_and_traced_paths_agree_in_float64():
+    rng = np.random.default_rng(12)
+    P, R, terminal = random_mdp(rng, N_S, N_A, n_terminal=2)
+    pi = rng.dirichlet(np.ones(N_A), size=N_S)
+    calls = {
+        "pe": lambda *m: solvers.policy_evaluation(*m, pi, 0.95),
+        "fe": lambda *m: solvers.finite_horizon_evaluation(*m, pi, 1.0, 7),
+        "vi": lambda *m: solvers.value_iteration(*m, 0.95),
+        "pi": lambda *m: solvers.policy_iteration(*m, 0.95),
+        "fh": lambda *m: solvers.finite_horizon_value(*m, 1.0, 7),
+        "q": lambda *m: solvers.q_from_v(*m, np.linspace(0, 1, N_S), 0.95),
+    }
+    with jax.enable_x64(True):
+        for name, call in calls.items():
+            host = jax.tree.leaves(call(P, R, terminal))
+            traced = jax.tree.leaves(jax.jit(call)(P, R, terminal))
+            for h, t in zip(host, traced, strict=True):
+                assert np.asarray(t).dtype == h.dtype, name
+                np.testing.assert_allclose(h, np.asarray(t), rtol=1e-12, atol=1e-12,
+                                           err_msg=name)
+
+
+def test_greedy_ties_follow_the_precision_of_q():
+    # Q-tables of trained agents are float32: a 1-ulp difference is still a tie there ...
+    q32 = np.array([[1.0, np.nextafter(np.float32(1.0), np.float32(2.0))]], np.float32)
+    assert solvers.greedy_policy(q32).tolist() == [0]
+    # ... while float64 values resolve differences far below float32's round-off.
+    q64 = np.array([[1.0, 1.0 + 1e-9]])
+    assert solvers.greedy_policy(q64).tolist() == [1]
+    assert solvers.greedy_policy(np.array([[1.0, 1.0 + 1e-15]])).tolist() == [0]
