@@ -20,6 +20,7 @@ import numpy as np
 import jaxgrid
 from jaxgrid.algorithms import ALGORITHMS, check_extra
 from jaxgrid.envs import REGISTRY
+from jaxgrid.result import env_from_config
 from jaxgrid.validation import suggest
 
 #: Learner-specific options: (flag, train() keyword, value type).
@@ -434,25 +435,20 @@ def _short(v: Any) -> str:
 
 
 def report_table(result, last: int = 100) -> str:
-    """Per setting: mean final return with a 95% t-interval, IQM and mean length."""
-    from jaxgrid import stats
-
-    last = max(1, min(last, result.n_episodes))
-    n = result.n_seeds
-    final = result.final_return(last).reshape(-1, n)
-    lens = result.lengths[..., -last:].mean(-1).reshape(-1, n)
-    header = [*result.axes, "seeds", f"final return (last {last})", "95% CI", "IQM",
+    """Per setting: mean final return with a 95% t-interval, IQM and mean length (the
+    numbers of ``result.summary_frame(last)``)."""
+    table = result._summary_table(max(1, min(last, result.n_episodes)))
+    cols = table["columns"]
+    header = [*result.axes, "seeds", f"final return (last {table['last']})", "95% CI", "IQM",
               "mean length"]
     settings = result.settings() if result.axes else [{}]
     rows = []
     for i, setting in enumerate(settings):
-        if n >= 2:
-            m, lo, hi = stats.mean_ci(final[i])
-            ci = f"[{lo:.4f}, {hi:.4f}]"
-        else:
-            m, ci = float(final[i].mean()), "n/a"
-        rows.append([*(_short(setting[a]) for a in result.axes), str(n), f"{m:.4f}", ci,
-                     f"{stats.iqm(final[i]):.4f}", f"{lens[i].mean():.2f}"])
+        lo, hi = cols["return_lo"][i], cols["return_hi"][i]
+        ci = "n/a" if np.isnan(lo) else f"[{lo:.4f}, {hi:.4f}]"
+        rows.append([*(_short(setting[a]) for a in result.axes), str(cols["seeds"][i]),
+                     f"{cols['return_mean'][i]:.4f}", ci, f"{cols['return_iqm'][i]:.4f}",
+                     f"{cols['length_mean'][i]:.2f}"])
     widths = [max(len(h), *(len(r[j]) for r in rows)) for j, h in enumerate(header)]
     lines = ["  ".join(h.rjust(w) for h, w in zip(header, widths, strict=True))]
     lines += ["  ".join(c.rjust(w) for c, w in zip(r, widths, strict=True)) for r in rows]
@@ -461,16 +457,9 @@ def report_table(result, last: int = 100) -> str:
 
 def _env_from_config(config: dict[str, Any]):
     """Rebuild the environment from its recorded repr (literal arguments only), or None."""
-    cls = REGISTRY.get(config.get("env_name", ""))
-    if cls is None:
-        return None
     try:
-        node = ast.parse(str(config.get("env", "")), mode="eval").body
-        if not isinstance(node, ast.Call) or node.args:
-            return None
-        kwargs = {kw.arg: ast.literal_eval(kw.value) for kw in node.keywords}
-        return cls(**kwargs)
-    except (ValueError, SyntaxError, TypeError):
+        return env_from_config(config)
+    except ValueError:
         return None
 
 

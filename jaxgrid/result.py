@@ -1,12 +1,25 @@
-"""The result of a sweep: per-seed, per-episode arrays with labelled sweep axes."""
+"""The result of a sweep: per-seed, per-episode arrays with labelled sweep axes.
+
+A :class:`Result` holds NumPy arrays and plain Python labels only; xarray and pandas are
+optional (``pip install jaxgrid[io]``). Without them, ``sel`` with exact values (one or a
+list) and ``isel`` work; with xarray, ``sel`` also takes slices and ``method="nearest"``
+(and the other xarray methods), and ``to_xarray``, ``to_dataframe`` and
+``summary_frame`` give labelled views of the same numbers.
+"""
 
 from __future__ import annotations
 
+import ast
+import copy
 import dataclasses
 import itertools
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
+
+#: ``method`` values of :meth:`Result.sel` (xarray's, which it uses for them).
+SEL_METHODS = ("nearest", "pad", "ffill", "backfill", "bfill")
 
 
 @dataclasses.dataclass
@@ -63,37 +76,184 @@ class Result:
         values = [self.coords[a] for a in self.axes]
         return [dict(zip(self.axes, combo, strict=True)) for combo in itertools.product(*values)]
 
-    def sel(self, **labels: Any) -> Result:
-        """The sub-result at the given axis values, e.g. ``result.sel(p_success=0.8)``."""
-        index: list[Any] = [slice(None)] * len(self.axes)
-        axes = list(self.axes)
+    def isel(self, indexers: Mapping[str, Any] | None = None, **indexers_kwargs: Any) -> Result:
+        """The sub-result at the given positions along sweep axes, as ``xarray``'s ``isel``.
+
+        Each value is an integer (the axis is dropped), a slice, a list or array of
+        integers, or a boolean mask over the axis (the axis is kept, in the order given),
+        e.g. ``result.isel(p_success=0)``, ``result.isel(alpha=[2, 0])``,
+        ``result.isel(epsilon=slice(1, None))``. Negative positions count from the end.
+        ``config`` is narrowed to the selection, as :func:`jaxgrid.train` would have
+        recorded it for those settings (each seed's numbers depend only on its seed
+        index and setting, so the sub-result is what that call returns).
+        """
+        selections = {}
+        for name, value in _merge_indexers(indexers, indexers_kwargs, "isel").items():
+            self._check_axis(name, "isel")
+            selections[name] = _positions(name, value, len(self.coords[name]))
+        return self._take(selections, "isel")
+
+    def sel(self, indexers: Mapping[str, Any] | None = None, *, method: str | None = None,
+            tolerance: Any = None, **indexers_kwargs: Any) -> Result:
+        """The sub-result at the given sweep-axis values, as ``xarray``'s ``sel``.
+
+        A single value drops its axis (``result.sel(p_success=0.8)``); a list keeps it,
+        in the order given (``result.sel(p_success=[0.8, 0.5])``). Numbers match within a
+        relative 1e-6 (sweep values are float32 settings), schedules by their label
+        (``epsilon="linear:1:0.01:500"``), vector settings such as a ``wind`` by their
+        tuple (a list of tuples selects several). With xarray installed, a value may
+        also be a slice of labels (inclusive at both ends, in the axis's order:
+        ``alpha=slice(0.1, 0.5)``), and ``method`` (one of ``SEL_METHODS``, e.g.
+        ``"nearest"``, with an optional ``tolerance``) picks inexact matches, both with
+        xarray's semantics. ``config`` is narrowed as in :meth:`isel`.
+        """
+        if method is not None and method not in SEL_METHODS:
+            raise ValueError(f"sel: method must be None or one of {SEL_METHODS}, got "
+                             f"method={method!r}")
+        if tolerance is not None and method is None:
+            raise ValueError(f"sel: tolerance={tolerance!r} needs a method (one of "
+                             f"{SEL_METHODS}); exact selection has no tolerance")
+        selections = {}
+        for name, value in _merge_indexers(indexers, indexers_kwargs, "sel").items():
+            self._check_axis(name, "sel")
+            selections[name] = _label_positions(name, value, self.coords[name], method,
+                                                tolerance)
+        return self._take(selections, "sel")
+
+    def _check_axis(self, name: str, what: str) -> None:
+        if name not in self.axes:
+            from jaxgrid.validation import suggest
+
+            hint = suggest(name, self.axes) if isinstance(name, str) else ""
+            extra = ("; select seeds and episodes on the arrays or on result.to_xarray()"
+                     if name in ("seed", "episode", "state", "action") else "")
+            raise ValueError(f"{what}: no sweep axis {name!r}{hint}; axes are "
+                             f"{list(self.axes)}{extra}")
+
+    def _take(self, selections: dict[str, int | np.ndarray], what: str) -> Result:
+        """Orthogonal selection: an int drops its axis, an index array keeps it."""
         coords = dict(self.coords)
-        for name, value in labels.items():
-            if name not in self.axes:
-                raise ValueError(f"no sweep axis {name!r}; axes are {list(self.axes)}")
+        config = copy.deepcopy(self.config)
+        for name, pos in selections.items():
             options = self.coords[name]
-            matches = [i for i, v in enumerate(options) if _same(v, value)]
-            if not matches:
-                raise ValueError(f"{name}={value!r} is not in the sweep; values are {options}")
-            index[self.axes.index(name)] = matches[0]
-            axes.remove(name)
-            coords.pop(name)
-        idx = tuple(index)
+            if isinstance(pos, np.ndarray) and pos.size == 0:
+                raise ValueError(f"{what}: {name} selection is empty; values are {options}")
+            if isinstance(pos, np.ndarray):
+                coords[name] = [options[int(i)] for i in pos]
+            else:
+                coords.pop(name)
+            _narrow_config(config, name, pos, len(options))
+        # Last axis first, so that dropping an axis does not move the ones still to do.
+        order = sorted(selections, key=self.axes.index, reverse=True)
 
         def take(arr):
-            return None if arr is None else arr[idx]
+            if arr is None:
+                return None
+            for name in order:
+                k, pos = self.axes.index(name), selections[name]
+                if isinstance(pos, np.ndarray):
+                    arr = np.take(arr, pos, axis=k)
+                else:
+                    arr = arr[(slice(None),) * k + (pos,)]
+            return arr
 
+        lengths = take(self.lengths)
         return dataclasses.replace(
             self,
-            returns=self.returns[idx],
-            lengths=self.lengths[idx],
-            q=self.q[idx],
-            explore_counts=self.explore_counts[idx],
-            states_visited=self.states_visited[idx],
+            returns=take(self.returns),
+            lengths=lengths,
+            q=take(self.q),
+            explore_counts=take(self.explore_counts),
+            states_visited=take(self.states_visited),
             discounted_returns=take(self.discounted_returns),
-            axes=tuple(axes),
-            coords=coords,
+            axes=tuple(a for a in self.axes if a in coords),
+            coords={a: coords[a] for a in self.axes if a in coords},
+            config=config,
+            total_steps=self._selected_steps(lengths),
         )
+
+    def _selected_steps(self, lengths: np.ndarray) -> int:
+        """``total_steps`` of a selection: its episodes' steps, where the whole result's
+        count is the sum of its episode lengths (as ``train`` records it)."""
+        if self.total_steps != int(self.lengths.sum(dtype=np.int64)):
+            return self.total_steps
+        return int(lengths.sum(dtype=np.int64))
+
+    # --- labelled views (xarray / pandas) ----------------------------------------------
+    def to_xarray(self):
+        """This result as an :class:`xarray.Dataset` (see :func:`jaxgrid.io.to_xarray`)."""
+        from jaxgrid.io import to_xarray
+
+        return to_xarray(self)
+
+    def to_dataframe(self, what: str = "returns", last: int = 100, value_name: str = "value"):
+        """Tidy long-format :class:`pandas.DataFrame` of one quantity, for seaborn and
+        rliable (see :func:`jaxgrid.io.to_dataframe`)."""
+        from jaxgrid.io import to_dataframe
+
+        return to_dataframe(self, what, last, value_name)
+
+    def summary_frame(self, last: int = 100):
+        """One row per setting: the numbers :meth:`summary` prints, as a DataFrame.
+
+        Columns: one per sweep axis (schedule and vector labels as strings, as in
+        :meth:`to_dataframe`), ``seeds``; the mean final return (each seed's mean over
+        the last ``last`` episodes) ``return_mean`` with its 95% Student-t interval
+        ``return_lo``, ``return_hi`` (NaN with one seed) and interquartile mean
+        ``return_iqm`` across seeds; ``length_mean``, the mean episode length over the
+        same last episodes; ``length_first``, over the first ``min(100, n_episodes)``
+        episodes; ``explore_mean``, the mean number of exploration actions per seed.
+        ``attrs`` records ``last``, ``first`` and ``level``. Needs pandas.
+        """
+        from jaxgrid.io import _require
+
+        pd = _require("pandas", "summary_frame")
+        table = self._summary_table(last)
+        frame = pd.DataFrame(table.pop("columns"))
+        frame.attrs.update(table)
+        return frame
+
+    def _summary_table(self, last: int) -> dict[str, Any]:
+        """The per-setting summary numbers (plain NumPy; no pandas needed)."""
+        from jaxgrid import stats
+        from jaxgrid.io import _coord_array
+        from jaxgrid.validation import check_int
+
+        last = min(check_int("last", last, minimum=1), self.n_episodes)
+        first = min(100, self.n_episodes)
+        n = self.n_seeds
+        final = self.final_return(last).reshape(-1, n)
+        if n >= 2:
+            mean, lo, hi = (np.atleast_1d(np.asarray(x, np.float64))
+                            for x in stats.mean_ci(final, axis=-1))
+        else:
+            mean = final.astype(np.float64).mean(-1)
+            lo = hi = np.full_like(mean, np.nan)
+        columns: dict[str, Any] = {}
+        for i, name in enumerate(self.axes):
+            labels = _coord_array(list(self.coords[name]))
+            grid = np.indices(self.sweep_shape).reshape(len(self.axes), -1)[i]
+            columns[name] = labels[grid]
+        columns.update(
+            seeds=np.full(len(mean), n, np.int64),
+            return_mean=mean,
+            return_lo=lo,
+            return_hi=hi,
+            return_iqm=np.atleast_1d(np.asarray(stats.iqm(final, axis=-1), np.float64)),
+            length_mean=self.lengths[..., -last:].mean(-1).reshape(-1, n).mean(-1),
+            length_first=self.lengths[..., :first].mean(-1).reshape(-1, n).mean(-1),
+            explore_mean=self.explore_counts.reshape(-1, n).mean(-1),
+        )
+        return {"columns": columns, "last": last, "first": first, "level": 0.95}
+
+    def environment(self):
+        """The environment this result was trained on, rebuilt from ``config["env"]``.
+
+        Raises ``ValueError`` when the config does not describe a registered environment
+        with literal arguments (a :class:`~jaxgrid.envs.TabularMDP` is not rebuilt: keep
+        the object, or pass it where one is asked for).
+        """
+        return env_from_config(self.config)
 
     # --- common summaries -------------------------------------------------------------
     def final_return(self, last: int = 100) -> np.ndarray:
@@ -105,27 +265,24 @@ class Result:
         return np.argmax(self.q, axis=-1)
 
     def summary(self, last: int = 100) -> str:
-        """A plain-text table: mean final return with a 95% t-interval per setting."""
-        from jaxgrid.stats import mean_ci
-
-        final = self.final_return(last)
+        """A plain-text table of :meth:`summary_frame`'s numbers: the mean final return
+        with its 95% t-interval, the IQM, the mean length of the first episodes and the
+        exploration actions per setting (needs SciPy, not pandas)."""
+        table = self._summary_table(last)
+        cols = table["columns"]
+        header = [*self.axes, f"return(last {table['last']})", "95% CI", "IQM",
+                  f"len(first {table['first']})", "explore"]
         rows = []
-        header = [*self.axes, f"return(last {last})", "95% CI", "len(first 100)", "explore"]
-        flat = final.reshape(-1, self.n_seeds)
-        lens = self.lengths[..., : min(100, self.n_episodes)].mean(-1).reshape(-1, self.n_seeds)
-        expl = self.explore_counts.reshape(-1, self.n_seeds)
-        settings = self.settings() if self.axes else [{}]
-        for i, setting in enumerate(settings):
-            m, lo, hi = mean_ci(flat[i])
-            rows.append(
-                [
-                    *(str(setting[a]) for a in self.axes),
-                    f"{m:.4f}",
-                    f"[{lo:.4f}, {hi:.4f}]",
-                    f"{lens[i].mean():.2f}",
-                    f"{expl[i].mean():.1f}",
-                ]
-            )
+        for i in range(len(cols["seeds"])):
+            lo, hi = cols["return_lo"][i], cols["return_hi"][i]
+            rows.append([
+                *(str(cols[a][i]) for a in self.axes),
+                f"{cols['return_mean'][i]:.4f}",
+                "n/a" if np.isnan(lo) else f"[{lo:.4f}, {hi:.4f}]",
+                f"{cols['return_iqm'][i]:.4f}",
+                f"{cols['length_first'][i]:.2f}",
+                f"{cols['explore_mean'][i]:.1f}",
+            ])
         widths = [max(len(h), *(len(r[j]) for r in rows)) for j, h in enumerate(header)]
         lines = ["  ".join(h.rjust(w) for h, w in zip(header, widths, strict=True))]
         lines += ["  ".join(c.rjust(w) for c, w in zip(r, widths, strict=True)) for r in rows]
@@ -147,3 +304,176 @@ def _same(a: Any, b: Any) -> bool:
         return bool(np.all(np.isclose(np.asarray(a, float), np.asarray(b, float), rtol=1e-6)))
     except (TypeError, ValueError):
         return a == b
+
+
+# --- selection helpers ----------------------------------------------------------------
+def _merge_indexers(indexers: Any, kwargs: dict[str, Any], what: str) -> dict[str, Any]:
+    if indexers is None:
+        return dict(kwargs)
+    if not isinstance(indexers, Mapping):
+        raise TypeError(f"{what}: indexers must be a mapping of sweep axis names to "
+                        f"selections, got {indexers!r}")
+    both = sorted(set(indexers) & set(kwargs))
+    if both:
+        raise ValueError(f"{what}: {both} given both in indexers and as keywords")
+    return {**indexers, **kwargs}
+
+
+def _is_int(v: Any) -> bool:
+    return isinstance(v, int | np.integer) and not isinstance(v, bool | np.bool_)
+
+
+def _positions(name: str, value: Any, n: int) -> int | np.ndarray:
+    """``isel`` positions: an int (drops the axis) or an int64 index array (keeps it)."""
+    allowed = (f"an integer in [-{n}, {n - 1}], a slice, a list of such integers or a "
+               f"boolean mask of length {n}")
+    if _is_int(value):
+        if not -n <= value < n:
+            raise IndexError(f"isel: {name}={value!r} is out of range; {name} has {n} "
+                             f"settings, so positions are {allowed}")
+        return int(value) % n
+    if isinstance(value, slice):
+        for part in ("start", "stop", "step"):
+            bound = getattr(value, part)
+            if bound is not None and not _is_int(bound):
+                raise TypeError(f"isel: {name}={value!r}: slice {part} must be an integer "
+                                f"or None (use sel for labels)")
+        return np.arange(n)[value]
+    if isinstance(value, list | tuple | range) or getattr(value, "ndim", None) == 1:
+        arr = np.asarray(value)
+        if arr.size == 0:
+            return np.zeros(0, np.int64)
+        if arr.ndim == 1 and arr.dtype == np.bool_:
+            if arr.shape != (n,):
+                raise IndexError(f"isel: {name} mask has length {arr.size}; {name} has "
+                                 f"{n} settings")
+            return np.flatnonzero(arr)
+        if arr.ndim == 1 and np.issubdtype(arr.dtype, np.integer):
+            bad = arr[(arr < -n) | (arr >= n)]
+            if bad.size:
+                raise IndexError(f"isel: {name} position {int(bad[0])} is out of range; "
+                                 f"{name} has {n} settings, so positions are {allowed}")
+            return (arr % n).astype(np.int64)
+    raise TypeError(f"isel: {name}={value!r} is not a position; give {allowed} "
+                    f"(use sel for values)")
+
+
+def _is_vector_axis(options: list[Any]) -> bool:
+    return any(isinstance(v, tuple | list) for v in options)
+
+
+def _is_label_list(value: Any, vector: bool) -> bool:
+    """Whether ``value`` is a list of labels (keeps the axis) rather than one label."""
+    if isinstance(value, str | bytes) or getattr(value, "ndim", None) == 0:
+        return False
+    if vector:  # one label is itself a sequence: a list of them selects several
+        if not isinstance(value, list | tuple | np.ndarray):
+            return False
+        return all(isinstance(v, list | tuple | np.ndarray) for v in value)
+    return isinstance(value, list | tuple | range) or getattr(value, "ndim", None) == 1
+
+
+def _label_positions(name: str, value: Any, options: list[Any], method: str | None,
+                     tolerance: Any) -> int | np.ndarray:
+    vector = _is_vector_axis(options)
+    if isinstance(value, slice) or method is not None:
+        return _xarray_positions(name, value, options, method, tolerance, vector)
+    several = _is_label_list(value, vector)
+    out = []
+    for label in (list(value) if several else [value]):
+        canonical = _schedule_label(label) if name == "epsilon" else label
+        matches = [i for i, v in enumerate(options) if _same(v, label) or _same(v, canonical)]
+        if not matches:
+            raise ValueError(f"sel: {name}={label!r} is not in the sweep; values are {options}"
+                             " (slices and method='nearest' pick inexact matches)")
+        out.append(matches[0])
+    return np.asarray(out, np.int64) if several else out[0]
+
+
+def _schedule_label(label: Any) -> Any:
+    """An epsilon schedule as its sweep label (``"linear:1.0:0.01:20"`` -> its label)."""
+    from jaxgrid.schedules import Schedule, parse
+
+    try:
+        schedule = label if isinstance(label, Schedule) else parse(label)
+    except (ValueError, TypeError):
+        return label
+    try:
+        return float(schedule.label)
+    except ValueError:
+        return schedule.label
+
+
+def _xarray_positions(name: str, value: Any, options: list[Any], method: str | None,
+                      tolerance: Any, vector: bool) -> int | np.ndarray:
+    """Positions picked by xarray's own ``sel`` on an index of the axis's labels."""
+    from jaxgrid.io import _coord_array, _label, _require
+
+    form = "a slice" if isinstance(value, slice) else f"method={method!r}"
+    xr = _require("xarray", f"Result.sel with {form}")
+    labels = _coord_array(list(options))
+    as_text = labels.dtype == object  # schedules, vectors: match their string labels
+
+    def key(v: Any) -> Any:
+        if v is None or not as_text:
+            return v
+        return _label(tuple(v) if isinstance(v, list | np.ndarray) else v)
+
+    if isinstance(value, slice):
+        k: Any = slice(key(value.start), key(value.stop), value.step)
+    elif _is_label_list(value, vector):
+        k = [key(v) for v in value]
+    else:
+        k = key(value)
+    index = xr.DataArray(np.arange(len(options)), dims=[name], coords={name: labels})
+    try:
+        picked = np.asarray(index.sel({name: k}, method=method, tolerance=tolerance).values)
+    except (KeyError, ValueError, TypeError, NotImplementedError, IndexError) as err:
+        how = f" with method={method!r}" if method else ""
+        raise ValueError(f"sel: {name}={value!r}{how} selects nothing ({err}); values are "
+                         f"{options}") from None
+    if picked.ndim == 1 and picked.size == 0 and isinstance(value, slice):
+        raise ValueError(f"sel: {name}={value!r} selects nothing; a slice runs in the axis's "
+                         f"order, whose values are {options}")
+    return int(picked) if picked.ndim == 0 else picked.astype(np.int64)
+
+
+def _narrow_config(config: dict[str, Any], name: str, pos: int | np.ndarray, n: int) -> None:
+    """Narrow the sweep list of axis ``name`` in ``config`` (in place) to ``pos``."""
+    params = config.get("env_params")
+    holder = params if isinstance(params, dict) and name in params else config
+    values = holder.get(name)
+    if isinstance(values, list) and len(values) == n:
+        holder[name] = (values[pos] if not isinstance(pos, np.ndarray)
+                        else [values[int(i)] for i in pos])
+
+
+def env_from_config(config: Mapping[str, Any]):
+    """The registered environment that ``config["env"]`` (its repr) describes.
+
+    Only literal constructor arguments are read (``ast.literal_eval``; nothing is
+    executed). Raises ``ValueError`` naming the recorded environment when it cannot be
+    rebuilt, e.g. a :class:`~jaxgrid.envs.TabularMDP`.
+    """
+    from jaxgrid.envs import REGISTRY
+
+    text = str(config.get("env", ""))
+    cls = REGISTRY.get(str(config.get("env_name", "")))
+    why = "its env_name is not a registered environment"
+    if cls is not None:
+        try:
+            node = ast.parse(text, mode="eval").body
+            call = isinstance(node, ast.Call) and not node.args
+            kwargs = {kw.arg: ast.literal_eval(kw.value) for kw in node.keywords} if call else {}
+        except (ValueError, SyntaxError, TypeError) as err:
+            call, why = False, f"its arguments are not literals ({err})"
+        else:
+            why = "it is not a constructor call with keyword arguments"
+        if call:
+            try:
+                return cls(**kwargs)
+            except (ValueError, TypeError) as err:
+                why = f"{cls.__name__} refused its arguments ({err})"
+    raise ValueError(f"cannot rebuild the environment {text!r} "
+                     f"(env_name={config.get('env_name')!r}) from the result's config: {why}; "
+                     "pass the Environment object (env=...)")
