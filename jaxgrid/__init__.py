@@ -14,7 +14,7 @@ from jaxgrid._platform import configure_host_devices, enable_compilation_cache
 
 configure_host_devices()  # must run before JAX creates its CPU backend
 
-from jaxgrid import envs, learners, schedules, solvers, stats  # noqa: E402
+from jaxgrid import bridges, envs, learners, schedules, solvers, stats  # noqa: E402
 from jaxgrid.envs import (  # noqa: E402
     CliffWalking,
     Environment,
@@ -49,6 +49,7 @@ __all__ = [
     "StochasticGridWorld",
     "TabularMDP",
     "WindyGridWorld",
+    "bridges",
     "devices",
     "enable_compilation_cache",
     "envs",
