@@ -127,13 +127,14 @@ def write_figures(result: Any, folder: str | Path, last: int = 100,
                   window: int | None = None) -> list[Path]:
     """``learning_curves.png``, ``final_performance.png`` and, for grid environments that
     can be rebuilt from the result's config, ``policy.png`` in ``folder``."""
-    from jaxgrid.envs.base import from_record
-
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     written = [save_figure(learning_curves(result, window), folder / "learning_curves.png"),
                save_figure(final_performance(result, last), folder / "final_performance.png")]
-    env = from_record(result.config)
+    try:
+        env = result.environment()
+    except ValueError:  # not rebuildable (a TabularMDP of arrays): no policy map
+        env = None
     if env is not None and env.grid_shape is not None:
         written.append(save_figure(policy_map(env, result), folder / "policy.png"))
     return written

@@ -5,6 +5,8 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
+import numpy as np
+
 
 def format_table(header: Sequence[str], rows: Sequence[Sequence[Any]], *,
                  title: str | None = None, rule: bool = False) -> str:
@@ -34,43 +36,72 @@ def setting_labels(result: Any) -> list[str]:
     return [", ".join(f"{a}={short(v)}" for a, v in s.items()) for s in result.settings()]
 
 
-def summary_table(result: Any, last: int = 100) -> str:
-    """Per setting: mean final return with a 95% t-interval, mean first-100 length and
-    explore counts (what :meth:`jaxgrid.Result.summary` prints)."""
-    from jaxgrid.stats import mean_ci
+def summary_columns(result: Any, last: int = 100) -> dict[str, Any]:
+    """The per-setting summary numbers of a result (plain NumPy; no pandas needed).
 
+    ``{"columns": {axis labels..., seeds, return_mean, return_lo, return_hi, return_iqm,
+    length_mean, length_first, explore_mean}, "last", "first", "level"}``: the mean final
+    return (each seed's mean over the last ``last`` episodes) with its 95% t-interval (NaN
+    with one seed) and IQM across seeds, the mean length over the same episodes and over
+    the first ``min(100, n_episodes)``, and the mean exploration actions per seed.
+    """
+    from jaxgrid import stats
+    from jaxgrid.io import _coord_array
+    from jaxgrid.validation import check_int
+
+    last = min(check_int("last", last, minimum=1), result.n_episodes)
+    first = min(100, result.n_episodes)
     n = result.n_seeds
     final = result.final_return(last).reshape(-1, n)
-    lens = result.lengths[..., : min(100, result.n_episodes)].mean(-1).reshape(-1, n)
-    expl = result.explore_counts.reshape(-1, n)
-    rows = []
-    for i, setting in enumerate(result.settings() if result.axes else [{}]):
-        m, lo, hi = mean_ci(final[i])
-        rows.append([*(str(setting[a]) for a in result.axes), f"{m:.4f}",
-                     f"[{lo:.4f}, {hi:.4f}]", f"{lens[i].mean():.2f}", f"{expl[i].mean():.1f}"])
-    header = [*result.axes, f"return(last {last})", "95% CI", "len(first 100)", "explore"]
+    if n >= 2:
+        mean, lo, hi = (np.atleast_1d(np.asarray(x, np.float64))
+                        for x in stats.mean_ci(final, axis=-1))
+    else:
+        mean = final.astype(np.float64).mean(-1)
+        lo = hi = np.full_like(mean, np.nan)
+    columns: dict[str, Any] = {}
+    for i, name in enumerate(result.axes):
+        labels = _coord_array(list(result.coords[name]))
+        columns[name] = labels[np.indices(result.sweep_shape).reshape(len(result.axes), -1)[i]]
+    columns.update(
+        seeds=np.full(len(mean), n, np.int64), return_mean=mean, return_lo=lo, return_hi=hi,
+        return_iqm=np.atleast_1d(np.asarray(stats.iqm(final, axis=-1), np.float64)),
+        length_mean=result.lengths[..., -last:].mean(-1).reshape(-1, n).mean(-1),
+        length_first=result.lengths[..., :first].mean(-1).reshape(-1, n).mean(-1),
+        explore_mean=result.explore_counts.reshape(-1, n).mean(-1),
+    )
+    return {"columns": columns, "last": last, "first": first, "level": 0.95}
+
+
+def _ci(lo: float, hi: float) -> str:
+    return "n/a" if np.isnan(lo) else f"[{lo:.4f}, {hi:.4f}]"
+
+
+def summary_table(result: Any, last: int = 100) -> str:
+    """What :meth:`jaxgrid.Result.summary` prints: per setting the mean final return with
+    its 95% t-interval, the IQM, the mean length of the first episodes and explore counts."""
+    table = summary_columns(result, last)
+    c = table["columns"]
+    rows = [[*(str(c[a][i]) for a in result.axes), f"{c['return_mean'][i]:.4f}",
+             _ci(c["return_lo"][i], c["return_hi"][i]), f"{c['return_iqm'][i]:.4f}",
+             f"{c['length_first'][i]:.2f}", f"{c['explore_mean'][i]:.1f}"]
+            for i in range(len(c["seeds"]))]
+    header = [*result.axes, f"return(last {table['last']})", "95% CI", "IQM",
+              f"len(first {table['first']})", "explore"]
     return (format_table(header, rows)
-            + f"\n({n} seeds per setting, {result.n_episodes} episodes each)")
+            + f"\n({result.n_seeds} seeds per setting, {result.n_episodes} episodes each)")
 
 
 def result_table(result: Any, last: int = 100) -> str:
-    """Per setting: mean final return with a 95% t-interval, IQM and mean length (the
-    table of ``jaxgrid report``)."""
-    from jaxgrid import stats
-
-    last = max(1, min(last, result.n_episodes))
-    n = result.n_seeds
-    final = result.final_return(last).reshape(-1, n)
-    lens = result.lengths[..., -last:].mean(-1).reshape(-1, n)
-    rows = []
-    for i, setting in enumerate(result.settings() if result.axes else [{}]):
-        if n >= 2:
-            m, lo, hi = stats.mean_ci(final[i])
-            ci = f"[{lo:.4f}, {hi:.4f}]"
-        else:
-            m, ci = float(final[i].mean()), "n/a"
-        rows.append([*(short(setting[a]) for a in result.axes), str(n), f"{m:.4f}", ci,
-                     f"{stats.iqm(final[i]):.4f}", f"{lens[i].mean():.2f}"])
-    header = [*result.axes, "seeds", f"final return (last {last})", "95% CI", "IQM",
+    """Per setting: mean final return with a 95% t-interval, IQM and mean length over the
+    same last episodes (the table of ``jaxgrid report``)."""
+    table = summary_columns(result, max(1, min(last, result.n_episodes)))
+    c = table["columns"]
+    settings = result.settings() if result.axes else [{}]
+    rows = [[*(short(s[a]) for a in result.axes), str(c["seeds"][i]),
+             f"{c['return_mean'][i]:.4f}", _ci(c["return_lo"][i], c["return_hi"][i]),
+             f"{c['return_iqm'][i]:.4f}", f"{c['length_mean'][i]:.2f}"]
+            for i, s in enumerate(settings)]
+    header = [*result.axes, "seeds", f"final return (last {table['last']})", "95% CI", "IQM",
               "mean length"]
     return format_table(header, rows)
