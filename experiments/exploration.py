@@ -71,7 +71,7 @@ def greedy_start_return(q: np.ndarray, horizon: int = MAX_STEPS) -> np.ndarray:
     model = ENV.model()
     policy = np.eye(ENV.n_actions)[np.argmax(q, axis=-1)]  # first-max ties, like np.argmax
     V = solvers.finite_horizon_evaluation(model.P, model.R, model.terminal, policy, 1.0, horizon)
-    return np.asarray(V)[..., model.start]
+    return model.start_value(np.asarray(V))
 
 
 def optimal_start_return() -> float:

@@ -122,7 +122,7 @@ def quick_test(report) -> None:
 
     model = ENV.model()
     V, _, _ = solvers.value_iteration(model.P, model.R, model.terminal, 1.0)
-    best = float(np.asarray(V)[model.start])
+    best = float(model.start_value(np.asarray(V)))
     path_return = {k: 1.0 - 0.01 * (k - 1) for k in (6, 100)}
     print(f"Optimal undiscounted return from the start (value iteration, gamma=1): {best:.4f}; "
           f"a k-step path earns 1 - 0.01 (k - 1): k=6 -> {path_return[6]:.2f}, "
@@ -164,8 +164,8 @@ def rl_demo(args, report) -> dict:
     report["data"] += save_results(args.out, "rl_demo_random", res)
     model = ENV.model()
     uniform = np.full((S, A), 1.0 / A)
-    exact = float(np.asarray(solvers.finite_horizon_evaluation(
-        model.P, model.R, model.terminal, uniform, 1.0, DEMO_STEPS))[model.start])
+    exact = float(model.start_value(np.asarray(solvers.finite_horizon_evaluation(
+        model.P, model.R, model.terminal, uniform, 1.0, DEMO_STEPS))))
     r = res.returns  # (seed, 3)
     total = res.lengths.sum(axis=1).astype(float)
     reached = r > -0.2 + 1e-4  # -0.20 = 20 steps without the goal

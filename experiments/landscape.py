@@ -105,7 +105,7 @@ def references(env: Any, params: Any, max_steps: int) -> tuple[float, float, Any
     V, _, _ = solvers.finite_horizon_value(m.P, m.R, m.terminal, 1.0, max_steps)
     uniform = np.full((env.n_states, env.n_actions), 1.0 / env.n_actions)
     Vr = solvers.finite_horizon_evaluation(m.P, m.R, m.terminal, uniform, 1.0, max_steps)
-    return float(V[m.start]), float(Vr[m.start]), m
+    return float(m.start_value(V)), float(m.start_value(Vr)), m
 
 
 def greedy_scores(model: Any, policies: np.ndarray, max_steps: int, g_opt: float,
@@ -119,7 +119,7 @@ def greedy_scores(model: Any, policies: np.ndarray, max_steps: int, g_opt: float
     onehot = np.eye(model.P.shape[1])[unique]
     V = solvers.finite_horizon_evaluation(model.P, model.R, model.terminal, onehot, 1.0,
                                           max_steps)
-    score = (np.asarray(V)[:, model.start] - g_rand) / (g_opt - g_rand)
+    score = (model.start_value(np.asarray(V)) - g_rand) / (g_opt - g_rand)
     return score[inverse.reshape(-1)]
 
 
@@ -161,7 +161,7 @@ def train_all(args) -> tuple[dict[str, dict[str, Any]], dict[str, dict[str, floa
     simple = jaxgrid.make("simple")
     a, b = simple.model(), sto.model(sto.make_params(p_success=1.0))
     same = all(np.allclose(np.asarray(getattr(a, k)), np.asarray(getattr(b, k)))
-               for k in ("P", "R", "terminal")) and int(a.start) == int(b.start)
+               for k in ("P", "R", "terminal", "start_probs"))
     if not same:
         raise RuntimeError("stochastic(p_success=1) no longer matches simple; train apart")
     grid = [e for e in args.envs if e != "windy"]

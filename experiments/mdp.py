@@ -76,7 +76,7 @@ def exact_values(gamma, horizon: int | None = None) -> np.ndarray:
         V = solvers.policy_evaluation(MODEL.P, MODEL.R, MODEL.terminal, pi, gb)
     else:
         V = solvers.finite_horizon_evaluation(MODEL.P, MODEL.R, MODEL.terminal, pi, gb, horizon)
-    return np.asarray(V)[..., MODEL.start]
+    return MODEL.start_value(np.asarray(V))
 
 
 GRID = np.linspace(0.0, 0.999, 2001)
@@ -232,7 +232,7 @@ def switch_points() -> dict:
     refined_fh = [_zoom(gap_fh, lo, hi, n_grid) for lo, hi in br_fh]
     closed = 9.7 - math.sqrt(9.7**2 - 4 * 0.5 * 4.0)
     return {
-        "gammas": gammas, "V_star": V[:, MODEL.start], "policy": pol, "policy_fh": pol_fh,
+        "gammas": gammas, "V_star": MODEL.start_value(V), "policy": pol, "policy_fh": pol_fh,
         "per_policy": (exact_at(GAMMA_TUTORIAL), _EXACT["grid"])[1], "brackets": br_inf,
         "switch": [r[0] for r in refined_inf], "switch_width": [r[1] for r in refined_inf],
         "brackets_fh": br_fh, "switch_fh": [r[0] for r in refined_fh], "closed_form": closed,

@@ -175,7 +175,7 @@ def exact_values() -> dict[str, np.ndarray]:
     nonterm = ~model.terminal
     P_pi = np.einsum("sa,sat->st", pi, model.P) * nonterm[:, None]
     d = np.zeros((MAX_STEPS, S))
-    d[0, model.start] = 1.0
+    d[0] = model.start_probs
     for t in range(1, MAX_STEPS):
         d[t] = (d[t - 1] @ P_pi) * nonterm
     num = (d * v_h).sum(axis=0)

@@ -16,8 +16,12 @@ Random numbers come from :mod:`jaxgrid.rng` as in :mod:`jaxgrid.loop`: at its gl
 ``t`` (real environment steps taken so far, over all episodes) a lane draws
 ``threefry2x32(key, (t, stream))``. Streams: 0 the agent (epsilon coin and random action,
 or the softmax sample), 1 the random action when ``n_actions`` does not divide 256, 2
-tie-breaking, 3 and up the environment's uniforms. A lane's result depends only on its
-key and its setting, never on the other lanes (tested bitwise).
+tie-breaking, 3 and up the environment's uniforms, and for an environment with a random
+start (``env.n_start_uniforms > 0``) ``jaxgrid.loop.START_STREAM + j`` its ``j``-th start
+uniform, drawn at the global step of the episode's first step, exactly as in the step loop
+(so both loops start a lane's episodes in the same states while their step counts agree).
+A lane's result depends only on its key and its setting, never on the other lanes (tested
+bitwise).
 
 Learners (Sutton & Barto 2018):
 
@@ -60,6 +64,7 @@ from jaxgrid import learners
 from jaxgrid.algorithms import DEFAULTS
 from jaxgrid.envs.base import Environment
 from jaxgrid.loop import (
+    START_STREAM,
     LaneOutputs,
     _materialize,
     epsilon_greedy_action,
@@ -156,7 +161,16 @@ def run_lane(spec: EpisodicSpec, x: EpisodicInputs, eps_table: jax.Array, one) -
     k0, k1 = x.k0, x.k1
     greedy_policy = algo in EPSILON_GREEDY
     buffered = algo in ("reinforce", "mc_control")
-    start = jnp.int32(env.start_state)
+    random_start = env.n_start_uniforms > 0
+    start = None if random_start else jnp.int32(env.start_state)
+
+    def start_state(t):
+        """The episode's start: fixed, or drawn at its first global step ``t``."""
+        if not random_start:
+            return start
+        u = tuple(uniform24(random_word(k0, k1, t, START_STREAM + j))
+                  for j in range(env.n_start_uniforms))
+        return jnp.asarray(env.initial_state(u, p), jnp.int32)
 
     def step(c):
         s, t, L = c["s"], c["t"], c["L"]
@@ -237,16 +251,17 @@ def run_lane(spec: EpisodicSpec, x: EpisodicInputs, eps_table: jax.Array, one) -
         return L
 
     def episode(g, ep):
+        s0 = start_state(g["t"])
         c = {
             "L": g["L"],
-            "s": start,
+            "s": s0,
             "i": jnp.int32(0),
             "done": jnp.bool_(False),
             "t": g["t"],
             "eps": eps_table[x.eps_row, ep],
             "ret": jnp.float32(0.0),
             "explore": g["explore"],
-            "visited": g["visited"],
+            "visited": (g["visited"] | _oh(s0, S)) if random_start else g["visited"],
         }
         if spec.discounted:
             c["dret"] = jnp.float32(0.0)
@@ -270,7 +285,8 @@ def run_lane(spec: EpisodicSpec, x: EpisodicInputs, eps_table: jax.Array, one) -
         "L": L0,
         "t": jnp.uint32(0),
         "explore": jnp.int32(0),
-        "visited": jnp.zeros((S,), bool).at[start].set(True),
+        "visited": (jnp.zeros((S,), bool) if random_start
+                    else jnp.zeros((S,), bool).at[start].set(True)),
     }
     g, (rets, lens, drets) = lax.scan(episode, g0, jnp.arange(spec.n_episodes))
     table = g["L"]["Q"] if greedy_policy else g["L"]["theta"]

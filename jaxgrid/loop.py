@@ -33,11 +33,12 @@ Step semantics, as the tutorial's agent:
 * An episode ends when the environment terminates or after ``max_steps`` steps
   (truncation). Truncation does not change the update of the last step (the tutorial's
   agent does not know about the time limit); the next episode starts at the start
-  state.
+  state, or, for an environment with a random start (``env.n_start_uniforms > 0``), at
+  ``env.initial_state(u)`` of fresh uniforms (see the streams below).
 * ``returns`` are undiscounted sums of rewards (the tutorial's ``total_reward``), and
   ``lengths`` the number of steps; with ``discounted=True`` the discounted return
   ``sum_k gamma^k r_k`` of each episode is recorded too.
-* ``states_visited`` counts distinct states seen (the start state and every ``s'``),
+* ``states_visited`` counts distinct states seen (the start states and every ``s'``),
   which is what the tutorial's ``len(agent.q_values)`` measures.
 * ``dyna_q`` (Sutton & Barto 2018, Sec. 8.2, tabular Dyna-Q) is Q-learning plus, after
   each real step: the model entry of ``(s, a)`` is overwritten with the last transition
@@ -54,7 +55,12 @@ Random numbers come from :mod:`jaxgrid.rng`: lane ``i`` consumes
 bit 0: Double Q-learning's table coin), 1 the random action otherwise, 2 tie-breaking,
 3 and up the environment's uniforms, ``P + 2j`` and ``P + 2j + 1`` the state and action of
 Dyna-Q's ``j``-th planning update in the step (``P = max(PLANNING_STREAM, 3 +
-n_uniforms)``, so the streams never overlap the environment's).
+n_uniforms)``, so the streams never overlap the environment's), and ``START_STREAM + j``
+(``2**31 + j``) the ``j``-th uniform of a random start: the start state of an episode
+whose first step is global step ``t`` is drawn from ``(t, START_STREAM + j)`` (global step
+0 for the first episode, ``t + 1`` after an episode ends at step ``t``), far above every
+planning stream (at most ``PLANNING_STREAM + 2 * MAX_PLANNING_STEPS``). Environments with
+a fixed start draw nothing there, and their loop is unchanged.
 
 Why ``_materialize``: XLA's CPU fusion happily duplicates cheap elementwise producers
 into every consumer. Without a boundary, the random-number and environment chain of a
@@ -112,6 +118,8 @@ def block_layout(n_lanes: int, n_devices: int) -> tuple[int, int]:
 _AGENT, _ACTION, _TIE, _ENV = 0, 1, 2, 3
 #: Dyna-Q's j-th planning update of a step draws from stream PLANNING_STREAM + j.
 PLANNING_STREAM = 16
+#: The j-th uniform of a random start state draws from stream START_STREAM + j.
+START_STREAM = 1 << 31
 
 
 @dataclasses.dataclass(frozen=True)
@@ -339,6 +347,7 @@ def run_block(spec: LoopSpec, x: LaneInputs, eps_table: jax.Array, max_steps, on
     sarsa = spec.algo == "sarsa"
     dyna = spec.algo == "dyna_q"
     start = env.start_state
+    random_start = env.n_start_uniforms > 0
     n_words = (S + 31) // 32
     lane = jnp.arange(B, dtype=jnp.int32)
     slots = jnp.arange(K, dtype=jnp.int32)[:, None]
@@ -356,6 +365,16 @@ def run_block(spec: LoopSpec, x: LaneInputs, eps_table: jax.Array, max_steps, on
         word = s >> 5
         bit = jnp.left_shift(jnp.uint32(1), (s & 31).astype(jnp.uint32))
         return jnp.stack([jnp.where(word == w, bit, jnp.uint32(0)) for w in range(n_words)])
+
+    def start_states(t, params):
+        """Random start states ``[B]`` of the episodes whose first step is global step ``t``."""
+        u = tuple(uniform24(random_word(k0, k1, t, START_STREAM + j))
+                  for j in range(env.n_start_uniforms))
+        return jnp.asarray(env.initial_state(u, params), jnp.int32)
+
+    def start_row(Q, s0):
+        """``[A, B]``: the Q-row of the start state ``s0`` of every lane."""
+        return qt.row(Q, s0, A) if random_start else qt.fixed_row(Q, start, A)
 
     # Planning streams start after the environment's, whatever its number of uniforms.
     plan_stream = max(PLANNING_STREAM, _ENV + env.n_uniforms)
@@ -476,12 +495,18 @@ def run_block(spec: LoopSpec, x: LaneInputs, eps_table: jax.Array, max_steps, on
         out["explore"] = c["explore"] + (explore & active).astype(jnp.int32)
         out["steps"] = c["steps"] + active.astype(jnp.int32)
         out["visited"] = c["visited"] | jnp.where(active[None], visit_bits(s2), jnp.uint32(0))
-        out["s"] = jnp.where(done, start, s2)
+        # The next episode's start; its first step is global step t + 1.
+        s0 = start_states(t + jnp.uint32(1), p) if random_start else start
+        if random_start:  # a start state is seen when its episode is played
+            played = done & (out["ep"] < E)
+            out["visited"] = out["visited"] | jnp.where(played[None], visit_bits(s0),
+                                                        jnp.uint32(0))
+        out["s"] = jnp.where(done, s0, s2)
         out["ret"] = jnp.where(done, 0.0, ret)
         out["tep"] = jnp.where(done, 0, tep)
-        out["qs"] = jnp.where(done[None], qt.fixed_row(out["Q"], start, A), qn1)
+        out["qs"] = jnp.where(done[None], start_row(out["Q"], s0), qn1)
         if double:
-            out["qs2"] = jnp.where(done[None], qt.fixed_row(out["Q2"], start, A), qn2)
+            out["qs2"] = jnp.where(done[None], start_row(out["Q2"], s0), qn2)
         if dyna:
             # Model: the last transition seen from (s, a). A state seen for the first time
             # joins the lane's list of observed states, an action first taken in s the
@@ -525,10 +550,14 @@ def run_block(spec: LoopSpec, x: LaneInputs, eps_table: jax.Array, max_steps, on
 
     ep0 = jnp.where(x.live, 0, E).astype(jnp.int32)
     q0 = qt.from_lanes(x.q0)
+    if random_start:  # the first episode's first step is global step 0
+        s_init = start_states(jnp.uint32(0), x.env_params)
+    else:
+        s_init = jnp.full((B,), start, jnp.int32)
     c = {
         "Q": q0,
-        "s": jnp.full((B,), start, jnp.int32),
-        "qs": qt.fixed_row(q0, start, A),
+        "s": s_init,
+        "qs": start_row(q0, s_init),
         "ep": ep0,
         "tep": jnp.zeros((B,), jnp.int32),
         "ret": jnp.zeros((B,), jnp.float32),
@@ -541,7 +570,7 @@ def run_block(spec: LoopSpec, x: LaneInputs, eps_table: jax.Array, max_steps, on
         "epsbuf": jnp.zeros((K, B), jnp.float32),  # epsilon after the j+1-th episode end
         "explore": jnp.zeros((B,), jnp.int32),
         "steps": jnp.zeros((B,), jnp.int32),
-        "visited": visit_bits(jnp.full((B,), start, jnp.int32)),
+        "visited": visit_bits(s_init if random_start else jnp.full((B,), start, jnp.int32)),
     }
     if spec.discounted:
         c["dret"] = jnp.zeros((B,), jnp.float32)

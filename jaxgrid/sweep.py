@@ -138,7 +138,8 @@ def _env_digest(env: Any) -> str:
         m = env.model()
     except NotImplementedError:
         return h.hexdigest()
-    for arr in (m.P, m.R, m.terminal, np.asarray(m.start)):
+    start = np.asarray(m.start) if m.fixed_start else m.start_probs
+    for arr in (m.P, m.R, m.terminal, start):
         h.update(_digest(np.asarray(arr)).encode())
     return h.hexdigest()
 

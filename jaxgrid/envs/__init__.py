@@ -8,6 +8,7 @@ from jaxgrid.envs.base import Environment, EnvState, TabularModel
 from jaxgrid.envs.cliffwalking import CliffWalking
 from jaxgrid.envs.frozenlake import FrozenLake
 from jaxgrid.envs.simple import SimpleGridWorld
+from jaxgrid.envs.spaces import Discrete
 from jaxgrid.envs.stochastic import StochasticGridWorld
 from jaxgrid.envs.tabular import ExplicitMDP, TabularMDP
 from jaxgrid.envs.windy import WindyGridWorld
@@ -32,6 +33,7 @@ def make(name: str, **kwargs: Any) -> Environment:
 __all__ = [
     "REGISTRY",
     "CliffWalking",
+    "Discrete",
     "EnvState",
     "Environment",
     "ExplicitMDP",

@@ -19,8 +19,14 @@ Two views of the same dynamics are provided:
 In both views terminal states are absorbing: stepping from one stays there with reward 0
 (the training loop never does, it resets first).
 
+Episodes start at the fixed ``start_state``, or, for environments with
+``n_start_uniforms > 0``, at ``initial_state(u, params)`` drawn from uniforms like the
+sampled step (``start_state`` is then ``None``); ``start_distribution`` states the same
+distribution exactly, and the model carries it as ``start_probs``.
+
 The gymnax-style ``reset(key, params)`` / ``step(key, state, action, params)`` API is
-built on top of the sampled step.
+built on top of the sampled step, with ``action_space(params)`` /
+``observation_space(params)`` returning :class:`jaxgrid.envs.spaces.Discrete` spaces.
 """
 
 from __future__ import annotations
@@ -32,6 +38,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxgrid.envs.spaces import Discrete
 from jaxgrid.rng import uniform24
 
 Array = jax.Array
@@ -57,19 +64,44 @@ class NoParams:
     """Params of an environment with nothing to sweep."""
 
 
-@dataclasses.dataclass(frozen=True)
+@dataclasses.dataclass(frozen=True, init=False)
 class TabularModel:
     """Exact model of a finite MDP.
 
-    ``P[s, a, s']`` transition probabilities, ``R[s, a]`` the expected immediate reward,
-    ``terminal[s]`` absorbing states (value 0, never left), ``start`` the start state.
-    Arrays are float64/bool NumPy arrays; this is the format the exact solvers take.
+    ``P[s, a, s']`` transition probabilities, ``R[s, a]`` the expected immediate reward
+    (over the outcomes ``s'`` and anything else the reward depends on), ``terminal[s]``
+    absorbing states (value 0, never left), ``start_probs[s]`` the distribution of the
+    start state (one-hot for a fixed start). Arrays are float64/bool NumPy arrays; this
+    is the format the exact solvers take.
+
+    Construct it with ``start=`` (a state index) or ``start_probs=`` (a distribution).
+    ``start`` reads back the start state of a fixed start and raises ``ValueError`` for a
+    proper distribution, whose start is not one state; :meth:`start_value` is the value
+    "from the start" in both cases.
     """
 
     P: np.ndarray
     R: np.ndarray
     terminal: np.ndarray
-    start: int
+    start_probs: np.ndarray
+
+    def __init__(
+        self,
+        P: np.ndarray,
+        R: np.ndarray,
+        terminal: np.ndarray,
+        start: int | None = None,
+        start_probs: np.ndarray | None = None,
+    ) -> None:
+        if (start is None) == (start_probs is None):
+            raise TypeError("TabularModel takes exactly one of start= and start_probs=")
+        if start_probs is None:
+            start_probs = np.zeros(np.shape(P)[0])
+            start_probs[int(start)] = 1.0
+        object.__setattr__(self, "P", P)
+        object.__setattr__(self, "R", R)
+        object.__setattr__(self, "terminal", terminal)
+        object.__setattr__(self, "start_probs", np.asarray(start_probs, np.float64))
 
     @property
     def n_states(self) -> int:
@@ -79,6 +111,30 @@ class TabularModel:
     def n_actions(self) -> int:
         return int(self.P.shape[1])
 
+    @property
+    def fixed_start(self) -> bool:
+        """Whether every episode starts in the same state."""
+        return int(np.count_nonzero(self.start_probs)) == 1
+
+    @property
+    def start(self) -> int:
+        """The start state of a fixed start; ``ValueError`` for a start distribution."""
+        support = np.flatnonzero(self.start_probs)
+        if len(support) != 1:
+            raise ValueError(
+                f"this model starts from a distribution over {len(support)} states, not "
+                "from one start state; use model.start_probs, or model.start_value(V) for "
+                "the value from the start"
+            )
+        return int(support[0])
+
+    def start_value(self, V: Any) -> Any:
+        """The value from the start: ``V[..., start]`` for a fixed start (exactly that
+        entry), else the expectation ``sum_s start_probs[s] * V[..., s]`` (float64)."""
+        if self.fixed_start:
+            return V[..., self.start]
+        return np.asarray(V, np.float64) @ self.start_probs
+
 
 class Environment:
     """Base class; subclasses set the structure attributes and the four dynamics methods."""
@@ -86,9 +142,13 @@ class Environment:
     name: ClassVar[str] = "environment"
     #: Number of uniforms the sampled step consumes (0 for deterministic dynamics).
     n_uniforms: int = 0
+    #: Number of uniforms :meth:`initial_state` consumes (0: a fixed ``start_state``).
+    n_start_uniforms: int = 0
     n_states: int
     n_actions: int
-    start_state: int
+    #: The start state of every episode, or ``None`` when the start is drawn
+    #: (``n_start_uniforms > 0``; see :meth:`start_distribution`).
+    start_state: int | None
     #: Printable action glyphs, used by policy plots.
     action_glyphs: tuple[str, ...] = ()
     #: Grid shape ``(rows, cols)`` or ``None`` for non-grid MDPs.
@@ -151,6 +211,25 @@ class Environment:
         """Boolean ``[S]`` array of terminal states."""
         raise NotImplementedError
 
+    # --- start state ------------------------------------------------------------------
+    def initial_state(self, u: tuple[Array, ...], params: Any) -> Array:
+        """Start state drawn from ``n_start_uniforms`` uniforms ``u`` in [0, 1) (int32).
+
+        Elementwise over the uniforms' shape, like :meth:`transition`. The default is the
+        fixed ``start_state`` (no uniforms: a scalar). The training loops call it at
+        every episode start, :meth:`reset` with uniforms from its key.
+        """
+        del params
+        shape = jnp.shape(u[0]) if u else ()
+        return jnp.full(shape, self.start_state, jnp.int32)
+
+    def start_distribution(self, params: Any | None = None) -> np.ndarray:
+        """Exact distribution ``[S]`` (float64) of the state :meth:`initial_state` draws."""
+        del params
+        probs = np.zeros(self.n_states)
+        probs[self.start_state] = 1.0
+        return probs
+
     def model(self, params: Any | None = None) -> TabularModel:
         """Exact tabular model for one setting of the params (terminal states absorbing)."""
         p = self.default_params() if params is None else params
@@ -166,13 +245,21 @@ class Environment:
                 for prob, s2, reward in self.outcomes(s, a, p):
                     P[s, a, s2] += prob
                     R[s, a] += prob * reward
+        if self.n_start_uniforms:
+            return TabularModel(P=P, R=R, terminal=terminal,
+                                start_probs=self.start_distribution(p))
         return TabularModel(P=P, R=R, terminal=terminal, start=self.start_state)
 
     # --- gymnax-style API ------------------------------------------------------------
     def reset(self, key: Array, params: Any | None = None) -> tuple[Array, EnvState]:
-        """Start an episode: ``(obs, state)``. Every jaxgrid environment has a fixed start."""
-        del key, params
-        s = jnp.asarray(self.start_state, jnp.int32)
+        """Start an episode: ``(obs, state)``, at ``start_state``, or at
+        :meth:`initial_state` of uniforms drawn from ``key`` when the start is random."""
+        if not self.n_start_uniforms:
+            s = jnp.asarray(self.start_state, jnp.int32)
+        else:
+            params = self.default_params() if params is None else params
+            s = self.initial_state(_uniforms(key, self.n_start_uniforms), params)
+            s = jnp.asarray(s, jnp.int32)
         return s, EnvState(s=s, time=jnp.asarray(0, jnp.int32))
 
     def step(
@@ -185,16 +272,22 @@ class Environment:
         """
         params = self.default_params() if params is None else params
         a = jnp.asarray(action, jnp.int32)
-        if self.n_uniforms:
-            keys = jax.random.split(key, self.n_uniforms)
-            u = tuple(uniform24(jax.random.bits(k, dtype=jnp.uint32)) for k in keys)
-        else:
-            u = ()
+        u = _uniforms(key, self.n_uniforms)
         s2, event = self.transition(state.s, a, u, params)
         r = self.reward(state.s, a, s2, event, params)
         term = self.is_terminal(s2, params)
         new = EnvState(s=s2, time=state.time + 1)
         return s2, new, r, term, jnp.zeros_like(term), {}
+
+    def action_space(self, params: Any | None = None) -> Discrete:
+        """The actions ``0 .. n_actions - 1`` (gymnax-style; ``params`` is unused)."""
+        del params
+        return Discrete(self.n_actions)
+
+    def observation_space(self, params: Any | None = None) -> Discrete:
+        """The observations, flat state indices ``0 .. n_states - 1`` (gymnax-style)."""
+        del params
+        return Discrete(self.n_states)
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}()"
@@ -209,6 +302,14 @@ class Environment:
 
     def __hash__(self) -> int:
         return hash(self.structure_key())
+
+
+def _uniforms(key: Array, n: int) -> tuple[Array, ...]:
+    """``n`` 24-bit uniforms from ``key`` (one split key each), as ``step`` and ``reset`` use."""
+    if not n:
+        return ()
+    return tuple(uniform24(jax.random.bits(k, dtype=jnp.uint32))
+                 for k in jax.random.split(key, n))
 
 
 # --- grid helpers -------------------------------------------------------------------
