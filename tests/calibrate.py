@@ -9,11 +9,13 @@ prints the false-failure rates that tests/README.md lists. Run it after changing
 learner, an environment or a threshold:
 
     python -m tests.calibrate            # a few minutes on 2 cores
+    python -m tests.calibrate taxi       # one part: core (test_core, test_landscape) or taxi
 """
 
 from __future__ import annotations
 
 import math
+import sys
 
 import numpy as np
 from scipy import stats
@@ -66,7 +68,33 @@ def power(name: str, base: dict, changed: dict, n_ours: int, n_ref: int) -> None
           flush=True)
 
 
-def main() -> None:
+def taxi() -> None:
+    """tests/test_gymnasium.py::test_q_learning_learns_taxi (needs Gymnasium)."""
+    import gymnasium
+
+    from tests import test_gymnasium as tg
+
+    env = jaxgrid.envs.from_gymnasium(gymnasium.make(tg.TAXI))
+    r = jaxgrid.train(env, n_seeds=N, seed=SEED, progress=False, **tg.TAXI_SETTINGS)
+    gaps = tg.taxi_value_gaps(env, r.q, tg.TAXI_SETTINGS["gamma"])
+    print(f"taxi greedy value gaps: median {np.median(gaps):.2g}, max {gaps.max():.2g}",
+          flush=True)
+    report("taxi Q-learning within 1% of V*", gaps <= 0.01, tg.TAXI_SEEDS, tg.TAXI_WITHIN_1PCT)
+
+
+def main(parts: list[str] | None = None) -> None:
+    parts = parts or ["core", "taxi"]
+    unknown = set(parts) - {"core", "taxi"}
+    if unknown:
+        raise SystemExit(f"unknown part(s) {sorted(unknown)}; known: core, taxi")
+    if "core" in parts:
+        core()
+    if "taxi" in parts:
+        taxi()
+
+
+def core() -> None:
+    """tests/test_core.py and tests/test_landscape.py."""
     from tests import test_core, test_landscape
 
     simple = jaxgrid.make("simple")
@@ -146,4 +174,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    main(sys.argv[1:])

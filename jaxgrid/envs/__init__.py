@@ -5,6 +5,7 @@ from __future__ import annotations
 from typing import Any
 
 from jaxgrid.envs.base import Environment, EnvState, TabularModel
+from jaxgrid.envs.bridges import from_gymnasium, to_gymnasium
 from jaxgrid.envs.cliffwalking import CliffWalking
 from jaxgrid.envs.frozenlake import FrozenLake
 from jaxgrid.envs.simple import SimpleGridWorld
@@ -43,5 +44,7 @@ __all__ = [
     "TabularMDP",
     "TabularModel",
     "WindyGridWorld",
+    "from_gymnasium",
     "make",
+    "to_gymnasium",
 ]
