@@ -79,11 +79,14 @@ def reference_returns(env: Any, params: Any = None, *, max_steps: int) -> tuple[
     P = np.stack([m.P for m in models])
     R = np.stack([m.R for m in models])
     T = np.stack([m.terminal for m in models])
-    start = np.asarray([m.start for m in models])
-    rows = np.arange(len(models))
-    best = solvers.finite_horizon_value(P, R, T, 1.0, max_steps)[0][rows, start]
+    starts = np.stack([m.start_probs for m in models])  # [models, S]
+
+    def from_start(V: np.ndarray) -> np.ndarray:
+        return np.einsum("ms,ms->m", V, starts)
+
+    best = from_start(solvers.finite_horizon_value(P, R, T, 1.0, max_steps)[0])
     uniform = np.full(R.shape, 1.0 / R.shape[-1])
-    rand = solvers.finite_horizon_evaluation(P, R, T, uniform, 1.0, max_steps)[rows, start]
+    rand = from_start(solvers.finite_horizon_evaluation(P, R, T, uniform, 1.0, max_steps))
     return (float(best[0]), float(rand[0])) if single else (best, rand)
 
 
@@ -315,5 +318,5 @@ def _greedy_returns(result: Result, env: Any, params: list[Any], max_steps: int,
         m = env.model(p)
         unique, inverse = np.unique(policies[i], axis=0, return_inverse=True)
         V = solvers.finite_horizon_evaluation(m.P, m.R, m.terminal, eye[unique], 1.0, max_steps)
-        out[i] = V[:, m.start][inverse.reshape(-1)]
+        out[i] = m.start_value(V)[inverse.reshape(-1)]
     return out

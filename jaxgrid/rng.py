@@ -17,7 +17,12 @@ Streams, numbered here once for every loop and learner:
 * ``TIE`` (2): random tie-breaking;
 * ``ENV`` (3) and up: the environment's uniforms, one stream each;
 * :func:`learner_stream` and up: the learner's own (Dyna-Q's planning draws), never
-  overlapping the environment's.
+  overlapping the environment's;
+* ``START`` (``2**31``) and up: the uniforms of a random start state
+  (``Environment.n_start_uniforms > 0``), far above every learner's streams. An episode
+  whose first step is the lane's step ``t`` starts in the state drawn from
+  ``(t, START + j)``: step 0 for the first episode, ``t + 1`` after an episode ends at
+  step ``t``, the same in both loops. Environments with a fixed start draw nothing here.
 
 ``threefry2x32`` is the Threefry-2x32 block cipher with 20 rounds (Salmon et al.,
 2011), bit-identical to :func:`jax.extend.random.threefry_2x32` (tested). It is
@@ -33,6 +38,8 @@ import jax.numpy as jnp
 import numpy as np
 
 AGENT, ACTION, TIE, ENV = 0, 1, 2, 3
+#: The j-th uniform of a random start state draws from stream START + j.
+START = 1 << 31
 #: The learners' streams start here, or after the environment's if it has more uniforms.
 LEARNER_STREAM = 16
 

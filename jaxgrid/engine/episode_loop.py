@@ -1,7 +1,8 @@
 """The episode loop over a block of lanes, for learners that learn from whole episodes.
 
 A block's lanes play their episodes in lockstep: episode ``e`` of every lane starts
-together at the start state, each lane steps until it terminates or reaches
+together (at the start state, or at a start drawn at the lane's step count, see
+:mod:`jaxgrid.rng`), each lane steps until it terminates or reaches
 ``max_steps`` (lanes that are done wait, their state unchanged), then the learner's
 ``end_episode`` learns from the block's :class:`~jaxgrid.learners.Episode` buffers and
 the next episode begins. Every lane's random stream advances only with its own steps, so
@@ -33,6 +34,7 @@ from jaxgrid.engine.lanes import (
     context,
     count_visited,
     from_component_major,
+    start_states,
     visit_bits,
 )
 from jaxgrid.engine.step_loop import Packing
@@ -121,11 +123,15 @@ def run_block(spec: EpisodeSpec, x: LaneInputs, eps_table: Array, one) -> LaneOu
 
     def episode(e: Array, g: Lanes) -> Lanes:
         eps = eps_table[x.eps_row, e]
+        s0, visited = ctx.s0, g.visited
+        if env.n_start_uniforms:  # drawn at the episode's first step, as in the step loop
+            s0 = start_states(env, x, g.t, from_component_major(pT))
+            visited = visited | visit_bits(s0, S)
         play = Play(
-            s=jnp.full((B,), env.start_state, jnp.int32), i=jnp.int32(0), done=~x.live,
+            s=s0, i=jnp.int32(0), done=~x.live,
             length=jnp.zeros((B,), jnp.int32), ret=jnp.zeros((B,), jnp.float32),
             dret=jnp.zeros(disc_shape, jnp.float32), dpow=jnp.ones(disc_shape, jnp.float32),
-            t=g.t, explore=g.explore, visited=g.visited,
+            t=g.t, explore=g.explore, visited=visited,
             buffers=(jnp.zeros((T, B), jnp.int32), jnp.zeros((T, B), jnp.int32),
                      jnp.zeros((T, B), jnp.float32)))
         play = lax.while_loop(lambda c: jnp.any(~c.done), lambda c: step(c, g.learner, eps),
@@ -141,7 +147,7 @@ def run_block(spec: EpisodeSpec, x: LaneInputs, eps_table: Array, one) -> LaneOu
     first = Lanes(
         learner=learner.init(ctx), t=jnp.zeros((B,), jnp.uint32),
         explore=jnp.zeros((B,), jnp.int32),
-        visited=visit_bits(jnp.full((B,), env.start_state, jnp.int32), S),
+        visited=visit_bits(ctx.s0, S),
         records=(jnp.zeros((B, E), jnp.float32), jnp.zeros((B, E), jnp.int32),
                  jnp.zeros((B, E if spec.discounted else 0), jnp.float32)))
     g = lax.fori_loop(0, E, episode, first)

@@ -147,6 +147,16 @@ def barrier(x: Any, one: jax.Array) -> Any:
     return lax.cond(one > 0, lambda v: v, lambda v: jax.tree.map(jnp.zeros_like, v), x)
 
 
+def start_states(env: Any, x: LaneInputs, t: jax.Array, params: Any) -> jax.Array:
+    """int32 ``[B]``: the start states of episodes whose first step is step ``t`` (the
+    fixed start, or drawn from the streams ``rng.START + j`` at ``t``)."""
+    if not env.n_start_uniforms:
+        return jnp.full(x.k0.shape, env.start_state, jnp.int32)
+    u = tuple(rng.uniform24(rng.random_word(x.k0, x.k1, t, rng.START + j))
+              for j in range(env.n_start_uniforms))
+    return jnp.asarray(env.initial_state(u, params), jnp.int32)
+
+
 def context(spec: Any, x: LaneInputs, eps0: jax.Array, one: jax.Array) -> Any:
     """The :class:`~jaxgrid.learners.Context` of a block (both loops build it here)."""
     from jaxgrid.learners.protocol import Context
@@ -154,7 +164,8 @@ def context(spec: Any, x: LaneInputs, eps0: jax.Array, one: jax.Array) -> Any:
     env = spec.env
     return Context(
         n_states=env.n_states, n_actions=env.n_actions, n_lanes=x.k0.shape[0],
-        start_state=env.start_state, hp=x.hp, q0=x.q0, k0=x.k0, k1=x.k1,
+        start_state=env.start_state, s0=start_states(env, x, jnp.uint32(0), x.env_params),
+        hp=x.hp, q0=x.q0, k0=x.k0, k1=x.k1,
         tie_break=spec.tie_break, learner_stream=rng.learner_stream(env.n_uniforms),
         one=one, eps0=eps0)
 

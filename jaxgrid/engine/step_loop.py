@@ -15,11 +15,12 @@ Step semantics, the same for every learner:
 * An episode ends when the environment terminates or after ``max_steps`` steps
   (truncation); truncation is not termination (``Transition.discount`` bootstraps
   through it, as the tutorial's agent, which does not know the time limit), and the next
-  episode starts at the start state.
+  episode starts at the start state, or, for an environment with a random start
+  (``env.n_start_uniforms > 0``), at one drawn at the next step (:mod:`jaxgrid.rng`).
 * ``returns`` are undiscounted sums of rewards (the tutorial's ``total_reward``),
   ``lengths`` the number of steps; with ``discounted=True`` the discounted return
   ``sum_k gamma^k r_k`` of each episode is recorded too.
-* ``states_visited`` counts distinct states seen (the start state and every ``s'``),
+* ``states_visited`` counts distinct states seen (the start states and every ``s'``),
   what the tutorial's ``len(agent.q_values)`` measures; ``explore_counts`` the steps
   whose ``Action.explore`` was set.
 
@@ -55,6 +56,7 @@ from jaxgrid.engine.lanes import (
     context,
     count_visited,
     from_component_major,
+    start_states,
     visit_bits,
 )
 from jaxgrid.engine.tables import Table
@@ -158,7 +160,7 @@ def run_block(spec: StepSpec, x: LaneInputs, eps_table: Array, max_steps, one) -
     env, learner, packing = spec.env, spec.learner, Packing.of(spec.env)
     S, E, K = env.n_states, spec.n_episodes, RECORD_SLOTS
     B = x.k0.shape[0]
-    start = env.start_state
+    start, random_start = env.start_state, env.n_start_uniforms > 0
     slots = jnp.arange(K, dtype=jnp.int32)[:, None]
     kt = Table(K, B)
     pT = component_major(x.env_params)
@@ -166,6 +168,14 @@ def run_block(spec: StepSpec, x: LaneInputs, eps_table: Array, max_steps, one) -
     ep0 = jnp.where(x.live, 0, E).astype(jnp.int32)
     eps0 = eps_table[x.eps_row, jnp.minimum(ep0, E - 1)]
     ctx = context(spec, x, eps0, one)
+
+    def visited(c: Carry, active: Array, s2: Array, s0: Array, end: Array) -> Array:
+        """The states seen: every ``s'`` and, when drawn, the start of a next episode."""
+        seen = c.visited | jnp.where(active[None], visit_bits(s2, S), jnp.uint32(0))
+        if not random_start:
+            return seen
+        played = end & (c.ep + 1 < E)
+        return seen | jnp.where(played[None], visit_bits(s0, S), jnp.uint32(0))
 
     def step(c: Carry) -> Carry:
         p = from_component_major(pT)
@@ -183,11 +193,13 @@ def run_block(spec: StepSpec, x: LaneInputs, eps_table: Array, max_steps, one) -
         done = term | (tep >= max_steps)
         end = done & active
         eps_next = jnp.where(end, kt.get(c.records.eps, c.records.n), c.eps)
+        # The next episode starts at the next step, t + 1 (a drawn start, see rng.START).
+        s0 = start_states(env, x, t + jnp.uint32(1), p) if random_start else start
         tr = Transition(
             t=t, s=s, a=a, r=r, s2=s2, terminated=term,
             discount=gamma * (1.0 - term.astype(jnp.float32)), eps=c.eps,
             learn=active & jnp.asarray(spec.learn), done=done,
-            s_next=jnp.where(done, start, s2), eps_next=eps_next, extra=extra)
+            s_next=jnp.where(done, s0, s2), eps_next=eps_next, extra=extra)
         ev = barrier(learner.evaluate(ctx, c.learner, tr), one)
         # --- apply: the learner's updates, then the loop's bookkeeping -----------------
         state = learner.apply(ctx, c.learner, tr, ev)
@@ -210,18 +222,18 @@ def run_block(spec: StepSpec, x: LaneInputs, eps_table: Array, max_steps, one) -
             eps=eps_next, records=records,
             explore=c.explore + (explore & active).astype(jnp.int32),
             steps=c.steps + active.astype(jnp.int32),
-            visited=c.visited | jnp.where(active[None], visit_bits(s2, S), jnp.uint32(0)))
+            visited=visited(c, active, s2, s0, end))
 
     Kd, Bd = (K, B) if spec.discounted else (0, 0)
     carry = Carry(
-        learner=learner.init(ctx), s=jnp.full((B,), start, jnp.int32), t=jnp.uint32(0),
+        learner=learner.init(ctx), s=ctx.s0, t=jnp.uint32(0),
         ep=ep0, tep=jnp.zeros((B,), jnp.int32), ret=jnp.zeros((B,), jnp.float32),
         dret=jnp.zeros((Bd,), jnp.float32), dpow=jnp.ones((Bd,), jnp.float32), eps=eps0,
         records=Records(jnp.zeros((K, B), jnp.float32), jnp.zeros((K, B), jnp.int32),
                         jnp.zeros((Kd, B), jnp.float32), jnp.zeros((B,), jnp.int32),
                         jnp.zeros((K, B), jnp.float32)),
         explore=jnp.zeros((B,), jnp.int32), steps=jnp.zeros((B,), jnp.int32),
-        visited=visit_bits(jnp.full((B,), start, jnp.int32), S))
+        visited=visit_bits(ctx.s0, S))
 
     def run_until_flush(c: Carry) -> Carry:
         return lax.while_loop(lambda c: jnp.any(c.ep < E) & jnp.all(c.records.n < K), step, c)

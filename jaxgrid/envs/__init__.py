@@ -5,9 +5,11 @@ from __future__ import annotations
 from typing import Any
 
 from jaxgrid.envs.base import Environment, EnvState, TabularModel
+from jaxgrid.envs.bridges import from_gymnasium, to_gymnasium
 from jaxgrid.envs.cliffwalking import CliffWalking
 from jaxgrid.envs.frozenlake import FrozenLake
 from jaxgrid.envs.simple import SimpleGridWorld
+from jaxgrid.envs.spaces import Discrete
 from jaxgrid.envs.stochastic import StochasticGridWorld
 from jaxgrid.envs.tabular import ExplicitMDP, TabularMDP
 from jaxgrid.envs.windy import WindyGridWorld
@@ -32,6 +34,7 @@ def make(name: str, **kwargs: Any) -> Environment:
 __all__ = [
     "REGISTRY",
     "CliffWalking",
+    "Discrete",
     "EnvState",
     "Environment",
     "ExplicitMDP",
@@ -41,5 +44,7 @@ __all__ = [
     "TabularMDP",
     "TabularModel",
     "WindyGridWorld",
+    "from_gymnasium",
     "make",
+    "to_gymnasium",
 ]

@@ -110,7 +110,7 @@ class Transition(NamedTuple):
     eps: Array  # float32: epsilon of this step's episode
     learn: Array  # bool: the lane is learning (not padding, not finished, not frozen)
     done: Array  # bool: the episode ends here (terminated or truncated at max_steps)
-    s_next: Array  # int32: the state the next step starts in (the start state after done)
+    s_next: Array  # int32: the state the next step starts in (a start state after done)
     eps_next: Array  # float32: epsilon of the next step's episode
     extra: Any  # what act returned in Action.extra
 
@@ -136,7 +136,8 @@ class Context:
     n_states: int
     n_actions: int
     n_lanes: int  # B
-    start_state: int
+    start_state: int | None  # the fixed start state, or None when starts are drawn
+    s0: Array  # int32 [B]: the start state of each lane's first episode
     hp: Mapping[str, Array]  # per-lane [B]: alpha, gamma and the learner's hyperparameters
     q0: Array  # float32 [B, S*A]: initial tables (q_init)
     k0: Array  # uint32 [B]: the lanes' keys
@@ -150,6 +151,13 @@ class Context:
     def q_table(self) -> Table:
         """Layout of ``[S * A]`` tables (entry ``s * A + a``)."""
         return Table(self.n_states * self.n_actions, self.n_lanes)
+
+    def start_row(self, T: Array, s0: Array) -> Array:
+        """``[A, B]``: the rows of ``[S * A]`` table ``T`` at the start states ``s0`` (a
+        read of one fixed row when the environment has a fixed start)."""
+        if self.start_state is None:
+            return self.q_table.row(T, s0, self.n_actions)
+        return self.q_table.fixed_row(T, self.start_state, self.n_actions)
 
     @property
     def state_table(self) -> Table:

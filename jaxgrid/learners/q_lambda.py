@@ -27,7 +27,7 @@ class State(NamedTuple):
 def init(ctx):
     q = ctx.q_table.from_lanes(ctx.q0)
     return State(q, ctx.q_table.full(0.0, jnp.float32),
-                 ctx.q_table.fixed_row(q, ctx.start_state, ctx.n_actions))
+                 ctx.start_row(q, ctx.s0))
 
 
 def act(ctx, st, s, t, eps):

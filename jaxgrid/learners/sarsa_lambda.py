@@ -25,7 +25,7 @@ class State(NamedTuple):
 
 def init(ctx):
     q = ctx.q_table.from_lanes(ctx.q0)
-    row = ctx.q_table.fixed_row(q, ctx.start_state, ctx.n_actions)
+    row = ctx.start_row(q, ctx.s0)
     return State(q, ctx.q_table.full(0.0, jnp.float32), row,
                  *ctx.epsilon_greedy(row, jnp.uint32(0), ctx.eps0))
 

@@ -24,9 +24,9 @@ class QState(NamedTuple):
 
 
 def init(ctx: Context) -> QState:
-    """Q = q_init; the lanes start in the start state."""
+    """Q = q_init; the lanes start in their first start states."""
     q = ctx.q_table.from_lanes(ctx.q0)
-    return QState(q, ctx.q_table.fixed_row(q, ctx.start_state, ctx.n_actions))
+    return QState(q, ctx.start_row(q, ctx.s0))
 
 
 def act(ctx: Context, st: QState, s: Array, t: Array, eps: Array) -> Action:
@@ -50,7 +50,7 @@ def updated(ctx: Context, q: Array, tr: Transition, delta: Array, q_next: Array)
     q = ctx.q_table.add(q, tr.s * A + tr.a, delta)
     same = (tr.s2 == tr.s)[None] & (tr.a[None] == jnp.arange(A)[:, None])  # [A, B]
     row = q_next + jnp.where(same, delta[None], 0.0)
-    return q, jnp.where(tr.done[None], ctx.q_table.fixed_row(q, ctx.start_state, A), row)
+    return q, jnp.where(tr.done[None], ctx.start_row(q, tr.s_next), row)
 
 
 def apply(ctx: Context, st: QState, tr: Transition, ev: tuple) -> QState:
