@@ -1,20 +1,30 @@
-"""Helpers shared by the experiment scripts.
+"""Glue shared by the experiment scripts: command line and notebook parameters, verdict
+lines, saving figures and data.
 
-Every script follows the same pattern::
+Every script is a notebook in jupytext's percent format that also runs as a script::
 
-    def main(argv=None) -> dict:
-        args = parse_args(argv, "name", DESCRIPTION, seeds=1000, episodes=500)
-        ...  # tables, figures (save_figure), verdicts (verdict), data (save_results)
-        return finish(args, {"verdicts": [...], "figures": ..., ...})
+    # %% tags=["parameters"]
+    QUICK = False                       # a small run in seconds (or JAXGRID_QUICK=1)
 
-so tests can call ``main([...tiny settings...])`` and inspect what it wrote. The helpers
-print and return what they produce; the scripts decide what goes into their report.
+    # %%
+    args = C.setup("name", DESCRIPTION, seeds=1000, episodes=500, quick=QUICK,
+                   quick_size={"seeds": 64, "episodes": 100})
+    ...                                 # cells: train, tables, figures, verdicts
+    report = C.finish(args, {"verdicts": [...], "figures": ..., ...})
+
+As a script, ``setup`` reads ``--seeds/--episodes/--out/--quick`` and the script's own
+options from the command line; in a Jupyter kernel it ignores ``sys.argv`` (the kernel's
+``-f kernel.json``) and uses the defaults. Tables, figures and statistics come from the
+library (``jaxgrid.report``, ``jaxgrid.stats``), so a notebook's cells call functions a
+reader can reuse.
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import os
+import sys
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -22,36 +32,56 @@ from typing import Any
 
 import matplotlib
 
-matplotlib.use("Agg")
+
+def _in_kernel() -> bool:
+    """Running in a Jupyter kernel (an IPython shell with a kernel), not merely a process
+    that imported ipykernel or IPython."""
+    ipython = sys.modules.get("IPython")
+    shell = ipython.get_ipython() if ipython is not None else None
+    return getattr(shell, "kernel", None) is not None
+
+
+#: True inside a Jupyter kernel: figures stay open so the kernel shows them inline.
+IN_NOTEBOOK = _in_kernel()
+
+if not IN_NOTEBOOK:  # scripts write PNG files and never open windows
+    matplotlib.use("Agg")
 
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-from scipy import stats as sst  # noqa: E402
 
 import jaxgrid  # noqa: E402
 from jaxgrid import io as jio  # noqa: E402
-from jaxgrid.stats import compare_paired, holm, rate_test  # noqa: E402, F401  (C.holm, ...)
+from jaxgrid.report import format_table  # noqa: E402
 
 #: Significance level of every verdict.
 ALPHA = 0.05
+
+#: ``JAXGRID_QUICK=1`` runs every script at its quick size (notebooks and tests).
+QUICK_ENV = "JAXGRID_QUICK"
 
 
 # --------------------------------------------------------------------------- command line
 
 
-def parse_args(
-    argv: Sequence[str] | None,
+def setup(
     name: str,
     description: str,
     *,
     seeds: int,
     episodes: int,
+    quick: bool = False,
+    quick_size: dict[str, int] | None = None,
     extra: Callable[[argparse.ArgumentParser], None] | None = None,
 ) -> argparse.Namespace:
-    """``--seeds``, ``--episodes`` and ``--out`` (default ``runs/<name>``); creates the folder.
+    """Settings of one run: ``--seeds``, ``--episodes``, ``--out`` (default ``runs/<name>``),
+    ``--quick`` and the options ``extra`` adds; creates the output folder.
 
-    ``extra`` adds script-specific options. Also turns on jaxgrid's compilation cache, so
-    reruns skip most compilation, and starts the clock that :func:`finish` reads.
+    ``quick_size`` holds the quick values of any option (``{"seeds": 64, "episodes": 100}``),
+    used as defaults when ``quick`` is true (the notebook's parameter cell), ``--quick`` is
+    given or ``JAXGRID_QUICK=1``; options given explicitly still win. In a Jupyter kernel the
+    command line is not read. Also turns on jaxgrid's compilation cache, so reruns skip most
+    compilation, and starts the clock that :func:`finish` reads.
     """
     parser = argparse.ArgumentParser(prog=f"python experiments/{name}.py",
                                      description=description)
@@ -61,9 +91,17 @@ def parse_args(
                         help=f"episodes per seed (default {episodes})")
     parser.add_argument("--out", type=Path, default=Path("runs") / name,
                         help=f"output folder (default runs/{name})")
+    parser.add_argument("--quick", action="store_true",
+                        help=f"small sizes that run in seconds ({quick_size or 'no change'}); "
+                             f"also {QUICK_ENV}=1")
     if extra is not None:
         extra(parser)
-    args = parser.parse_args(list(argv) if argv is not None else None)
+    argv = [] if IN_NOTEBOOK else None
+    args = parser.parse_args(argv)
+    args.quick = bool(quick or args.quick or os.environ.get(QUICK_ENV, "") not in ("", "0"))
+    if args.quick and quick_size:
+        parser.set_defaults(**quick_size)
+        args = parser.parse_args(argv, namespace=argparse.Namespace(quick=True))
     if args.seeds < 2:
         parser.error("--seeds must be at least 2 (confidence intervals need two samples), "
                      f"got {args.seeds}")
@@ -74,21 +112,17 @@ def parse_args(
     # JAXGRID_CACHE_DIR=0 turns the on-disk cache off.
     args.compile_cache = jaxgrid.enable_compilation_cache()
     args.t0 = time.perf_counter()
+    size = "quick" if args.quick else "full"
+    print(f"{name}: {size} size, {args.seeds} seeds x {args.episodes} episodes; "
+          f"outputs in {args.out}")
     return args
-
-
-def notebook_argv() -> list[str] | None:
-    """``[]`` inside Jupyter (whose ``sys.argv`` belongs to the kernel), else ``None``."""
-    import sys
-
-    return [] if "ipykernel" in sys.modules else None
 
 
 def new_report() -> dict[str, list[Any]]:
     """Empty report for scripts whose steps append verdicts, figures and data files to it.
 
     The tutorial-section scripts (intro, exploration, mdp, discounting, value_function)
-    pass one report through their steps; the exercise scripts assemble theirs in ``main``.
+    pass one report through their steps; the exercise scripts assemble theirs at the end.
     """
     return {"verdicts": [], "figures": [], "data": []}
 
@@ -103,26 +137,9 @@ def finish(args: argparse.Namespace, report: dict[str, Any]) -> dict[str, Any]:
 # --------------------------------------------------------------------------- tables
 
 
-def fmt_ci(est: float, lo: float, hi: float, digits: int = 3) -> str:
-    """``est [lo, hi]``; pass ``*stats.mean_ci(sample)`` for a sample's mean and 95% CI."""
-    return f"{est:.{digits}f} [{lo:.{digits}f}, {hi:.{digits}f}]"
-
-
-def fmt_rate(k: int, n: int) -> str:
-    """A proportion ``k / n`` with its Wilson 95% interval."""
-    ci = sst.binomtest(int(k), int(n)).proportion_ci(0.95, method="wilson")
-    return f"{k / n:.3f} [{ci.low:.3f}, {ci.high:.3f}]"
-
-
 def print_table(title: str, header: Sequence[str], rows: Sequence[Sequence[Any]]) -> None:
-    """Print ``=== title ===`` and a right-aligned plain-text table under it."""
-    cells = [[str(c) for c in r] for r in rows]
-    widths = [max(len(h), *(len(r[j]) for r in cells)) for j, h in enumerate(header)]
-    print(f"\n=== {title} ===")
-    print("  ".join(h.rjust(w) for h, w in zip(header, widths, strict=True)))
-    print("  ".join("-" * w for w in widths))
-    for r in cells:
-        print("  ".join(c.rjust(w) for c, w in zip(r, widths, strict=True)))
+    """Print :func:`jaxgrid.report.format_table` with a ``=== title ===`` line and a rule."""
+    print("\n" + format_table(header, rows, title=title, rule=True))
 
 
 # --------------------------------------------------------------------------- verdicts
@@ -171,12 +188,18 @@ def sig(p: float) -> bool:
 
 
 def save_figure(fig: plt.Figure, out: Path, name: str) -> Path:
-    """Save ``fig`` as ``out/name.png``, close it, print and return the path."""
+    """Save ``fig`` as ``out/name.png`` (atomically), print and return the path.
+
+    A script closes the figure; a notebook keeps it open, so the kernel shows it under the
+    cell that drew it.
+    """
     path = Path(out) / f"{name}.png"
     # bbox "tight" would undo a constrained layout's spacing
     tight = "tight" if fig.get_layout_engine() is None else None
-    fig.savefig(path, dpi=110, bbox_inches=tight)
-    plt.close(fig)
+    jio.atomic_write(path, lambda tmp: fig.savefig(tmp, format="png", dpi=110,
+                                                   bbox_inches=tight))
+    if not IN_NOTEBOOK:
+        plt.close(fig)
     print(f"figure: {path}")
     return path
 
@@ -240,130 +263,3 @@ def set_plot_style() -> None:
             "grid.alpha": 0.3,
         }
     )
-
-
-def band(ax: plt.Axes, x: Any, mean: Any, lo: Any, hi: Any, label: str, **kw: Any) -> None:
-    """Plot ``mean`` against ``x`` with its confidence band ``[lo, hi]`` in the same colour."""
-    (line,) = ax.plot(x, mean, label=label, **kw)
-    ax.fill_between(x, lo, hi, color=line.get_color(), alpha=0.25, lw=0)
-
-
-def grid_heatmap(
-    ax: plt.Axes,
-    values: np.ndarray,
-    title: str,
-    *,
-    fmt: str = ".3f",
-    cmap: str = "viridis",
-    vmin: float | None = None,
-    vmax: float | None = None,
-    label: str = "",
-    nan_text: str = "-",
-) -> None:
-    """Heat map of a (rows, cols) array with every number written in and a colour bar.
-
-    ``fmt`` is a format spec (``".3f"``, ``"+.2f"``, ``".0%"``). The text is white on dark
-    cells, judged by the cell colour's luminance so any colour map works. NaN cells (a
-    terminal state without a value) show ``nan_text`` instead.
-    """
-    values = np.asarray(values, dtype=float)
-    im = ax.imshow(values, cmap=cmap, vmin=vmin, vmax=vmax)
-    for (r, c), v in np.ndenumerate(values):
-        if not np.isfinite(v):
-            ax.text(c, r, nan_text, ha="center", va="center", fontsize=12, weight="bold")
-            continue
-        red, green, blue, _ = im.cmap(im.norm(v))
-        dark = 0.299 * red + 0.587 * green + 0.114 * blue < 0.5
-        ax.text(c, r, format(v, fmt), ha="center", va="center", fontsize=8,
-                color="white" if dark else "black")
-    ax.set_xticks(range(values.shape[1]))
-    ax.set_yticks(range(values.shape[0]))
-    ax.set_xlabel("column")
-    ax.set_ylabel("row")
-    ax.set_title(title, fontsize=10)
-    ax.grid(False)
-    ax.figure.colorbar(im, ax=ax, fraction=0.046, pad=0.04, label=label)
-
-
-# --------------------------------------------------------------------------- grid policies
-
-
-def next_state_table(model: Any) -> np.ndarray:
-    """``next[s, a]`` of a deterministic model (raises if a transition is random)."""
-    P = np.asarray(model.P)
-    if not np.allclose(P.max(-1), 1.0):
-        raise ValueError("greedy paths need a deterministic model")
-    return P.argmax(-1)
-
-
-def greedy_path_lengths(model: Any, policies: np.ndarray, start: int) -> np.ndarray:
-    """Steps the greedy policy of each seed needs from ``start`` to a terminal state (-1: never).
-
-    ``policies`` is ``[n, S]``; deterministic models only.
-    """
-    nxt = next_state_table(model)
-    term = np.asarray(model.terminal)
-    n, S = policies.shape
-    s = np.full(n, start)
-    steps = np.full(n, -1)
-    for t in range(1, S + 1):  # a path longer than S states revisits one: it loops
-        s = nxt[s, policies[np.arange(n), s]]
-        done = term[s] & (steps < 0)
-        steps[done] = t
-    return steps
-
-
-def path_cells(model: Any, policy: np.ndarray, start: int) -> list[int]:
-    """States visited by one deterministic policy from ``start`` (stops at a terminal/loop)."""
-    nxt = next_state_table(model)
-    term = np.asarray(model.terminal)
-    cells, s = [start], start
-    while not term[s] and len(cells) <= len(policy):
-        s = int(nxt[s, policy[s]])
-        if s in cells:
-            break
-        cells.append(s)
-    return cells
-
-
-def majority_policy(policies: np.ndarray, n_actions: int) -> tuple[np.ndarray, np.ndarray]:
-    """Most common greedy action per state across seeds and the fraction of seeds choosing it."""
-    counts = np.stack([(policies == a).sum(0) for a in range(n_actions)], -1)
-    return counts.argmax(-1), counts.max(-1) / policies.shape[0]
-
-
-def plot_policy(
-    ax: plt.Axes,
-    env: Any,
-    policies: np.ndarray,
-    title: str,
-    *,
-    path: Sequence[int] = (),
-    optimal: np.ndarray | None = None,
-) -> None:
-    """Majority greedy arrow per cell, coloured by the fraction of seeds agreeing.
-
-    ``path`` cells get a black outline; ``optimal`` (``[S, A]`` bool) marks cells whose
-    majority action is not optimal with a red glyph.
-    """
-    rows, cols = env.grid_shape
-    act, frac = majority_policy(policies, env.n_actions)
-    im = ax.imshow(frac.reshape(rows, cols), cmap="Greens", vmin=0, vmax=1)
-    for s in range(rows * cols):
-        r, c = divmod(s, cols)
-        if s == env.goal_state:
-            ax.text(c, r, "G", ha="center", va="center", fontsize=14, weight="bold")
-            continue
-        bad = optimal is not None and not optimal[s, act[s]]
-        ax.text(c, r - 0.08, env.action_glyphs[act[s]], ha="center", va="center",
-                fontsize=15, weight="bold", color="red" if bad else "black")
-        ax.text(c, r + 0.3, f"{frac[s]:.0%}", ha="center", va="center", fontsize=7)
-    for s in path:
-        r, c = divmod(s, cols)
-        ax.add_patch(plt.Rectangle((c - 0.5, r - 0.5), 1, 1, fill=False, lw=2, ec="black"))
-    r0, c0 = divmod(env.start_state, cols)
-    ax.text(c0 - 0.42, r0 - 0.3, "S", fontsize=8, color="blue", weight="bold")
-    ax.set_xticks(range(cols))
-    ax.set_yticks(range(rows))
-    ax.set_title(title, fontsize=10)
-    plt.colorbar(im, ax=ax, fraction=0.046, pad=0.04, label="seeds agreeing")

@@ -20,7 +20,8 @@
 #
 # The preference flips where gamma^2 = 5 gamma^4, i.e. gamma* = 5^(-1/2) ~ 0.4472.
 #
-# Run: `python experiments/discounting.py [--seeds N] [--episodes N] [--out DIR]`.
+# Run: `python experiments/discounting.py [--seeds N] [--episodes N] [--out DIR] [--quick]`,
+# or open it as a notebook (see experiments/README.md).
 
 # %%
 from __future__ import annotations
@@ -28,25 +29,19 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
+import matplotlib.pyplot as plt
+import numpy as np
 
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from _common import (  # noqa: E402
-    finish,
-    new_report,
-    parse_args,
-    save_figure,
-    save_results,
-    set_plot_style,
-    verdict,
-)
+sys.path.insert(0, str(Path(__file__).resolve().parent if "__file__" in globals() else Path.cwd()))
+
+import _common as C  # noqa: E402
 
 import jaxgrid  # noqa: E402
 from jaxgrid import solvers  # noqa: E402
 
-set_plot_style()
+C.set_plot_style()
 
+DESCRIPTION = "Discounted value of delayed rewards and the patience test's crossover gamma."
 TABLE_GAMMAS = [0.5, 0.9, 0.95, 0.99, 1.0]
 DELAYS = [1, 5, 10, 50, 100]
 PATIENCE_GAMMAS = [0.5, 0.9, 0.99]
@@ -63,6 +58,15 @@ def compute_return(rewards, gamma: float) -> list[float]:
         G = r + gamma * G
         returns.insert(0, G)
     return returns
+
+
+# %% tags=["parameters"]
+QUICK = False  # True (or JAXGRID_QUICK=1): 64 lanes x 1 episode, in seconds
+
+# %%
+args = C.setup("discounting", DESCRIPTION, seeds=1000, episodes=1, quick=QUICK,
+               quick_size={"seeds": 64})
+report = C.new_report()
 
 
 # %% [markdown]
@@ -86,6 +90,9 @@ def delay_table() -> np.ndarray:
     print("steps until a reward is worth half: "
           + ", ".join(f"gamma={g}: {h:.1f}" for g, h in half.items()))
     return values
+
+
+values = delay_table()
 
 
 # %% [markdown]
@@ -121,6 +128,7 @@ def patience_tests(args, report) -> dict:
                     for g in PATIENCE_GAMMAS])
     closed = np.array([[g**2, 5 * g**4] for g in PATIENCE_GAMMAS])
     sim = np.empty_like(rec)
+    wall = 0.0
     for a in (0, 1):
         q0 = np.zeros((env.n_states, 2), np.float32)
         q0[:, a] = 1.0
@@ -130,7 +138,10 @@ def patience_tests(args, report) -> dict:
         d = res.discounted_returns  # (gamma, seed, episode)
         assert np.ptp(d, axis=(1, 2)).max() < 1e-6, "deterministic chain must not vary"
         sim[:, a] = d.mean(axis=(1, 2))
-        report["data"] += save_results(args.out, f"patience_option_{'AB'[a]}", res)
+        report["data"] += C.save_results(args.out, f"patience_option_{'AB'[a]}", res)
+        wall += res.wall_time
+    print(f"replayed options A and B at {len(PATIENCE_GAMMAS)} gammas x {args.seeds} lanes x "
+          f"{args.episodes} episode(s) in {wall:.1f} s")
     Q = np.asarray(solvers.value_iteration(model.P, model.R, model.terminal,
                                            np.array(PATIENCE_GAMMAS))[1])[:, 0]
     print("\n=== Patience Test ===")
@@ -142,6 +153,9 @@ def patience_tests(args, report) -> dict:
           f"{np.abs(rec - closed).max():.1e}, jaxgrid.train {np.abs(rec - sim).max():.1e}, "
           f"value iteration Q(start, .) {np.abs(rec - Q).max():.1e}")
     return {"rec": rec, "closed": closed, "sim": sim, "Q": Q, "model": model}
+
+
+pt = patience_tests(args, report)
 
 
 # %% [markdown]
@@ -175,7 +189,16 @@ def flip_point(model, n: int = 4001) -> dict:
     return {"grid": grid, "policy": pol, "gap": g_start, "flip": found, "flips_on_grid": flips}
 
 
-def plot(values: np.ndarray, flip: dict, pt: dict, out: Path, report) -> None:
+flip = flip_point(pt["model"])
+
+
+# %% [markdown]
+# Left: gamma^N against the delay, with the tutorial's table as dots. Right: the two
+# options' returns against gamma and the crossover.
+
+
+# %%
+def plot_discounting(values: np.ndarray, flip: dict, pt: dict, out: Path, report) -> None:
     fig, axes = plt.subplots(1, 2, figsize=(13, 4.8))
     ax = axes[0]
     n = np.arange(0, 101)
@@ -213,7 +236,14 @@ def plot(values: np.ndarray, flip: dict, pt: dict, out: Path, report) -> None:
     ax.set_ylabel("discounted return at t = 0")
     ax.set_title("Patience test (squares: tutorial's gammas, with the winner)")
     ax.legend(loc="upper left", fontsize=8)
-    report["figures"].append(save_figure(fig, out, "discounting"))
+    report["figures"].append(C.save_figure(fig, out, "discounting"))
+
+
+plot_discounting(values, flip, pt, args.out, report)
+report["data"] += C.save_results(
+    args.out, "discounting", delay_table=values, table_gammas=TABLE_GAMMAS, delays=DELAYS,
+    patience_gammas=PATIENCE_GAMMAS, patience_recursion=pt["rec"], patience_sim=pt["sim"],
+    gamma_grid=flip["grid"], policy=flip["policy"], flip=flip["flip"])
 
 
 # %% [markdown]
@@ -231,14 +261,14 @@ def verdicts(pt: dict, flip: dict, report) -> None:
     others = [["A" if a > b else "B" for a, b in pt[k]] for k in ("closed", "sim", "Q")]
     agree = all(w == winners for w in others)
     margin = np.abs(pt["rec"][:, 0] - pt["rec"][:, 1])
-    report["verdicts"].append(verdict(
+    report["verdicts"].append(C.verdict(
         "the tutorial's patience-test winners at gamma 0.5/0.9/0.99 "
         f"({'/'.join(winners)}) match closed form, simulation and value iteration",
         agree, "exact (deterministic)",
         f"smallest |G_A - G_B| = {margin.min():.4f} at "
         f"gamma={PATIENCE_GAMMAS[int(np.argmin(margin))]}"))
     shows = len(set(winners)) > 1 and winners[0] == "A"
-    report["verdicts"].append(verdict(
+    report["verdicts"].append(C.verdict(
         "the printed patience test shows the crossover (A at low gamma 0.5, B at "
         "high gamma)", shows, "exact (deterministic)",
         f"winners {'/'.join(winners)}; crossover at gamma*={flip['flip']:.4f} < 0.5, "
@@ -247,31 +277,13 @@ def verdicts(pt: dict, flip: dict, report) -> None:
     inner = (grid > 0) & (np.abs(grid - flip["flip"]) > 1e-3)
     ok = bool(np.all(pol[inner & (grid < flip["flip"])] == 0)
               and np.all(pol[inner & (grid > flip["flip"])] == 1))
-    report["verdicts"].append(verdict(
+    report["verdicts"].append(C.verdict(
         "impatient agents (low gamma) prefer the small-soon reward, patient ones "
         "(high gamma) the large-later one", ok, "exact (value iteration on 4001 gammas)",
         f"A optimal for 0 < gamma < {flip['flip']:.4f}, B above"))
 
 
+verdicts(pt, flip, report)
+
 # %%
-DESCRIPTION = "Discounted value of delayed rewards and the patience test's crossover gamma."
-
-
-def main(argv: list[str] | None = None) -> dict:
-    args = parse_args(argv, "discounting", DESCRIPTION, seeds=1000, episodes=1)
-    out = args.out
-    report = new_report()
-    values = delay_table()
-    pt = patience_tests(args, report)
-    flip = flip_point(pt["model"])
-    plot(values, flip, pt, out, report)
-    report["data"] += save_results(
-        out, "discounting", delay_table=values, table_gammas=TABLE_GAMMAS, delays=DELAYS,
-        patience_gammas=PATIENCE_GAMMAS, patience_recursion=pt["rec"], patience_sim=pt["sim"],
-        gamma_grid=flip["grid"], policy=flip["policy"], flip=flip["flip"])
-    verdicts(pt, flip, report)
-    return finish(args, report)
-
-
-if __name__ == "__main__":
-    main()
+report = C.finish(args, report)

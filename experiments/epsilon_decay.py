@@ -21,13 +21,13 @@
 # seed (common random numbers). The greedy test replays each learned table with learning
 # off (`learn=False`, epsilon=0, `q_init` = the learned tables).
 #
-# Run: `python experiments/epsilon_decay.py [--seeds N] [--episodes N] [--out DIR]`.
+# Run: `python experiments/epsilon_decay.py [--seeds N] [--episodes N] [--out DIR]
+# [--quick]`, or open it as a notebook (see experiments/README.md).
 
 # %%
 from __future__ import annotations
 
 import sys
-from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -39,35 +39,55 @@ sys.path.insert(0, str(Path(__file__).resolve().parent if "__file__" in globals(
 import _common as C  # noqa: E402
 
 import jaxgrid  # noqa: E402
-from jaxgrid import stats  # noqa: E402
+from jaxgrid import solvers, stats  # noqa: E402
+from jaxgrid.report import format_ci, format_rate  # noqa: E402
+from jaxgrid.report.figures import band  # noqa: E402
 
 ALPHA, GAMMA, MAX_STEPS = 0.1, 0.99, 100
 TEST_EPISODES = 100
 NAMES = ("fixed 0.1", "linear 1.0->0.01", "exponential 0.99^e", "fixed 0.5")
 DECAY, FIXED = (1, 2), (0, 3)
-OPTIMAL_RETURN = 1.0 - 0.01 * 5  # 6 steps: five -0.01 steps, then +1
+
+ENV = jaxgrid.make("simple")
+_M = ENV.model()
+#: The best expected undiscounted return within MAX_STEPS (finite-horizon DP, gamma=1):
+#: 0.95, the 6-step path (five -0.01 steps, then +1).
+OPTIMAL_RETURN = float(_M.start_value(np.asarray(
+    solvers.finite_horizon_value(_M.P, _M.R, _M.terminal, 1.0, MAX_STEPS)[0])))
 
 
 def schedules(n_episodes: int) -> list[Any]:
     return [0.1, f"linear:1.0:0.01:{n_episodes}", "exp:1.0:0.99", 0.5]
 
 
+# %% tags=["parameters"]
+QUICK = False  # True (or JAXGRID_QUICK=1): 100 seeds x 300 episodes, in seconds
+
+# %%
+args = C.setup("epsilon_decay", "Exercise 2: epsilon decay comparison", seeds=1000,
+               episodes=1000, quick=QUICK, quick_size={"seeds": 100, "episodes": 300})
+
+
 # %% [markdown]
 # ## 1. Training (one call, four schedules) and the greedy test
 
 # %%
-def train(args) -> tuple[jaxgrid.Result, jaxgrid.Result]:
-    res = jaxgrid.train(
-        "simple", alpha=ALPHA, gamma=GAMMA, epsilon=schedules(args.episodes),
-        n_episodes=args.episodes, max_steps=MAX_STEPS, n_seeds=args.seeds, seed=0,
-    )
-    S, A = res.q.shape[-2:]
-    test = jaxgrid.train(
-        "simple", alpha=ALPHA, gamma=GAMMA, epsilon=0.0, n_episodes=TEST_EPISODES,
-        max_steps=MAX_STEPS, n_seeds=res.q[..., 0, 0].size, seed=1,
-        q_init=res.q.reshape(-1, S, A), learn=False,
-    )
-    return res, test
+res = jaxgrid.train(
+    ENV, alpha=ALPHA, gamma=GAMMA, epsilon=schedules(args.episodes),
+    n_episodes=args.episodes, max_steps=MAX_STEPS, n_seeds=args.seeds, seed=0,
+)
+S, A = res.q.shape[-2:]
+test = jaxgrid.train(
+    ENV, alpha=ALPHA, gamma=GAMMA, epsilon=0.0, n_episodes=TEST_EPISODES,
+    max_steps=MAX_STEPS, n_seeds=res.q[..., 0, 0].size, seed=1,
+    q_init=res.q.reshape(-1, S, A), learn=False,
+)
+print(f"trained 4 schedules x {res.n_seeds} seeds x {res.n_episodes} episodes in "
+      f"{res.wall_time:.1f} s; greedy test in {test.wall_time:.1f} s")
+eps_table = np.stack([jaxgrid.schedules.parse(s).values(res.n_episodes)
+                      if isinstance(s, str) else np.full(res.n_episodes, s)
+                      for s in schedules(res.n_episodes)])
+test_returns = test.returns.reshape(4, res.n_seeds, -1).mean(-1)
 
 
 # %% [markdown]
@@ -86,39 +106,45 @@ def tables(res, test_returns, eps_table) -> None:
     rows = []
     for b in range(0, E - block + 1, block):
         rows.append([f"{b}-{b + block - 1}"]
-                    + [C.fmt_ci(*stats.mean_ci(res.returns[k, :, b:b + block].mean(-1)))
+                    + [format_ci(*stats.mean_ci(res.returns[k, :, b:b + block].mean(-1)))
                        for k in range(4)])
     C.print_table(f"Average reward per {block}-episode block ({res.n_seeds} seeds, mean "
                   "[95% CI])", ["episodes", *NAMES], rows)
     rows = [
         ["mean epsilon", *(f"{eps_table[k].mean():.3f}" for k in range(4))],
         ["total exploration actions",
-         *(C.fmt_ci(*stats.mean_ci(res.explore_counts[k]), 0) for k in range(4))],
-        ["total steps", *(C.fmt_ci(*stats.mean_ci(res.lengths[k].sum(-1)), 0) for k in range(4))],
+         *(format_ci(*stats.mean_ci(res.explore_counts[k]), 0) for k in range(4))],
+        ["total steps", *(format_ci(*stats.mean_ci(res.lengths[k].sum(-1)), 0) for k in range(4))],
         ["avg training reward (all)",
-         *(C.fmt_ci(*stats.mean_ci(res.returns[k].mean(-1))) for k in range(4))],
+         *(format_ci(*stats.mean_ci(res.returns[k].mean(-1))) for k in range(4))],
         [f"greedy test reward ({TEST_EPISODES} ep.)",
-         *(C.fmt_ci(*stats.mean_ci(test_returns[k])) for k in range(4))],
+         *(format_ci(*stats.mean_ci(test_returns[k])) for k in range(4))],
         ["greedy test optimal (0.95)",
-         *(C.fmt_rate(int(np.isclose(test_returns[k], OPTIMAL_RETURN, atol=1e-4).sum()),
+         *(format_rate(int(np.isclose(test_returns[k], OPTIMAL_RETURN, atol=1e-4).sum()),
                       res.n_seeds) for k in range(4))],
     ]
     C.print_table("Per schedule", ["quantity", *NAMES], rows)
 
 
+tables(res, test_returns, eps_table)
+
+# %%
 def plot_training(res, eps_table, out: Path) -> Path:
     E = res.n_episodes
     window = 20 if E >= 200 else max(1, E // 10)
     fig, axes = plt.subplots(1, 3, figsize=(16, 4.2), layout="constrained")
     for k, name in enumerate(NAMES):
         lc = stats.learning_curve(res.returns[k], axis_seed=0, window=window)
-        C.band(axes[0], lc.episodes, lc.mean, lc.lo, lc.hi, name)
-        C.band(axes[1], lc.episodes, lc.mean, lc.lo, lc.hi, name)
+        band(axes[0], lc.episodes, lc.mean, lc.lo, lc.hi, name)
+        band(axes[1], lc.episodes, lc.mean, lc.lo, lc.hi, name)
         axes[2].plot(np.arange(E), eps_table[k], label=name)
     axes[0].set_ylabel(f"reward per episode ({window}-episode blocks, 95% CI)")
     axes[0].set_title("training reward")
+    axes[0].axhline(OPTIMAL_RETURN, color="k", ls="--", lw=1,
+                    label=f"exact optimum {OPTIMAL_RETURN:.2f}")
     axes[1].set_ylim(0.85, 0.955)
-    axes[1].axhline(OPTIMAL_RETURN, color="k", ls=":", lw=1, label="optimum 0.95")
+    axes[1].axhline(OPTIMAL_RETURN, color="k", ls="--", lw=1,
+                    label=f"exact optimum {OPTIMAL_RETURN:.2f}")
     axes[1].set_title("zoom: 0.85-0.95")
     axes[2].set_ylabel("epsilon")
     axes[2].set_title("schedules")
@@ -129,6 +155,9 @@ def plot_training(res, eps_table, out: Path) -> Path:
     return C.save_figure(fig, out, "training_curves")
 
 
+figs = {"training": plot_training(res, eps_table, args.out)}
+
+# %%
 def plot_test(res, test_returns, out: Path) -> Path:
     fig, axes = plt.subplots(1, 3, figsize=(15, 4), layout="constrained")
     x = np.arange(4)
@@ -156,6 +185,9 @@ def plot_test(res, test_returns, out: Path) -> Path:
     return C.save_figure(fig, out, "comparison")
 
 
+figs["comparison"] = plot_test(res, test_returns, args.out)
+
+
 # %% [markdown]
 # ## 3. Verdicts
 #
@@ -179,8 +211,8 @@ def verdicts(res, test_returns, eps_table, figs) -> list[dict[str, Any]]:
     }
     out = []
     for metric, (data, fig) in metrics.items():
-        comps = [(d, f, C.compare_paired(data[d], data[f])) for d in DECAY for f in FIXED]
-        adj = C.holm([c["p_paired"] for _, _, c in comps])
+        comps = [(d, f, stats.compare_paired(data[d], data[f])) for d in DECAY for f in FIXED]
+        adj = stats.holm([c["p_paired"] for _, _, c in comps])
         rows = [[f"{NAMES[d]} vs {NAMES[f]}", f"{c['diff']:+.4f} [{c['lo']:+.4f}, {c['hi']:+.4f}]",
                  C.fmt_p(a), C.fmt_p(c["p_welch"]), C.fmt_p(c["p_mw"]), f"{c['dz']:+.2f}",
                  f"{c['poi']:.3f}"] for (d, f, c), a in zip(comps, adj, strict=True)]
@@ -213,25 +245,14 @@ def verdicts(res, test_returns, eps_table, figs) -> list[dict[str, Any]]:
     return out
 
 
+
+verdict_list = verdicts(res, test_returns, eps_table, figs)
+
+# %% [markdown]
+# ## 4. Saved data
+
 # %%
-def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
-    args = C.parse_args(argv, "epsilon_decay", "Exercise 2: epsilon decay comparison",
-                        seeds=1000, episodes=1000)
-    res, test = train(args)
-    print(f"trained 4 schedules x {res.n_seeds} seeds x {res.n_episodes} episodes in "
-          f"{res.wall_time:.1f} s; greedy test in {test.wall_time:.1f} s")
-    eps_table = np.stack([jaxgrid.schedules.parse(s).values(res.n_episodes)
-                          if isinstance(s, str) else np.full(res.n_episodes, s)
-                          for s in schedules(res.n_episodes)])
-    test_returns = test.returns.reshape(4, res.n_seeds, -1).mean(-1)
-    tables(res, test_returns, eps_table)
-    figs = {"training": plot_training(res, eps_table, args.out),
-            "comparison": plot_test(res, test_returns, args.out)}
-    out = verdicts(res, test_returns, eps_table, figs)
-    C.save_results(args.out, "epsilon_decay", res, greedy_test_returns=test_returns,
-                   epsilon=eps_table)
-    return C.finish(args, {"result": res, "test": test, "verdicts": out, "figures": figs})
-
-
-if __name__ == "__main__":
-    main(C.notebook_argv())
+C.save_results(args.out, "epsilon_decay", res, greedy_test_returns=test_returns,
+               epsilon=eps_table)
+report = C.finish(args, {"result": res, "test": test, "verdicts": verdict_list,
+                         "figures": figs})

@@ -21,7 +21,8 @@
 # Seeds are paired across epsilons: seed i of every setting uses the same random key
 # (common random numbers), so paired tests are valid and more powerful than unpaired ones.
 #
-# Run: `python experiments/exploration.py [--seeds N] [--episodes N] [--out DIR]`.
+# Run: `python experiments/exploration.py [--seeds N] [--episodes N] [--out DIR] [--quick]`,
+# or open it as a notebook (see experiments/README.md).
 
 # %%
 from __future__ import annotations
@@ -29,33 +30,32 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
+import matplotlib.pyplot as plt
+import numpy as np
 
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from _common import (  # noqa: E402
-    finish,
-    fmt_ci,
-    fmt_rate,
-    holm,
-    new_report,
-    parse_args,
-    print_table,
-    save_figure,
-    save_results,
-    set_plot_style,
-    sig,
-    verdict,
-)
+sys.path.insert(0, str(Path(__file__).resolve().parent if "__file__" in globals() else Path.cwd()))
+
+import _common as C  # noqa: E402
 
 import jaxgrid  # noqa: E402
 from jaxgrid import solvers, stats  # noqa: E402
+from jaxgrid.report import format_ci, format_rate  # noqa: E402
 
-set_plot_style()
+C.set_plot_style()
 
+DESCRIPTION = "Epsilon-greedy Q-learning for epsilon in {0, 0.1, 0.3, 1.0} across many seeds."
 EPSILONS = [0.0, 0.1, 0.3, 1.0]
 ALPHA, GAMMA, MAX_STEPS = 0.1, 0.99, 50
 ENV = jaxgrid.make("simple")
+
+# %% tags=["parameters"]
+QUICK = False  # True (or JAXGRID_QUICK=1): 64 seeds x 200 episodes, in seconds
+
+# %%
+args = C.setup("exploration", DESCRIPTION, seeds=1000, episodes=500, quick=QUICK,
+               quick_size={"seeds": 64, "episodes": 200})
+report = C.new_report()
+last = min(100, args.episodes)
 
 # %% [markdown]
 # ## Train every epsilon at once
@@ -89,8 +89,12 @@ def train_all(args, report, *, q_init: float = 0.0, epsilons=EPSILONS, n_seeds=N
     )
     print(f"trained {result.returns.shape[0]} x {result.n_seeds} agents (Q0={q_init}), "
           f"{result.total_steps:,} steps in {result.wall_time:.1f} s")
-    report["data"] += save_results(args.out, name, result)
+    report["data"] += C.save_results(args.out, name, result)
     return result
+
+
+optimum = optimal_start_return()
+result = train_all(args, report)
 
 
 # %% [markdown]
@@ -115,15 +119,18 @@ def summary_table(result, last: int, optimum: float) -> dict:
         k = int(is_opt[i].sum())
         rows.append([
             f"{eps:.1f}",
-            fmt_ci(*(c[i] for c in s["f"]), 4),
-            fmt_ci(*(c[i] for c in s["v"]), 2),
-            fmt_ci(*(c[i] for c in s["e"]), 1),
-            fmt_rate(k, n),
+            format_ci(*(c[i] for c in s["f"]), 4),
+            format_ci(*(c[i] for c in s["v"]), 2),
+            format_ci(*(c[i] for c in s["e"]), 1),
+            format_rate(k, n),
         ])
-    print_table(f"Exploration vs Exploitation (Q0={result.config['q_init']}; mean [95% CI] "
+    C.print_table(f"Exploration vs Exploitation (Q0={result.config['q_init']}; mean [95% CI] "
                 f"over {n} seeds)", ["eps", f"avg reward (last {last})", "states visited",
                                      "exploration actions", "greedy policy optimal"], rows)
     return s
+
+
+s = summary_table(result, last, optimum)
 
 
 # %% [markdown]
@@ -155,9 +162,17 @@ def plot_curves(result, optimum: float, out: Path, report) -> None:
     axes[1].set_ylim(0.85, 0.96)
     axes[1].legend(loc="lower right")
     axes[1].set_title("Zoom: last 200 episodes, epsilon < 1")
-    report["figures"].append(save_figure(fig, out, "learning_curves"))
+    report["figures"].append(C.save_figure(fig, out, "learning_curves"))
 
 
+plot_curves(result, optimum, args.out, report)
+
+
+# %% [markdown]
+# Last-100 reward and states visited per epsilon, with 95% CIs across seeds.
+
+
+# %%
 def plot_final(s: dict, optimum: float, out: Path, report) -> None:
     (m_f, lo_f, hi_f), (m_v, lo_v, hi_v) = s["f"], s["v"]
     fig, axes = plt.subplots(1, 3, figsize=(15, 4), gridspec_kw={"wspace": 0.35})
@@ -180,7 +195,10 @@ def plot_final(s: dict, optimum: float, out: Path, report) -> None:
         ax.set_xticklabels(labels[:k])
         ax.set_xlabel("epsilon")
         ax.set_ylabel(ylabel)
-    report["figures"].append(save_figure(fig, out, "final_reward_states"))
+    report["figures"].append(C.save_figure(fig, out, "final_reward_states"))
+
+
+plot_final(s, optimum, args.out, report)
 
 
 # %% [markdown]
@@ -196,20 +214,23 @@ def verdict_sweet_spot(s: dict, report, label: str = "") -> None:
     i01 = EPSILONS.index(0.1)
     others = [i for i in range(len(EPSILONS)) if i != i01]
     tests = [stats.paired_difference(final[i01], final[i], alternative="greater") for i in others]
-    p_adj = holm([t.pvalue for t in tests])
+    p_adj = stats.holm([t.pvalue for t in tests])
     print(f"\n{label}epsilon=0.1 vs others on last-100 reward (paired, one-sided H1: 0.1 better):")
     for i, t, pa in zip(others, tests, p_adj, strict=True):
-        print(f"  0.1 - {EPSILONS[i]}: diff = {fmt_ci(t.mean_diff, t.lo, t.hi, 4)}, "
+        print(f"  0.1 - {EPSILONS[i]}: diff = {format_ci(t.mean_diff, t.lo, t.hi, 4)}, "
               f"p(Holm) = {pa:.3g}, d_z = {t.cohens_dz:.2f}")
     worst = int(np.argmax(p_adj))
     t_w = tests[worst]
-    report["verdicts"].append(verdict(
+    report["verdicts"].append(C.verdict(
         f"{label}epsilon=0.1 is the sweet spot (best last-100 reward of {{0, 0.1, 0.3, 1.0}})",
         bool(np.all(p_adj < 0.05)),
         float(p_adj.max()),
         f"0.1 minus eps={EPSILONS[others[worst]]}: {t_w.mean_diff:+.4f} "
         f"[{t_w.lo:+.4f}, {t_w.hi:+.4f}]; best eps = {EPSILONS[int(np.argmax(s['f'][0]))]}",
     ))
+
+
+verdict_sweet_spot(s, report)
 
 
 # %% [markdown]
@@ -231,18 +252,21 @@ def verdict_greedy(s: dict, report, label: str = "") -> None:
           f"(epsilon=0.1: {s['v'][0][i1]:.2f}); {s['is_opt'][i0].mean():.1%} of its greedy "
           f"policies are optimal (epsilon=0.1: {s['is_opt'][i1].mean():.1%}).")
     no_var = "n/a (no variance: equal in every seed)"
-    report["verdicts"].append(verdict(
+    report["verdicts"].append(C.verdict(
         f"{label}epsilon=0 misses better strategies (lower last-100 reward than epsilon=0.1)",
-        sig(t_r.pvalue),
+        C.sig(t_r.pvalue),
         float(t_r.pvalue) if np.isfinite(t_r.pvalue) else no_var,
         f"eps0 - eps0.1 = {t_r.mean_diff:+.4f} [{t_r.lo:+.4f}, {t_r.hi:+.4f}]",
     ))
-    report["verdicts"].append(verdict(
+    report["verdicts"].append(C.verdict(
         f"{label}epsilon=0 visits fewer states than epsilon=0.1",
-        sig(t_s.pvalue),
+        C.sig(t_s.pvalue),
         float(t_s.pvalue) if np.isfinite(t_s.pvalue) else no_var,
         f"eps0 - eps0.1 = {t_s.mean_diff:+.2f} [{t_s.lo:+.2f}, {t_s.hi:+.2f}] states",
     ))
+
+
+verdict_greedy(s, report)
 
 
 # %% [markdown]
@@ -260,31 +284,12 @@ def verdict_greedy(s: dict, report, label: str = "") -> None:
 
 
 # %%
-DESCRIPTION = "Epsilon-greedy Q-learning for epsilon in {0, 0.1, 0.3, 1.0} across many seeds."
+ctrl = train_all(args, report, q_init=-1.0, epsilons=EPSILONS,
+                 n_seeds=max(2, args.seeds // 4), seed=1,
+                 name="exploration_pessimistic_control")
+s_ctrl = summary_table(ctrl, last, optimum)
+verdict_greedy(s_ctrl, report, label="control Q0=-1: ")
+verdict_sweet_spot(s_ctrl, report, label="control Q0=-1: ")
 
-
-def main(argv: list[str] | None = None) -> dict:
-    args = parse_args(argv, "exploration", DESCRIPTION, seeds=1000, episodes=500)
-    out = args.out
-    report = new_report()
-    last = min(100, args.episodes)
-    optimum = optimal_start_return()
-
-    result = train_all(args, report)
-    s = summary_table(result, last, optimum)
-    plot_curves(result, optimum, out, report)
-    plot_final(s, optimum, out, report)
-    verdict_sweet_spot(s, report)
-    verdict_greedy(s, report)
-
-    ctrl = train_all(args, report, q_init=-1.0, epsilons=EPSILONS,
-                     n_seeds=max(2, args.seeds // 4), seed=1,
-                     name="exploration_pessimistic_control")
-    s_ctrl = summary_table(ctrl, last, optimum)
-    verdict_greedy(s_ctrl, report, label="control Q0=-1: ")
-    verdict_sweet_spot(s_ctrl, report, label="control Q0=-1: ")
-    return finish(args, report)
-
-
-if __name__ == "__main__":
-    main()
+# %%
+report = C.finish(args, report)

@@ -20,8 +20,9 @@
 #    visitation, against the distance between two independent batches of the same random
 #    agent (the sampling-noise floor), paired by seed.
 #
-# Run: `python experiments/intro.py [--seeds N] [--episodes N] [--out DIR]`
-# (`--episodes`: training episodes of the trained agent, default 1000).
+# Run: `python experiments/intro.py [--seeds N] [--episodes N] [--out DIR] [--quick]`
+# (`--episodes`: training episodes of the trained agent, default 1000), or open it as a
+# notebook (see experiments/README.md).
 
 # %%
 from __future__ import annotations
@@ -29,32 +30,27 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
+import jax
+import jax.numpy as jnp
+import matplotlib.pyplot as plt
+import numpy as np
+from jax import lax
+from scipy import stats as sst
 
-import jax  # noqa: E402
-import jax.numpy as jnp  # noqa: E402
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from _common import (  # noqa: E402
-    finish,
-    fmt_ci,
-    grid_heatmap,
-    new_report,
-    parse_args,
-    save_figure,
-    save_results,
-    set_plot_style,
-    sig,
-    verdict,
-)
-from jax import lax  # noqa: E402
-from scipy import stats as sst  # noqa: E402
+sys.path.insert(0, str(Path(__file__).resolve().parent if "__file__" in globals() else Path.cwd()))
+
+import _common as C  # noqa: E402
 
 import jaxgrid  # noqa: E402
 from jaxgrid import solvers, stats  # noqa: E402
+from jaxgrid.report import format_ci, grids  # noqa: E402
 
-set_plot_style()
+C.set_plot_style()
 
+DESCRIPTION = (
+    "Grid-world quick test, rl_demo as a distribution, state visitation of "
+    "random vs trained agents."
+)
 ENV = jaxgrid.make("simple")
 PARAMS = ENV.default_params()
 SIZE, S, A = ENV.size, ENV.n_states, ENV.n_actions
@@ -62,7 +58,22 @@ DEMO_EPISODES, DEMO_STEPS = 3, 20
 TRAIN = {"epsilon": 0.2, "alpha": 0.1, "gamma": 0.99, "max_steps": 100}
 ROLLOUT_EPISODES, ROLLOUT_STEPS = 20, 100
 
+# %% tags=["parameters"]
+QUICK = False  # True (or JAXGRID_QUICK=1): 64 seeds, trained agent 200 episodes, in seconds
 
+# %%
+args = C.setup("intro", DESCRIPTION, seeds=1000, episodes=1000, quick=QUICK,
+               quick_size={"seeds": 64, "episodes": 200})
+report = C.new_report()
+
+
+# %% [markdown]
+# ## 1. The quick test
+# jaxgrid states are flat indices `row * 4 + col`; they are printed as (row, col) like the
+# tutorial. The reference is the tutorial's class, ported line by line.
+
+
+# %%
 class TutorialGrid:
     """The tutorial's ``SimpleGridWorld``, verbatim in behaviour (reference for checks)."""
 
@@ -91,13 +102,6 @@ class TutorialGrid:
         return self.state, -0.01, False
 
 
-# %% [markdown]
-# ## 1. The quick test
-# jaxgrid states are flat indices `row * 4 + col`; they are printed as (row, col) like the
-# tutorial.
-
-
-# %%
 def quick_test(report) -> None:
     key = jax.random.PRNGKey(0)
     obs, state = ENV.reset(key, PARAMS)
@@ -115,7 +119,7 @@ def quick_test(report) -> None:
     print(f"After down: {ours[2][0]}, reward={ours[2][1]}")
     same = all(tuple(o[0]) == tuple(t[0]) and (o[1] is None or abs(o[1] - t[1]) < 1e-6)
                for o, t in zip(ours, ref, strict=True))
-    report["verdicts"].append(verdict(
+    report["verdicts"].append(C.verdict(
         "jaxgrid's SimpleGridWorld reproduces the tutorial's quick test "
         "(start, right, down, rewards)", same, "exact (deterministic)",
         f"jaxgrid {[o[0] for o in ours]} vs tutorial {[t[0] for t in ref]}"))
@@ -127,17 +131,21 @@ def quick_test(report) -> None:
     print(f"Optimal undiscounted return from the start (value iteration, gamma=1): {best:.4f}; "
           f"a k-step path earns 1 - 0.01 (k - 1): k=6 -> {path_return[6]:.2f}, "
           f"k=100 -> {path_return[100]:.2f}")
-    report["verdicts"].append(verdict(
+    report["verdicts"].append(C.verdict(
         "the shortest path takes 6 steps and earns 1.0 - 0.05 = 0.95",
         bool(abs(best - 0.95) < 1e-5), "exact (value iteration)",
         f"V*(start) = {best:.4f}"))
+
+
+quick_test(report)
 
 
 # %% [markdown]
 # ## 2. `rl_demo`: three random episodes, as a distribution
 # The tutorial's own draw comes from `np.random.RandomState(42)` after `supervised_demo`
 # has used 200 normal draws; the port below replays it exactly. The seeds' version runs
-# the same three episodes for every seed.
+# the same three episodes for every seed: one `jaxgrid.train` call with learning off and
+# epsilon = 1.
 
 
 # %%
@@ -158,10 +166,20 @@ def tutorial_rl_demo() -> tuple[list[float], int]:
     return rewards, total
 
 
-def rl_demo(args, report) -> dict:
-    res = jaxgrid.train(ENV, epsilon=1.0, learn=False, n_episodes=DEMO_EPISODES,
-                        max_steps=DEMO_STEPS, n_seeds=args.seeds, seed=0)
-    report["data"] += save_results(args.out, "rl_demo_random", res)
+demo = jaxgrid.train(ENV, epsilon=1.0, learn=False, n_episodes=DEMO_EPISODES,
+                     max_steps=DEMO_STEPS, n_seeds=args.seeds, seed=0)
+print(f"ran {args.seeds} seeds x {DEMO_EPISODES} random episodes in {demo.wall_time:.1f} s")
+report["data"] += C.save_results(args.out, "rl_demo_random", demo)
+
+
+# %% [markdown]
+# The tutorial's printout for every seed, with 95% CIs, beside the exact expected 20-step
+# return of the uniform random policy (`solvers.finite_horizon_evaluation`); the verdict
+# tests the seeds' mean return against it.
+
+
+# %%
+def rl_demo_summary(res, args, report) -> dict:
     model = ENV.model()
     uniform = np.full((S, A), 1.0 / A)
     exact = float(model.start_value(np.asarray(solvers.finite_horizon_evaluation(
@@ -176,16 +194,16 @@ def rl_demo(args, report) -> dict:
     print(f"\n=== Reinforcement Learning (random agent, {args.seeds} seeds x "
           f"{DEMO_EPISODES} episodes of <= {DEMO_STEPS} steps) ===")
     print(f"Episodes run: {DEMO_EPISODES} per seed")
-    print(f"Total steps: {fmt_ci(*stats.mean_ci(total), 2)} (tutorial's draw: {tut_total})")
-    print(f"Episode reward: {fmt_ci(*stats.mean_ci(r.reshape(-1)), 4)} (exact expectation "
+    print(f"Total steps: {format_ci(*stats.mean_ci(total), 2)} (tutorial's draw: {tut_total})")
+    print(f"Episode reward: {format_ci(*stats.mean_ci(r.reshape(-1)), 4)} (exact expectation "
           f"{exact:.4f}); median {np.median(r):.2f}")
     print(f"P(reach the goal within {DEMO_STEPS} steps): "
-          f"{fmt_ci(*stats.mean_ci(reached.reshape(-1).astype(float)), 3)}")
+          f"{format_ci(*stats.mean_ci(reached.reshape(-1).astype(float)), 3)}")
     print(f"Rewards (tutorial's draw): {[f'{x:.2f}' for x in tut_rewards]}; percentiles of "
           "those rewards among all seeds' episodes: "
           f"{[f'{sst.percentileofscore(r.reshape(-1), x):.0f}%' for x in tut_rewards]}")
     t = sst.ttest_1samp(r.mean(axis=1), exact)
-    report["verdicts"].append(verdict(
+    report["verdicts"].append(C.verdict(
         "jaxgrid's random-agent episodes match the exact expected 20-step return",
         bool(t.pvalue >= 0.05), float(t.pvalue),
         f"MC {r.mean():.4f} vs exact {exact:.4f}"))
@@ -193,6 +211,10 @@ def rl_demo(args, report) -> dict:
             "tutorial_total": tut_total}
 
 
+d = rl_demo_summary(demo, args, report)
+
+
+# %%
 def plot_rl_demo(d: dict, out: Path, report) -> None:
     r = d["returns"].reshape(-1)
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.2))
@@ -217,11 +239,27 @@ def plot_rl_demo(d: dict, out: Path, report) -> None:
     ax.set_ylabel("seeds")
     ax.set_title("rl_demo's 'Total steps' across seeds")
     ax.legend()
-    report["figures"].append(save_figure(fig, out, "rl_demo_distribution"))
+    report["figures"].append(C.save_figure(fig, out, "rl_demo_distribution"))
+
+
+plot_rl_demo(d, args.out, report)
 
 
 # %% [markdown]
 # ## 3. Whose data? State visitation of a random vs a trained agent
+# First the trained agents: the tutorial's `QLearningDemo` setting for every seed, in one
+# `jaxgrid.train` call.
+
+# %%
+trained = jaxgrid.train(ENV, algo="q_learning", n_episodes=args.episodes,
+                        n_seeds=args.seeds, seed=0, **TRAIN)
+print(f"\ntrained {args.seeds} agents ({args.episodes} episodes, epsilon=0.2) in "
+      f"{trained.wall_time:.1f} s; mean return of the last 100 episodes "
+      f"{format_ci(*stats.mean_ci(trained.final_return(min(100, args.episodes))), 4)}")
+report["data"] += C.save_results(args.out, "trained_agents", trained)
+
+
+# %% [markdown]
 # A small jitted rollout (`vmap` over seeds and episodes, `lax.scan` over steps, the
 # environment's `transition` / `is_terminal`) counts every state the agent observes: the
 # start and each next state, i.e. the inputs its learning rule receives. Each seed's
@@ -261,13 +299,7 @@ def visitation(greedy: jax.Array, eps: jax.Array, keys: jax.Array) -> jax.Array:
     return per_episode(greedy, eps, keys).sum(axis=1)
 
 
-def visitation_study(args, report) -> dict:
-    trained = jaxgrid.train(ENV, algo="q_learning", n_episodes=args.episodes,
-                            n_seeds=args.seeds, seed=0, **TRAIN)
-    print(f"\ntrained {args.seeds} agents ({args.episodes} episodes, epsilon=0.2) in "
-          f"{trained.wall_time:.1f} s; mean return of the last 100 episodes "
-          f"{fmt_ci(*stats.mean_ci(trained.final_return(min(100, args.episodes))), 4)}")
-    report["data"] += save_results(args.out, "trained_agents", trained)
+def visitation_study(trained, args, report) -> dict:
     greedy = jnp.asarray(trained.greedy_policy(), jnp.int32)  # [seeds, S], first-max ties
     keys = jax.random.split(jax.random.PRNGKey(1), 3 * args.seeds * ROLLOUT_EPISODES)
     keys = keys.reshape(3, args.seeds, ROLLOUT_EPISODES, -1)
@@ -275,11 +307,22 @@ def visitation_study(args, report) -> dict:
     c_random = np.asarray(visitation(greedy, jnp.float32(1.0), keys[1]))
     c_random2 = np.asarray(visitation(greedy, jnp.float32(1.0), keys[2]))
     c_greedy = np.asarray(visitation(greedy, jnp.float32(0.0), keys[0]))
-    report["data"] += save_results(args.out, "visitation", trained=c_trained, random=c_random,
-                                   random_repeat=c_random2, greedy=c_greedy)
+    report["data"] += C.save_results(args.out, "visitation", trained=c_trained,
+                                     random=c_random, random_repeat=c_random2,
+                                     greedy=c_greedy)
     return {"trained": c_trained, "random": c_random, "random2": c_random2, "greedy": c_greedy}
 
 
+v = visitation_study(trained, args, report)
+
+
+# %% [markdown]
+# Shares of observed states per cell, and the test: the total-variation distance between
+# the trained and the random agent's visitation against the distance between the two
+# random samples, paired by seed (one-sided).
+
+
+# %%
 def frac(c: np.ndarray) -> np.ndarray:
     return c / c.sum(axis=-1, keepdims=True)
 
@@ -303,22 +346,26 @@ def visitation_report(v: dict, report) -> None:
                                for s in range(row * SIZE, (row + 1) * SIZE)))
     steps_r = v["random"].sum(1) / ROLLOUT_EPISODES
     steps_tr = v["trained"].sum(1) / ROLLOUT_EPISODES
-    print(f"states observed per episode: random {fmt_ci(*stats.mean_ci(steps_r), 1)}, "
-          f"trained {fmt_ci(*stats.mean_ci(steps_tr), 1)}")
+    print(f"states observed per episode: random {format_ci(*stats.mean_ci(steps_r), 1)}, "
+          f"trained {format_ci(*stats.mean_ci(steps_tr), 1)}")
     d_tr = tv(f_tr, f_r)
     d_noise = tv(f_r2, f_r)
     t = stats.paired_difference(d_tr, d_noise, alternative="greater")
     print(f"total-variation distance to the random agent's visitation: trained "
-          f"{fmt_ci(*stats.mean_ci(d_tr), 3)}, second random sample (noise floor) "
-          f"{fmt_ci(*stats.mean_ci(d_noise), 3)}")
-    report["verdicts"].append(verdict(
+          f"{format_ci(*stats.mean_ci(d_tr), 3)}, second random sample (noise floor) "
+          f"{format_ci(*stats.mean_ci(d_noise), 3)}")
+    report["verdicts"].append(C.verdict(
         "the data an RL agent sees depends on its actions (a trained agent's "
         "state distribution differs from a random agent's beyond sampling noise)",
-        bool(sig(t.pvalue) and t.mean_diff > 0), float(t.pvalue),
+        bool(C.sig(t.pvalue) and t.mean_diff > 0), float(t.pvalue),
         f"TV(trained, random) - TV(random, random') = {t.mean_diff:+.3f} "
         f"[{t.lo:+.3f}, {t.hi:+.3f}], d_z = {t.cohens_dz:.2f}"))
 
 
+visitation_report(v, report)
+
+
+# %%
 def plot_visitation(v: dict, out: Path, report) -> None:
     panels = [
         (frac(v["random"]), "Random agent (epsilon = 1)"),
@@ -328,35 +375,17 @@ def plot_visitation(v: dict, out: Path, report) -> None:
     vmax = max(p.mean(0).max() for p, _ in panels)
     fig, axes = plt.subplots(1, 3, figsize=(17, 5), gridspec_kw={"wspace": 0.35})
     for ax, (p, title) in zip(axes, panels, strict=True):
-        grid_heatmap(ax, p.mean(0).reshape(SIZE, SIZE), f"{title}\nmean over "
-                     f"{len(p)} seeds x {ROLLOUT_EPISODES} episodes", vmin=0, vmax=vmax,
-                     cmap="Blues", label="share of observed states")
+        grids.heatmap(ax, p.mean(0).reshape(SIZE, SIZE), f"{title}\nmean over "
+                      f"{len(p)} seeds x {ROLLOUT_EPISODES} episodes", vmin=0, vmax=vmax,
+                      cmap="Blues", label="share of observed states")
         ax.text(0, 0, "\n\nstart", ha="center", va="top", fontsize=7, color="C3")
         ax.text(SIZE - 1, SIZE - 1, "\n\ngoal", ha="center", va="top", fontsize=7, color="C3")
     fig.suptitle("Which states does the agent see? The data distribution depends on the "
                  "policy", fontsize=12)
-    report["figures"].append(save_figure(fig, out, "state_visitation"))
+    report["figures"].append(C.save_figure(fig, out, "state_visitation"))
 
+
+plot_visitation(v, args.out, report)
 
 # %%
-DESCRIPTION = (
-    "Grid-world quick test, rl_demo as a distribution, state visitation of "
-    "random vs trained agents."
-)
-
-
-def main(argv: list[str] | None = None) -> dict:
-    args = parse_args(argv, "intro", DESCRIPTION, seeds=1000, episodes=1000)
-    out = args.out
-    report = new_report()
-    quick_test(report)
-    d = rl_demo(args, report)
-    plot_rl_demo(d, out, report)
-    v = visitation_study(args, report)
-    visitation_report(v, report)
-    plot_visitation(v, out, report)
-    return finish(args, report)
-
-
-if __name__ == "__main__":
-    main()
+report = C.finish(args, report)

@@ -45,14 +45,15 @@
 # with `p_success` in {1.0, 0.8} as a sweep axis (p_success=1.0 has exactly the model of
 # "simple"; checked at run time), which halves the compilations.
 #
-# Run: `python experiments/landscape.py [--seeds N] [--episodes N] [--out DIR]`.
+# Run: `python experiments/landscape.py [--seeds N] [--episodes N] [--out DIR]
+# [--learners A,B] [--envs E,F] [--quick]`, or open it as a notebook (see
+# experiments/README.md).
 
 # %%
 from __future__ import annotations
 
 import sys
 import time
-from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
@@ -66,6 +67,8 @@ import _common as C  # noqa: E402
 
 import jaxgrid  # noqa: E402
 from jaxgrid import solvers, stats  # noqa: E402
+from jaxgrid.report import format_ci, format_rate  # noqa: E402
+from jaxgrid.report.figures import band  # noqa: E402
 
 GAMMA, EPSILON = 0.99, 0.1
 #: (learner, train() keywords, family). One setting per learner, known to learn the 4x4 grid.
@@ -90,6 +93,25 @@ WINDY_SEED_FACTOR, WINDY_SLOW_SEED_FACTOR, WINDY_EPISODE_FACTOR = 4, 2, 2
 MAX_STEPS = {"simple": 100, "stochastic": 100, "windy": 200}
 ENVS = ("simple", "stochastic", "windy")
 TARGET, WINDOW, LAST = 0.95, 20, 50
+
+
+def options(parser) -> None:
+    names = ",".join(a for a, _, _ in LEARNERS)
+    parser.add_argument("--learners", type=lambda t: t.split(","), default=names.split(","),
+                        help=f"comma list (default all: {names})")
+    parser.add_argument("--envs", type=lambda t: t.split(","), default=list(ENVS),
+                        help=f"comma list (default {','.join(ENVS)})")
+    parser.add_argument("--jobs", type=int, default=2,
+                        help="train calls run at once, overlapping JAX compilations (default 2)")
+
+
+# %% tags=["parameters"]
+QUICK = False  # True (or JAXGRID_QUICK=1): 128 seeds x 100 episodes, in seconds + compiling
+
+# %%
+args = C.setup("landscape", "eight tabular learners on three grid worlds", seeds=1024,
+               episodes=300, quick=QUICK, extra=options,
+               quick_size={"seeds": 128, "episodes": 100})
 
 
 # %% [markdown]
@@ -203,6 +225,14 @@ def train_all(args) -> tuple[dict[str, dict[str, Any]], dict[str, dict[str, floa
     return runs, wall, size
 
 
+
+size = sizes(args)
+print("Sizes (seeds x episodes): simple and stochastic "
+      + ", ".join(f"{a} {n}x{e}" for a, (n, e) in size["grid"].items())
+      + "; windy " + ", ".join(f"{a} {n}x{e}" for a, (n, e) in size["windy"].items()))
+print("training (one call per learner and group, compilation included):")
+runs, wall, size = train_all(args)
+
 # %% [markdown]
 # ## 3. Metrics per learner and environment
 
@@ -264,9 +294,9 @@ def print_tables(m, wall, size) -> None:
             g, lo, hi = d["gap_ci"]
             k = int((d["reach"] >= 0).sum())
             rows.append([rank, a, f"{n}x{ep}", f"{g:.3f} [{lo:.3f}, {hi:.3f}]",
-                         C.fmt_ci(*stats.mean_ci(d["greedy_gap"])),
-                         C.fmt_rate(k, len(d["reach"])), f"{np.median(d['episodes']):.0f}",
-                         C.fmt_ci(*stats.mean_ci(d["episodes"]), 1),
+                         format_ci(*stats.mean_ci(d["greedy_gap"])),
+                         format_rate(k, len(d["reach"])), f"{np.median(d['episodes']):.0f}",
+                         format_ci(*stats.mean_ci(d["episodes"]), 1),
                          f"{wall[group][a]:.1f}", ", ".join(ties) or "-"])
         C.print_table(
             f"{name}: ranking by final gap (G*={ref['opt']:.3f}, G_random={ref['rand']:.3f}, "
@@ -276,6 +306,14 @@ def print_tables(m, wall, size) -> None:
              "wall s" + (" (both grids)" if group == "grid" else ""), "tied (CI overlap)"],
             rows)
 
+
+
+m = metrics(runs, args)
+print_tables(m, wall, size)
+print(f"\nfinal gap = 1 - normalized return over the last {LAST} episodes (online, "
+      f"epsilon={EPSILON} exploration included for epsilon-greedy learners); greedy gap = "
+      "exact, of the final greedy policy; episodes to 95% = first episode whose trailing "
+      f"{WINDOW}-episode mean normalized return >= {TARGET} (never: n_episodes).")
 
 # %% [markdown]
 # ## 4. Figures
@@ -287,8 +325,9 @@ def plot_curves(m, name: str, out: Path) -> Path:
         score = m[name][algo]["score"]
         w = max(1, min(10, score.shape[-1] // 10))
         lc = stats.learning_curve(score, window=w)
-        C.band(ax, lc.episodes, lc.mean, lc.lo, lc.hi, label=algo,
+        band(ax, lc.episodes, lc.mean, lc.lo, lc.hi, label=algo,
                ls="-" if fam == "value" else "--")
+    ax.axhline(1.0, color="k", lw=1, ls="--", label="exact optimum")
     ax.axhline(TARGET, color="k", lw=0.8, ls=":", label=f"{TARGET:.0%} of optimum")
     ax.set_ylim(min(-0.05, ax.get_ylim()[0]), 1.05)
     ax.set_xlabel("episode")
@@ -320,6 +359,10 @@ def plot_gaps(m, out: Path) -> Path:
     return C.save_figure(fig, out, "final_gaps")
 
 
+figs = {f"curves_{n}": plot_curves(m, n, args.out) for n in m}
+figs["final_gaps"] = plot_gaps(m, args.out)
+
+
 # %% [markdown]
 # ## 5. Verdicts
 #
@@ -340,7 +383,7 @@ def verdicts(m, figs) -> list[dict[str, Any]]:
         ps.append(float(mw.pvalue))
         effects.append(f"{name}: median {np.median(d):.0f} vs {np.median(q):.0f} episodes, "
                        f"P(Q slower)={mw.cles:.2f}")
-    adj = C.holm(ps)
+    adj = stats.holm(ps)
     out.append(C.verdict(
         "model-based Dyna-Q is more sample-efficient than Q-learning (episodes to 95%)",
         all(p < C.ALPHA for p in adj), max(adj), "; ".join(effects),
@@ -358,7 +401,7 @@ def verdicts(m, figs) -> list[dict[str, Any]]:
                 pairs.append((name, v, g))
                 p_better.append(float(stats.mann_whitney(x, y, alternative="less").pvalue))
                 p_worse.append(float(stats.mann_whitney(x, y, alternative="greater").pvalue))
-    adj_b, adj_w = C.holm(p_better), C.holm(p_worse)
+    adj_b, adj_w = stats.holm(p_better), stats.holm(p_worse)
     n_b = sum(p < C.ALPHA for p in adj_b)
     n_w = sum(p < C.ALPHA for p in adj_w)
     per_env = []
@@ -380,41 +423,14 @@ def verdicts(m, figs) -> list[dict[str, Any]]:
     return out
 
 
+verdict_list = verdicts(m, figs)
+
+# %% [markdown]
+# ## 6. Saved data
+
 # %%
-def options(parser) -> None:
-    names = ",".join(a for a, _, _ in LEARNERS)
-    parser.add_argument("--learners", type=lambda t: t.split(","), default=names.split(","),
-                        help=f"comma list (default all: {names})")
-    parser.add_argument("--envs", type=lambda t: t.split(","), default=list(ENVS),
-                        help=f"comma list (default {','.join(ENVS)})")
-    parser.add_argument("--jobs", type=int, default=2,
-                        help="train calls run at once, overlapping JAX compilations (default 2)")
-
-
-def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
-    args = C.parse_args(argv, "landscape", "eight tabular learners on three grid worlds",
-                        seeds=1024, episodes=300, extra=options)
-    size = sizes(args)
-    print("Sizes (seeds x episodes): simple and stochastic "
-          + ", ".join(f"{a} {n}x{e}" for a, (n, e) in size["grid"].items())
-          + "; windy " + ", ".join(f"{a} {n}x{e}" for a, (n, e) in size["windy"].items()))
-    print("training (one call per learner and group, compilation included):")
-    runs, wall, size = train_all(args)
-    m = metrics(runs, args)
-    print_tables(m, wall, size)
-    print(f"\nfinal gap = 1 - normalized return over the last {LAST} episodes (online, "
-          f"epsilon={EPSILON} exploration included for epsilon-greedy learners); greedy gap = "
-          "exact, of the final greedy policy; episodes to 95% = first episode whose trailing "
-          f"{WINDOW}-episode mean normalized return >= {TARGET} (never: n_episodes).")
-    figs = {f"curves_{n}": plot_curves(m, n, args.out) for n in m}
-    figs["final_gaps"] = plot_gaps(m, args.out)
-    out = verdicts(m, figs)
-    C.save_results(args.out, "landscape", None, **{
-        f"{n}_{a}_{k}": m[n][a][k] for n in list(m) for a, _, _ in active(m)
-        for k in ("episodes", "gap", "greedy_gap")})
-    return C.finish(args, {"metrics": m, "verdicts": out, "figures": figs, "wall": wall,
-                           "sizes": size})
-
-
-if __name__ == "__main__":
-    main(C.notebook_argv())
+C.save_results(args.out, "landscape", None, **{
+    f"{n}_{a}_{k}": m[n][a][k] for n in list(m) for a, _, _ in active(m)
+    for k in ("episodes", "gap", "greedy_gap")})
+report = C.finish(args, {"metrics": m, "verdicts": verdict_list, "figures": figs,
+                         "wall": wall, "sizes": size})

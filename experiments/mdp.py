@@ -21,7 +21,8 @@
 # 4. verdict on "with high gamma (patient agent), the risky approach is worth it ... With
 #    low gamma (impatient agent), the safe path wins".
 #
-# Run: `python experiments/mdp.py [--seeds N] [--episodes N] [--out DIR]`.
+# Run: `python experiments/mdp.py [--seeds N] [--episodes N] [--out DIR] [--quick]`, or open
+# it as a notebook (see experiments/README.md).
 
 # %%
 from __future__ import annotations
@@ -31,28 +32,24 @@ import sys
 import warnings
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
+import matplotlib.pyplot as plt
+import numpy as np
+from scipy.stats import ttest_1samp
 
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from _common import (  # noqa: E402
-    finish,
-    fmt_ci,
-    new_report,
-    parse_args,
-    print_table,
-    save_figure,
-    save_results,
-    set_plot_style,
-    verdict,
-)
-from scipy.stats import ttest_1samp  # noqa: E402
+sys.path.insert(0, str(Path(__file__).resolve().parent if "__file__" in globals() else Path.cwd()))
+
+import _common as C  # noqa: E402
 
 import jaxgrid  # noqa: E402
 from jaxgrid import solvers, stats  # noqa: E402
+from jaxgrid.report import format_ci  # noqa: E402
 
-set_plot_style()
+C.set_plot_style()
 
+DESCRIPTION = (
+    "ExplicitMDP: Monte Carlo vs exact policy values and the gamma where "
+    "the optimal policy switches."
+)
 ENV = jaxgrid.make("explicit")
 MODEL = ENV.model()
 SAFE, RISKY = 0, 1
@@ -65,8 +62,24 @@ POLICIES = {  # action in states 0, 1, 2 (the goal's entry is never used)
 NAMES = list(POLICIES)
 ONE_HOT = np.eye(2)[np.array(list(POLICIES.values()))]  # (policy, S, A)
 GAMMA_TUTORIAL, GAMMA_LOW, HORIZON = 0.9, 0.3, 20
+GRID = np.linspace(0.0, 0.999, 2001)
+
+# %% tags=["parameters"]
+QUICK = False  # True (or JAXGRID_QUICK=1): 64 seeds x 1000 episodes, in seconds
+
+# %%
+args = C.setup("mdp", DESCRIPTION, seeds=1000, episodes=1000, quick=QUICK,
+               quick_size={"seeds": 64})
+report = C.new_report()
 
 
+# %% [markdown]
+# ## Exact values of the four policies
+# `solvers.policy_evaluation` (infinite horizon) and `solvers.finite_horizon_evaluation`
+# (the 20 steps the simulation plays), batched over gamma.
+
+
+# %%
 def exact_values(gamma, horizon: int | None = None) -> np.ndarray:
     """Exact V^pi(start) of the four policies: [..., policy] for gamma [...]."""
     g = np.asarray(gamma, dtype=float)
@@ -79,7 +92,6 @@ def exact_values(gamma, horizon: int | None = None) -> np.ndarray:
     return MODEL.start_value(np.asarray(V))
 
 
-GRID = np.linspace(0.0, 0.999, 2001)
 _TABLE_GAMMAS = np.array([GAMMA_TUTORIAL, GAMMA_LOW])
 _EXACT: dict[str, np.ndarray] = {}
 
@@ -107,7 +119,7 @@ def exact_at(gamma: float, horizon: int | None = None) -> np.ndarray:
 
 # %%
 def simulate(args, report) -> dict[str, np.ndarray]:
-    per_seed = {}
+    per_seed, wall = {}, 0.0
     for name, q in zip(NAMES, ONE_HOT, strict=True):
         res = jaxgrid.train(
             ENV, epsilon=0.0, gamma=[GAMMA_TUTORIAL, GAMMA_LOW], q_init=q, learn=False,
@@ -115,8 +127,22 @@ def simulate(args, report) -> dict[str, np.ndarray]:
         )
         assert res.explore_counts.max() == 0  # epsilon = 0: the fixed policy only
         per_seed[name] = res.discounted_returns.mean(axis=-1)  # (gamma, seed)
-        report["data"] += save_results(args.out, f"mc_{name.lower().replace(' ', '_')}", res)
+        report["data"] += C.save_results(args.out, f"mc_{name.lower().replace(' ', '_')}", res)
+        wall += res.wall_time
+    print(f"simulated {len(NAMES)} policies x 2 gammas x {args.seeds} seeds x {args.episodes} "
+          f"episodes in {wall:.1f} s")
     return per_seed
+
+
+per_seed = simulate(args, report)
+
+
+# %% [markdown]
+# Each policy's average return per seed beside the exact values; the p-value tests the
+# Monte Carlo mean against the exact 20-step value.
+
+
+# %%
 
 
 def mc_table(per_seed: dict, args) -> None:
@@ -132,9 +158,9 @@ def mc_table(per_seed: dict, args) -> None:
                 p_text = f"deterministic (|diff| {abs(m - ex20[k]):.0e})"
             else:
                 p_text = f"{ttest_1samp(x, ex20[k]).pvalue:.3f}"
-            rows.append([name, fmt_ci(m, lo, hi, 4), f"[{q025:.2f}, {q975:.2f}]",
+            rows.append([name, format_ci(m, lo, hi, 4), f"[{q025:.2f}, {q975:.2f}]",
                          f"{ex20[k]:.4f}", f"{exinf[k]:.4f}", p_text])
-        print_table(f"MDP Policy Comparison (gamma={gamma}; {args.seeds} seeds x "
+        C.print_table(f"MDP Policy Comparison (gamma={gamma}; {args.seeds} seeds x "
                     f"{args.episodes} episodes of <= {HORIZON} steps)",
                     ["policy", "avg return, mean [95% CI]", "one run (95% range)",
                      f"exact {HORIZON}-step", "exact infinite", "p (MC = exact)"], rows)
@@ -142,6 +168,10 @@ def mc_table(per_seed: dict, args) -> None:
           "p tests the MC mean against the exact 20-step value.)")
 
 
+mc_table(per_seed, args)
+
+
+# %%
 def plot_mc(per_seed: dict, out: Path, report) -> None:
     fig, axes = plt.subplots(2, 4, figsize=(16, 6.5), gridspec_kw={"hspace": 0.55})
     for gi, gamma in enumerate((GAMMA_TUTORIAL, GAMMA_LOW)):
@@ -164,9 +194,13 @@ def plot_mc(per_seed: dict, out: Path, report) -> None:
             ax.set_xlabel("average return of one run")
             ax.set_ylabel("seeds")
             ax.legend(fontsize=7, loc="upper left")
-    fig.suptitle(f"The tutorial's simulation (1000 episodes, <= {HORIZON} steps) repeated for "
+    fig.suptitle(f"The tutorial's simulation ({args.episodes} episodes, <= {HORIZON} steps) "
+                 "repeated for "
                  f"{len(x)} seeds: spread of the printed number", y=0.99)
-    report["figures"].append(save_figure(fig, out, "mc_returns"))
+    report["figures"].append(C.save_figure(fig, out, "mc_returns"))
+
+
+plot_mc(per_seed, args.out, report)
 
 
 # %% [markdown]
@@ -262,6 +296,11 @@ def print_switch(sw: dict) -> None:
     print(f"  'Always safe' optimal for any gamma on the grid: {bool(ever_safe)}")
 
 
+sw = switch_points()
+print_switch(sw)
+
+
+# %%
 def plot_switch(sw: dict, out: Path, report) -> None:
     g = sw["gammas"]
     fig, ax = plt.subplots(figsize=(9, 5.5))
@@ -283,7 +322,11 @@ def plot_switch(sw: dict, out: Path, report) -> None:
     ax.set_ylabel("V(start), exact, infinite horizon (log scale)")
     ax.set_title("ExplicitMDP: value of each policy from the start vs gamma")
     ax.legend(loc="upper left", fontsize=8)
-    report["figures"].append(save_figure(fig, out, "value_vs_gamma"))
+    report["figures"].append(C.save_figure(fig, out, "value_vs_gamma"))
+
+
+plot_switch(sw, args.out, report)
+report["data"] += C.save_results(args.out, "switch", **{k: np.asarray(v) for k, v in sw.items()})
 
 
 # %% [markdown]
@@ -314,12 +357,12 @@ def verdicts(per_seed: dict, sw: dict, report) -> None:
               f"(MC {per_seed['Always safe'][gi].mean():.3f}, exact {ex[safe]:.3f}): "
               f"Welch t = {t.statistic:.1f}, p = {t.pvalue:.3g}, Hedges g = {t.hedges_g:.1f}")
     best, t = results[GAMMA_TUTORIAL]
-    report["verdicts"].append(verdict(
+    report["verdicts"].append(C.verdict(
         "high gamma (0.9): the risky approach is worth it",
         bool(t.mean_diff > 0 and t.pvalue < 0.05), float(t.pvalue),
         f"{NAMES[best]} - Always safe = {t.mean_diff:+.3f}"))
     best, t = results[GAMMA_LOW]
-    report["verdicts"].append(verdict(
+    report["verdicts"].append(C.verdict(
         "low gamma (0.3): the safe path wins",
         bool(t.mean_diff < 0 and t.pvalue < 0.05), float(t.pvalue),
         f"Always safe - {NAMES[best]} = {-t.mean_diff:+.3f}"))
@@ -331,34 +374,14 @@ def verdicts(per_seed: dict, sw: dict, report) -> None:
           f"optimal first action is {'risky' if risky_start_low else 'mixed'}; above it, "
           f"{'safe' if safe_start_high else 'mixed'} (then risky in state 1). The direction "
           "is the reverse of the claim: the impatient agent grabs the risky +5 now.")
-    report["verdicts"].append(verdict(
+    report["verdicts"].append(C.verdict(
         "the optimal policy switches from safe (low gamma) to risky (high gamma)",
         bool(not risky_start_low), "exact (value iteration over the gamma grid)",
         f"risky first action for all gamma < {sw['switch'][0]:.4f}, safe first above; "
         "'always safe' never optimal"))
 
 
+verdicts(per_seed, sw, report)
+
 # %%
-DESCRIPTION = (
-    "ExplicitMDP: Monte Carlo vs exact policy values and the gamma where "
-    "the optimal policy switches."
-)
-
-
-def main(argv: list[str] | None = None) -> dict:
-    args = parse_args(argv, "mdp", DESCRIPTION, seeds=1000, episodes=1000)
-    out = args.out
-    report = new_report()
-    per_seed = simulate(args, report)
-    mc_table(per_seed, args)
-    plot_mc(per_seed, out, report)
-    sw = switch_points()
-    print_switch(sw)
-    plot_switch(sw, out, report)
-    report["data"] += save_results(out, "switch", **{k: np.asarray(v) for k, v in sw.items()})
-    verdicts(per_seed, sw, report)
-    return finish(args, report)
-
-
-if __name__ == "__main__":
-    main()
+report = C.finish(args, report)

@@ -17,13 +17,13 @@
 # * the fraction of seeds whose greedy path from the start reaches the goal in the
 #   optimal 6 steps (6 steps = every move is right or down).
 #
-# Run: `python experiments/q_learning_demo.py [--seeds N] [--episodes N] [--out DIR]`.
+# Run: `python experiments/q_learning_demo.py [--seeds N] [--episodes N] [--out DIR]
+# [--quick]`, or open it as a notebook (see experiments/README.md).
 
 # %%
 from __future__ import annotations
 
 import sys
-from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -36,11 +36,20 @@ import _common as C  # noqa: E402
 
 import jaxgrid  # noqa: E402
 from jaxgrid import solvers, stats  # noqa: E402
+from jaxgrid.report import format_ci, format_rate, grids  # noqa: E402
+from jaxgrid.report.figures import band, majority_policy  # noqa: E402
 
 ALPHA, GAMMA, EPSILON, MAX_STEPS = 0.1, 0.99, 0.2, 100
 BLOCKS = (0, 100, 300, 500, 900)
 #: A claim about "the" learned agent holds when at least this fraction of seeds shows it.
 RATE = 0.9
+
+# %% tags=["parameters"]
+QUICK = False  # True (or JAXGRID_QUICK=1): 100 seeds x 300 episodes, in seconds
+
+# %%
+args = C.setup("q_learning_demo", "QLearningDemo across seeds", seeds=1000, episodes=1000,
+               quick=QUICK, quick_size={"seeds": 100, "episodes": 300})
 
 
 # %% [markdown]
@@ -51,23 +60,34 @@ RATE = 0.9
 # greedy policy averages more than the optimal 6 steps during training.
 
 # %%
-def train(args) -> jaxgrid.Result:
-    return jaxgrid.train(
-        "simple", alpha=ALPHA, gamma=GAMMA, epsilon=EPSILON, n_episodes=args.episodes,
-        max_steps=MAX_STEPS, n_seeds=args.seeds, seed=0,
-    )
+env = jaxgrid.make("simple")
+res = jaxgrid.train(
+    env, alpha=ALPHA, gamma=GAMMA, epsilon=EPSILON, n_episodes=args.episodes,
+    max_steps=MAX_STEPS, n_seeds=args.seeds, seed=0,
+)
+print(f"trained {res.n_seeds} seeds x {res.n_episodes} episodes in {res.wall_time:.1f} s "
+      f"({res.total_steps / res.wall_time / 1e6:.1f} M steps/s)")
 
 
+# %%
 def progress_table(res: jaxgrid.Result) -> None:
     rows = []
     for i in BLOCKS:
         if i >= res.n_episodes:
             continue
         j = min(i + 100, res.n_episodes)
-        rows.append([f"{i}-{j - 1}", C.fmt_ci(*stats.mean_ci(res.returns[:, i:j].mean(-1))),
-                     C.fmt_ci(*stats.mean_ci(res.lengths[:, i:j].mean(-1)), 2)])
+        rows.append([f"{i}-{j - 1}", format_ci(*stats.mean_ci(res.returns[:, i:j].mean(-1))),
+                     format_ci(*stats.mean_ci(res.lengths[:, i:j].mean(-1)), 2)])
     C.print_table(f"Q-learning training ({res.n_seeds} seeds, mean [95% CI])",
                   ["episodes", "avg reward", "avg steps"], rows)
+
+
+def best_return(env) -> float:
+    """The exact optimum of the plotted reward: the best expected undiscounted return within
+    ``MAX_STEPS`` steps from the start (finite-horizon DP, gamma=1)."""
+    m = env.model()
+    V, _, _ = solvers.finite_horizon_value(m.P, m.R, m.terminal, 1.0, MAX_STEPS)
+    return float(m.start_value(np.asarray(V)))
 
 
 def plot_learning(res: jaxgrid.Result, out: Path) -> Path:
@@ -76,20 +96,27 @@ def plot_learning(res: jaxgrid.Result, out: Path) -> Path:
     for ax, data, label in ((axes[0], res.returns, "reward per episode"),
                             (axes[1], res.lengths, "steps per episode")):
         lc = stats.learning_curve(data, axis_seed=0, window=window)
-        C.band(ax, lc.episodes + 1, lc.mean, lc.lo, lc.hi,
+        band(ax, lc.episodes + 1, lc.mean, lc.lo, lc.hi,
                f"mean of {res.n_seeds} seeds, 95% CI")
         for b in BLOCKS:
-            ax.axvspan(b + 1, b + 101, color="grey", alpha=0.1, lw=0)
+            if b < res.n_episodes:
+                ax.axvspan(b + 1, min(b + 101, res.n_episodes), color="grey", alpha=0.1, lw=0)
         ax.set_xscale("log")
         ax.set_xlabel("episode (log scale, 1 = first)")
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
+    axes[0].axhline(best_return(env), color="k", ls="--", lw=1,
+                    label=f"exact optimum {best_return(env):.2f}")
     axes[1].axhline(6, color="k", ls=":", label="optimal path (6 steps)")
     axes[1].set_ylim(0, None)
     axes[1].legend(fontsize=8)
     axes[0].legend(fontsize=8, loc="lower right")
     fig.suptitle("QLearningDemo learning curve (shaded columns: the table's blocks)")
     return C.save_figure(fig, out, "learning_curve")
+
+
+progress_table(res)
+figs = {"learning": plot_learning(res, args.out)}
 
 
 # %% [markdown]
@@ -112,15 +139,15 @@ def optimum(env) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 def plot_policy(env, res, steps, optimal, out: Path) -> Path:
     pol = res.greedy_policy()
-    major, _ = C.majority_policy(pol, env.n_actions)
-    path = C.path_cells(env.model(), major, env.start_state)
+    major, _ = majority_policy(pol, env.n_actions)
+    path = grids.path_cells(env.model(), major, env.start_state)
     fig, axes = plt.subplots(1, 3, figsize=(15, 4.2), layout="constrained",
                              width_ratios=[1, 1, 0.9])
-    C.plot_policy(axes[0], env, pol, f"majority greedy action ({res.n_seeds} seeds)",
+    grids.policy_arrows(axes[0], env, pol, f"majority greedy action ({res.n_seeds} seeds)",
                   path=path, optimal=optimal)
     good = optimal[np.arange(env.n_states), pol].mean(0)
     good[env.goal_state] = np.nan
-    C.grid_heatmap(axes[1], good.reshape(env.grid_shape),
+    grids.heatmap(axes[1], good.reshape(env.grid_shape),
                    "fraction of seeds whose greedy action is optimal", vmin=0, vmax=1,
                    fmt=".0%", label="fraction of seeds", nan_text="G")
     bins = np.arange(-1, max(8, steps.max()) + 2) - 0.5
@@ -135,6 +162,24 @@ def plot_policy(env, res, steps, optimal, out: Path) -> Path:
                  "action not optimal)")
     return C.save_figure(fig, out, "policy")
 
+
+
+V, Q, optimal = optimum(env)
+pol = res.greedy_policy()
+steps = grids.greedy_path_lengths(env.model(), pol, env.start_state)
+major, frac = majority_policy(pol, env.n_actions)
+rows, cols = env.grid_shape
+print("\nLearned policy (majority greedy action across seeds, % agreeing):")
+for r in range(rows):
+    print("  " + " ".join(
+        "   G    " if r * cols + c == env.goal_state
+        else f" {env.action_glyphs[major[r * cols + c]]} {frac[r * cols + c]:4.0%} "
+        for c in range(cols)))
+lengths = np.where(steps < 0, np.nan, steps)
+print(f"\nGreedy path from the start: {format_rate(int((steps == 6).sum()), res.n_seeds)} "
+      f"of seeds reach the goal in the optimal 6 steps; {(steps < 0).mean():.1%} never reach "
+      f"it; mean length {np.nanmean(lengths):.2f}")
+figs["policy"] = plot_policy(env, res, steps, optimal, args.out)
 
 # %% [markdown]
 # ## 3. Max-Q map beside Q*
@@ -167,17 +212,26 @@ def plot_values(env, res, V, out: Path) -> Path:
     fig, axes = plt.subplots(1, 3, figsize=(14, 4), layout="constrained")
     lo, hi = min(learned[:-1].min(), V[:-1].min()), 1.0
     shape = env.grid_shape
-    C.grid_heatmap(axes[0], learned.reshape(shape),
+    grids.heatmap(axes[0], learned.reshape(shape),
                    f"learned max_a Q, mean of {res.n_seeds} seeds", vmin=lo, vmax=hi)
-    C.grid_heatmap(axes[1], V.reshape(shape), "Q* (value iteration): max_a Q*", vmin=lo,
+    grids.heatmap(axes[1], V.reshape(shape), "Q* (value iteration): max_a Q*", vmin=lo,
                    vmax=hi)
     bias = learned - V
     big = float(np.abs(bias).max()) or 1.0
-    C.grid_heatmap(axes[2], bias.reshape(shape), "learned - Q* (negative: under-learned)",
+    grids.heatmap(axes[2], bias.reshape(shape), "learned - Q* (negative: under-learned)",
                    vmin=-big, vmax=big, fmt="+.3f", cmap="RdBu")
     fig.suptitle("Max-Q per state; goal is terminal (0). Rarely visited corners stay low.")
     return C.save_figure(fig, out, "q_values")
 
+
+
+maxq = res.q.max(-1)
+print("\nQ-values (max per state): learned mean across seeds  |  Q*")
+for r in range(rows):
+    sl = slice(r * cols, (r + 1) * cols)
+    print("  " + " ".join(f"{v:7.3f}" for v in maxq[:, sl].mean(0)) + "  |  "
+          + " ".join(f"{v:7.3f}" for v in V[sl]))
+figs["q_values"] = plot_values(env, res, V, args.out)
 
 # %% [markdown]
 # ## 4. Verdicts
@@ -194,10 +248,10 @@ def verdicts(env, res, steps, optimal, figs) -> list[dict[str, Any]]:
     on_opt = optimal[np.arange(env.n_states), pol][:, :-1].mean(-1)
     out.append(C.verdict(
         "arrows point right and down along the optimal path (greedy path = 6 steps)",
-        k / n >= RATE and C.rate_test(k, n, RATE) < C.ALPHA, C.rate_test(k, n, RATE),
-        f"{C.fmt_rate(k, n)} of seeds",
+        k / n >= RATE and stats.rate_test(k, n, RATE) < C.ALPHA, stats.rate_test(k, n, RATE),
+        f"{format_rate(k, n)} of seeds",
         why=f"threshold {RATE:.0%} of seeds; over all 15 non-goal cells the greedy action "
-            f"is Q*-optimal in {C.fmt_ci(*stats.mean_ci(on_opt))} of cells per seed",
+            f"is Q*-optimal in {format_ci(*stats.mean_ci(on_opt))} of cells per seed",
         figure=figs["policy"]))
 
     maxq = res.q.max(-1)
@@ -208,7 +262,7 @@ def verdicts(env, res, steps, optimal, figs) -> list[dict[str, Any]]:
     path_ok = np.zeros(n, bool)
     model = env.model()
     for i in range(n):
-        cells = C.path_cells(model, pol[i], env.start_state)
+        cells = grids.path_cells(model, pol[i], env.start_state)
         vals = maxq[i, [c for c in cells if c != env.goal_state]]
         path_ok[i] = cells[-1] == env.goal_state and bool(np.all(np.diff(vals) > 0))
     near = np.argmax(maxq[:, :-1], -1)
@@ -218,8 +272,8 @@ def verdicts(env, res, steps, optimal, figs) -> list[dict[str, Any]]:
     kn = int(near_ok.sum())
     out.append(C.verdict(
         "Q-values are highest next to the goal",
-        kn / n >= RATE and C.rate_test(kn, n, RATE) < C.ALPHA, C.rate_test(kn, n, RATE),
-        f"{C.fmt_rate(kn, n)} of seeds have their largest max-Q in a cell next to the goal",
+        kn / n >= RATE and stats.rate_test(kn, n, RATE) < C.ALPHA, stats.rate_test(kn, n, RATE),
+        f"{format_rate(kn, n)} of seeds have their largest max-Q in a cell next to the goal",
         figure=figs["q_values"]))
     kg, kp = int(grid_ok.sum()), int(path_ok.sum())
     worst = np.argsort(ok_pairs.mean(0))[:2]
@@ -228,57 +282,25 @@ def verdicts(env, res, steps, optimal, figs) -> list[dict[str, Any]]:
         f"{ok_pairs[:, w].mean():.0%}" for w in worst)
     out.append(C.verdict(
         "Q-values decrease smoothly toward the start (whole grid)",
-        kg / n >= RATE and C.rate_test(kg, n, RATE) < C.ALPHA, C.rate_test(kg, n, RATE),
-        f"{C.fmt_rate(kg, n)} of seeds monotone over all {len(pairs)} neighbour pairs; "
-        f"{C.fmt_ci(*stats.mean_ci(ok_pairs.mean(-1)))} of pairs per seed",
+        kg / n >= RATE and stats.rate_test(kg, n, RATE) < C.ALPHA, stats.rate_test(kg, n, RATE),
+        f"{format_rate(kg, n)} of seeds monotone over all {len(pairs)} neighbour pairs; "
+        f"{format_ci(*stats.mean_ci(ok_pairs.mean(-1)))} of pairs per seed",
         why=f"weakest pairs: {worst_txt}; cells off the greedy path are rarely visited with "
             "epsilon=0.2, so their values stay below Q* (see the learned - Q* panel)",
         figure=figs["q_values"]))
     out.append(C.verdict(
         "Q-values decrease smoothly toward the start (along the agent's greedy path)",
-        kp / n >= RATE and C.rate_test(kp, n, RATE) < C.ALPHA, C.rate_test(kp, n, RATE),
-        f"{C.fmt_rate(kp, n)} of seeds", figure=figs["q_values"]))
+        kp / n >= RATE and stats.rate_test(kp, n, RATE) < C.ALPHA, stats.rate_test(kp, n, RATE),
+        f"{format_rate(kp, n)} of seeds", figure=figs["q_values"]))
     return out
 
 
+
+verdict_list = verdicts(env, res, steps, optimal, figs)
+
+# %% [markdown]
+# ## 5. Saved data
+
 # %%
-def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
-    args = C.parse_args(argv, "q_learning_demo", "QLearningDemo across seeds",
-                        seeds=1000, episodes=1000)
-    env = jaxgrid.make("simple")
-    res = train(args)
-    print(f"trained {res.n_seeds} seeds x {res.n_episodes} episodes in {res.wall_time:.1f} s "
-          f"({res.total_steps / res.wall_time / 1e6:.1f} M steps/s)")
-    progress_table(res)
-    V, Q, optimal = optimum(env)
-    pol = res.greedy_policy()
-    steps = C.greedy_path_lengths(env.model(), pol, env.start_state)
-    major, frac = C.majority_policy(pol, env.n_actions)
-    rows, cols = env.grid_shape
-    print("\nLearned policy (majority greedy action across seeds, % agreeing):")
-    for r in range(rows):
-        print("  " + " ".join(
-            "   G    " if r * cols + c == env.goal_state
-            else f" {env.action_glyphs[major[r * cols + c]]} {frac[r * cols + c]:4.0%} "
-            for c in range(cols)))
-    maxq = res.q.max(-1)
-    print("\nQ-values (max per state): learned mean across seeds  |  Q*")
-    for r in range(rows):
-        sl = slice(r * cols, (r + 1) * cols)
-        print("  " + " ".join(f"{v:7.3f}" for v in maxq[:, sl].mean(0)) + "  |  "
-              + " ".join(f"{v:7.3f}" for v in V[sl]))
-    lengths = np.where(steps < 0, np.nan, steps)
-    print(f"\nGreedy path from the start: {C.fmt_rate(int((steps == 6).sum()), res.n_seeds)} "
-          f"of seeds reach the goal in the optimal 6 steps; "
-          f"{(steps < 0).mean():.1%} never reach it; "
-          f"mean length {np.nanmean(lengths):.2f}")
-    figs = {"learning": plot_learning(res, args.out),
-            "policy": plot_policy(env, res, steps, optimal, args.out),
-            "q_values": plot_values(env, res, V, args.out)}
-    out = verdicts(env, res, steps, optimal, figs)
-    C.save_results(args.out, "q_learning_demo", res, greedy_steps=steps, q_star=Q)
-    return C.finish(args, {"result": res, "verdicts": out, "figures": figs})
-
-
-if __name__ == "__main__":
-    main(C.notebook_argv())
+C.save_results(args.out, "q_learning_demo", res, greedy_steps=steps, q_star=Q)
+report = C.finish(args, {"result": res, "verdicts": verdict_list, "figures": figs})

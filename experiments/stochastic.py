@@ -29,13 +29,13 @@
 # equally good (regret 0 and Q* spread 0 exactly).
 #
 # Run: `python experiments/stochastic.py [--seeds N] [--episodes N] [--out DIR]
-# [--dense-points N] [--dense-episodes N]`.
+# [--dense-points N] [--dense-episodes N] [--quick]`, or open it as a notebook (see
+# experiments/README.md).
 
 # %%
 from __future__ import annotations
 
 import sys
-from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -48,6 +48,8 @@ import _common as C  # noqa: E402
 
 import jaxgrid  # noqa: E402
 from jaxgrid import solvers, stats  # noqa: E402
+from jaxgrid.report import format_ci, grids  # noqa: E402
+from jaxgrid.report.figures import band, majority_policy  # noqa: E402
 
 ALPHA, GAMMA, EPSILON, MAX_STEPS = 0.1, 0.99, 0.1, 100
 P_MAIN = (1.0, 0.8, 0.5)
@@ -56,15 +58,23 @@ REGRET_TOL = 1e-4  # float32 value solves: smaller regrets count as optimal
 CONV_WINDOW = 10  # trailing moving average of the mean curve for the convergence time
 
 
-def parse(argv: Sequence[str] | None):
-    def extra(parser):
-        parser.add_argument("--dense-points", type=int, default=21,
-                            help="p_success values in the dense sweep (default 21)")
-        parser.add_argument("--dense-episodes", type=int, default=200,
-                            help="episodes per seed in the dense sweep (default 200)")
+def dense_options(parser) -> None:
+    parser.add_argument("--dense-points", type=int, default=21,
+                        help="p_success values in the dense sweep (default 21)")
+    parser.add_argument("--dense-episodes", type=int, default=200,
+                        help="episodes per seed in the dense sweep (default 200)")
 
-    return C.parse_args(argv, "stochastic", "Exercise 3: stochastic grid world", seeds=1000,
-                        episodes=2000, extra=extra)
+
+# %% tags=["parameters"]
+QUICK = False  # True (or JAXGRID_QUICK=1): 100 seeds x 400 episodes, 6 dense points, seconds
+
+# %%
+args = C.setup("stochastic", "Exercise 3: stochastic grid world", seeds=1000, episodes=2000,
+               quick=QUICK, extra=dense_options,
+               quick_size={"seeds": 100, "episodes": 400, "dense_points": 6,
+                           "dense_episodes": 200})
+env = jaxgrid.make("stochastic")
+p_values = list(P_MAIN)
 
 
 # %% [markdown]
@@ -80,13 +90,17 @@ def train(args, p_values, n_episodes) -> jaxgrid.Result:
 
 
 def exact(env, p_values) -> dict[str, np.ndarray]:
-    """P, R, terminal, V*, Q* for each p_success (value iteration, gamma=0.99)."""
+    """P, R, terminal, V*, Q* for each p_success (value iteration, gamma=0.99), and ``best``:
+    the best expected undiscounted return within MAX_STEPS from the start (finite-horizon
+    DP, gamma=1), the exact optimum of the plotted reward per episode."""
     models = [env.model(env.make_params(p_success=p)) for p in p_values]
     P = np.stack([m.P for m in models])
     R = np.stack([m.R for m in models])
     T = np.stack([m.terminal for m in models])
     V, Q, _ = solvers.value_iteration(P, R, T, GAMMA)
-    return {"P": P, "R": R, "T": T, "V": np.asarray(V), "Q": np.asarray(Q)}
+    best = np.asarray(solvers.finite_horizon_value(P, R, T, 1.0, MAX_STEPS)[0])
+    return {"P": P, "R": R, "T": T, "V": np.asarray(V), "Q": np.asarray(Q),
+            "best": best[:, env.start_state]}
 
 
 def q_spread(q: np.ndarray, terminal: np.ndarray) -> np.ndarray:
@@ -94,6 +108,14 @@ def q_spread(q: np.ndarray, terminal: np.ndarray) -> np.ndarray:
     per_state = q.max(-1) - q.min(-1)
     return per_state[..., ~terminal].mean(-1)
 
+
+
+res = train(args, p_values, args.episodes)
+print(f"trained {len(p_values)} x {res.n_seeds} seeds x {res.n_episodes} episodes in "
+      f"{res.wall_time:.1f} s")
+ex = exact(env, p_values)
+print("exact optimum within", MAX_STEPS, "steps (undiscounted):",
+      ", ".join(f"p_success={p}: {b:.4f}" for p, b in zip(p_values, ex["best"], strict=True)))
 
 # %% [markdown]
 # ## 2. (a) Learning curve per 200-episode block and convergence time
@@ -133,24 +155,26 @@ def curve_table(res, p_values) -> None:
     rows = []
     for b in range(0, E - block + 1, block):
         rows.append([f"{b}-{b + block - 1}"]
-                    + [C.fmt_ci(*stats.mean_ci(res.returns[j, :, b:b + block].mean(-1))) for j in
+                    + [format_ci(*stats.mean_ci(res.returns[j, :, b:b + block].mean(-1))) for j in
                        range(len(p_values))])
     C.print_table(f"(a) Average reward per {block}-episode block ({res.n_seeds} seeds, mean "
                   "[95% CI])", ["episodes", *(f"p_success={p}" for p in p_values)], rows)
 
 
-def plot_curves(res, p_values, conv_point, conv_boot, out: Path) -> Path:
+def plot_curves(res, p_values, ex, conv_point, conv_boot, out: Path) -> Path:
     E = res.n_episodes
     fig, axes = plt.subplots(1, 2, figsize=(13, 4.2), layout="constrained")
     window = 20 if E >= 400 else max(1, E // 20)
     for j, p in enumerate(p_values):
         lc = stats.learning_curve(res.returns[j], axis_seed=0, window=window)
         for ax in axes:
-            C.band(ax, lc.episodes + 1, lc.mean, lc.lo, lc.hi, f"p_success={p}", color=f"C{j}")
+            band(ax, lc.episodes + 1, lc.mean, lc.lo, lc.hi, f"p_success={p}", color=f"C{j}")
+            ax.axhline(ex["best"][j], color=f"C{j}", ls="--", lw=0.8)
         lo, hi = np.percentile(conv_boot[j], [2.5, 97.5])
         axes[1].axvspan(lo, hi + 1e-9, color=f"C{j}", alpha=0.15)
         axes[1].axvline(conv_point[j], color=f"C{j}", ls="--", lw=1)
-    axes[0].set_title(f"learning curve ({window}-episode blocks, 95% CI)")
+    axes[0].set_title(f"learning curve ({window}-episode blocks, 95% CI; dashed: exact "
+                      f"optimum within {MAX_STEPS} steps)", fontsize=9)
     axes[1].set_xscale("log")
     axes[1].set_title("log x; dashed: episodes to 95% of the rise (shaded: bootstrap 95% CI)",
                       fontsize=9)
@@ -160,6 +184,11 @@ def plot_curves(res, p_values, conv_point, conv_boot, out: Path) -> Path:
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8, loc="lower right")
     return C.save_figure(fig, out, "learning_curves")
+
+
+curve_table(res, p_values)
+conv_point, conv_boot = convergence(res.returns)
+figs = {"curves": plot_curves(res, p_values, ex, conv_point, conv_boot, args.out)}
 
 
 # %% [markdown]
@@ -177,7 +206,7 @@ def plot_policies(env, res, p_values, ex, out: Path) -> Path:
         Q = ex["Q"][j]
         optimal = np.isclose(Q, Q.max(-1, keepdims=True), rtol=0.0, atol=1e-6)
         good = optimal[np.arange(env.n_states), pol[j]][:, :-1].mean()
-        C.plot_policy(axes[j], env, pol[j], f"p_success={p}: greedy action optimal in "
+        grids.policy_arrows(axes[j], env, pol[j], f"p_success={p}: greedy action optimal in "
                       f"{good:.0%} of cells", optimal=optimal)
     fig.suptitle(f"(b) Final policies, majority across {res.n_seeds} seeds")
     return C.save_figure(fig, out, "policies")
@@ -212,6 +241,36 @@ def plot_spread(env, res, p_values, ex, out: Path) -> Path:
     return C.save_figure(fig, out, "q_spread")
 
 
+
+T = ex["T"][0]
+spread = q_spread(res.q, T)
+whole = res.q.max((-1, -2)) - res.q.min((-1, -2))
+tail = max(1, res.n_episodes // 10)
+C.print_table(
+    "Per environment (mean [95% CI] across seeds; convergence: bootstrap CI)",
+    ["quantity", *(f"p_success={p}" for p in p_values)],
+    [["episodes to 95% of rise", *(f"{t} [{np.percentile(b, 2.5):.0f}, "
+                                   f"{np.percentile(b, 97.5):.0f}]"
+                                   for t, b in zip(conv_point, conv_boot, strict=True))],
+     ["final reward (last 10%)", *(format_ci(*stats.mean_ci(res.returns[j, :, -tail:].mean(-1)))
+                                   for j in range(3))],
+     ["exact optimum", *(f"{b:.4f}" for b in ex["best"])],
+     ["(c) Q spread, per state", *(format_ci(*stats.mean_ci(spread[j])) for j in range(3))],
+     ["Q* spread, per state", *(f"{s:.4f}" for s in q_spread(ex["Q"], T))],
+     ["max(Q) - min(Q), all", *(format_ci(*stats.mean_ci(whole[j])) for j in range(3))],
+     ["V*(start)", *(f"{v:.4f}" for v in ex["V"][:, env.start_state])],
+     ["learned max_a Q(start)", *(format_ci(*stats.mean_ci(res.q[j, :, env.start_state].max(-1)))
+                                  for j in range(3))]])
+for j, p in enumerate(p_values):
+    major, frac = majority_policy(res.greedy_policy()[j], env.n_actions)
+    print(f"\n(b) p_success={p}: majority greedy policy (% of seeds agreeing)")
+    for r in range(4):
+        print("  " + " ".join("   G   " if r * 4 + c == 15 else
+                              f"{env.action_glyphs[major[r * 4 + c]]} {frac[r * 4 + c]:4.0%}"
+                              for c in range(4)))
+figs["policies"] = plot_policies(env, res, p_values, ex, args.out)
+figs["spread"] = plot_spread(env, res, p_values, ex, args.out)
+
 # %% [markdown]
 # ## 4. Verdicts on the tutorial's two claims
 #
@@ -233,7 +292,7 @@ def verdicts(res, p_values, ex, conv_point, conv_boot, figs) -> list[dict[str, A
         lo, hi = np.percentile(diff, [2.5, 97.5])
         eff.append(f"T95(p={p_values[j]}) - T95(p=1.0) = {conv_point[j] - conv_point[det]:+d} "
                    f"episodes [{lo:+.0f}, {hi:+.0f}]")
-    adj = C.holm(pb)
+    adj = stats.holm(pb)
     ok = all(a < C.ALPHA for a in adj) and all(conv_point[j] > conv_point[det] for j in others)
     out.append(C.verdict(
         "the deterministic environment converges fastest", ok, max(adj), "; ".join(eff),
@@ -244,8 +303,8 @@ def verdicts(res, p_values, ex, conv_point, conv_boot, figs) -> list[dict[str, A
     T = ex["T"][0]
     spread = q_spread(res.q, T)
     exact_spread = q_spread(ex["Q"], T)
-    comps = [C.compare_paired(spread[det], spread[j]) for j in others]
-    adj = C.holm([c["p_paired"] for c in comps])
+    comps = [stats.compare_paired(spread[det], spread[j]) for j in others]
+    adj = stats.holm([c["p_paired"] for c in comps])
     rows = [[f"p=1.0 vs p={p_values[j]}", f"{c['diff']:+.4f} [{c['lo']:+.4f}, {c['hi']:+.4f}]",
              C.fmt_p(a), C.fmt_p(c["p_welch"]), C.fmt_p(c["p_mw"]), f"{c['dz']:+.2f}",
              f"{exact_spread[det] - exact_spread[j]:+.4f}"]
@@ -270,6 +329,11 @@ def verdicts(res, p_values, ex, conv_point, conv_boot, figs) -> list[dict[str, A
         figure=figs["spread"]))
     return out
 
+
+
+verdict_list = verdicts(res, p_values, ex, conv_point, conv_boot, figs)
+C.save_results(args.out, "stochastic", res, convergence_episodes=conv_point,
+               convergence_bootstrap=conv_boot)
 
 # %% [markdown]
 # ## 5. Dense sweep over p_success (one call)
@@ -301,16 +365,16 @@ def plot_dense(d, out: Path) -> Path:
     p = d["p"]
     fig, axes = plt.subplots(1, 3, figsize=(16, 4.2), layout="constrained")
     m, lo, hi = stats.mean_ci(d["final"], axis=-1)
-    C.band(axes[0], p, m, lo, hi, "learned (mean, 95% CI)", marker=".")
+    band(axes[0], p, m, lo, hi, "learned (mean, 95% CI)", marker=".")
     axes[0].set_ylabel(f"reward per episode, last {d['tail']} episodes")
     axes[0].set_title("final training return (epsilon=0.1)")
     m, lo, hi = stats.mean_ci(d["spread"], axis=-1)
-    C.band(axes[1], p, m, lo, hi, "learned (mean, 95% CI)", marker=".")
+    band(axes[1], p, m, lo, hi, "learned (mean, 95% CI)", marker=".")
     axes[1].plot(p, d["spread_star"], "k*-", ms=6, lw=1, label="Q* (exact)")
     axes[1].set_ylabel("mean over states of max_a Q - min_a Q")
     axes[1].set_title("Q-value spread")
     m, lo, hi = stats.mean_ci(d["regret"], axis=-1)
-    C.band(axes[2], p, m, lo, hi, "mean regret, 95% CI", marker=".")
+    band(axes[2], p, m, lo, hi, "mean regret, 95% CI", marker=".")
     ax2 = axes[2].twinx()
     ax2.plot(p, (d["regret"] > REGRET_TOL).mean(-1), "C3.:", lw=1)
     ax2.set_ylabel(f"fraction of seeds with regret > {REGRET_TOL:g} (red dotted)", color="C3")
@@ -331,7 +395,7 @@ def dense_verdict(d, figure: Path) -> dict[str, Any]:
     """Is the learned Q spread highest at p_success=1.0 across the dense sweep?"""
     m = d["spread"].mean(-1)
     top = int(np.argmax(m[:-1]))
-    c = C.compare_paired(d["spread"][-1], d["spread"][top])
+    c = stats.compare_paired(d["spread"][-1], d["spread"][top])
     star_mono = bool(np.all(np.diff(d["spread_star"]) > 0))
     return C.verdict(
         f"dense sweep ({d['res'].n_episodes} episodes): Q-value spread is highest at "
@@ -346,69 +410,28 @@ def dense_verdict(d, figure: Path) -> dict[str, Any]:
 def dense_table(d) -> None:
     rows = []
     for j, p in enumerate(d["p"]):
-        rows.append([f"{p:.4f}", C.fmt_ci(*stats.mean_ci(d["final"][j])),
-                     C.fmt_ci(*stats.mean_ci(d["spread"][j])), f"{d['spread_star'][j]:.4f}",
-                     f"{d['v_star'][j]:.4f}", C.fmt_ci(*stats.mean_ci(d["regret"][j]), 4),
+        rows.append([f"{p:.4f}", format_ci(*stats.mean_ci(d["final"][j])),
+                     format_ci(*stats.mean_ci(d["spread"][j])), f"{d['spread_star'][j]:.4f}",
+                     f"{d['v_star'][j]:.4f}", format_ci(*stats.mean_ci(d["regret"][j]), 4),
                      f"{(d['regret'][j] <= REGRET_TOL).mean():.3f}"])
     C.print_table(f"Dense sweep ({d['res'].n_seeds} seeds x {d['res'].n_episodes} episodes)",
                   ["p_success", f"final return (last {d['tail']})", "Q spread (learned)",
                    "Q* spread", "V*(start)", "regret", "frac optimal"], rows)
 
 
+
+d = dense(env, args)
+print(f"\ndense sweep: {len(d['p'])} p_success values x {d['res'].n_seeds} seeds x "
+      f"{d['res'].n_episodes} episodes in {d['res'].wall_time:.1f} s (one call)")
+dense_table(d)
+figs["dense"] = plot_dense(d, args.out)
+verdict_list.append(dense_verdict(d, figs["dense"]))
+
+# %% [markdown]
+# ## 6. Saved data
+
 # %%
-def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
-    args = parse(argv)
-    env = jaxgrid.make("stochastic")
-    p_values = list(P_MAIN)
-    res = train(args, p_values, args.episodes)
-    print(f"trained {len(p_values)} x {res.n_seeds} seeds x {res.n_episodes} episodes in "
-          f"{res.wall_time:.1f} s")
-    ex = exact(env, p_values)
-    curve_table(res, p_values)
-    conv_point, conv_boot = convergence(res.returns)
-    T = ex["T"][0]
-    spread = q_spread(res.q, T)
-    whole = res.q.max((-1, -2)) - res.q.min((-1, -2))
-    tail = max(1, res.n_episodes // 10)
-    rows = [
-        ["episodes to 95% of rise", *(f"{t} [{np.percentile(b, 2.5):.0f}, "
-                                      f"{np.percentile(b, 97.5):.0f}]"
-                                      for t, b in zip(conv_point, conv_boot, strict=True))],
-        ["final reward (last 10%)", *(C.fmt_ci(*stats.mean_ci(res.returns[j, :, -tail:].mean(-1)))
-                                      for j in range(3))],
-        ["(c) Q spread, per state", *(C.fmt_ci(*stats.mean_ci(spread[j])) for j in range(3))],
-        ["Q* spread, per state", *(f"{s:.4f}" for s in q_spread(ex["Q"], T))],
-        ["max(Q) - min(Q), all", *(C.fmt_ci(*stats.mean_ci(whole[j])) for j in range(3))],
-        ["V*(start)", *(f"{v:.4f}" for v in ex["V"][:, env.start_state])],
-        ["learned max_a Q(start)", *(C.fmt_ci(*stats.mean_ci(res.q[j, :, env.start_state].max(-1)))
-                                     for j in range(3))],
-    ]
-    C.print_table("Per environment (mean [95% CI] across seeds; convergence: bootstrap CI)",
-                  ["quantity", *(f"p_success={p}" for p in p_values)], rows)
-    for j, p in enumerate(p_values):
-        major, frac = C.majority_policy(res.greedy_policy()[j], env.n_actions)
-        print(f"\n(b) p_success={p}: majority greedy policy (% of seeds agreeing)")
-        for r in range(4):
-            print("  " + " ".join("   G   " if r * 4 + c == 15 else
-                                  f"{env.action_glyphs[major[r * 4 + c]]} {frac[r * 4 + c]:4.0%}"
-                                  for c in range(4)))
-    figs = {"curves": plot_curves(res, p_values, conv_point, conv_boot, args.out),
-            "policies": plot_policies(env, res, p_values, ex, args.out),
-            "spread": plot_spread(env, res, p_values, ex, args.out)}
-    out = verdicts(res, p_values, ex, conv_point, conv_boot, figs)
-    C.save_results(args.out, "stochastic", res, convergence_episodes=conv_point,
-                   convergence_bootstrap=conv_boot)
-
-    d = dense(env, args)
-    print(f"\ndense sweep: {len(d['p'])} p_success values x {d['res'].n_seeds} seeds x "
-          f"{d['res'].n_episodes} episodes in {d['res'].wall_time:.1f} s (one call)")
-    dense_table(d)
-    figs["dense"] = plot_dense(d, args.out)
-    out.append(dense_verdict(d, figs["dense"]))
-    C.save_results(args.out, "stochastic_dense", d["res"], regret=d["regret"],
-                   q_spread_star=d["spread_star"], v_star=d["v_star"])
-    return C.finish(args, {"result": res, "dense": d, "verdicts": out, "figures": figs})
-
-
-if __name__ == "__main__":
-    main(C.notebook_argv())
+C.save_results(args.out, "stochastic_dense", d["res"], regret=d["regret"],
+               q_spread_star=d["spread_star"], v_star=d["v_star"])
+report = C.finish(args, {"result": res, "dense": d, "verdicts": verdict_list,
+                         "figures": figs})

@@ -32,44 +32,39 @@
 # with the Manhattan distance to the goal) and "states in the corner opposite the goal have
 # the lowest values".
 #
-# Run: `python experiments/value_function.py [--seeds N] [--episodes N] [--out DIR]`
+# Run: `python experiments/value_function.py [--seeds N] [--episodes N] [--out DIR] [--quick]`
 # (`--seeds`: independent repetitions of the whole 5000-episode estimate; `--episodes`:
-# episodes per repetition).
+# episodes per repetition), or open it as a notebook (see experiments/README.md).
 
 # %%
 from __future__ import annotations
 
 import sys
+import time
 from functools import partial
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
+import jax
+import jax.numpy as jnp
+import matplotlib.pyplot as plt
+import numpy as np
+from jax import lax
+from scipy import stats as sst
 
-import jax  # noqa: E402
-import jax.numpy as jnp  # noqa: E402
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from _common import (  # noqa: E402
-    finish,
-    fmt_ci,
-    grid_heatmap,
-    holm,
-    new_report,
-    parse_args,
-    save_figure,
-    save_results,
-    set_plot_style,
-    sig,
-    verdict,
-)
-from jax import lax  # noqa: E402
-from scipy import stats as sst  # noqa: E402
+sys.path.insert(0, str(Path(__file__).resolve().parent if "__file__" in globals() else Path.cwd()))
+
+import _common as C  # noqa: E402
 
 import jaxgrid  # noqa: E402
 from jaxgrid import solvers, stats  # noqa: E402
+from jaxgrid.report import format_ci, grids  # noqa: E402
 
-set_plot_style()
+C.set_plot_style()
 
+DESCRIPTION = (
+    "Every-visit Monte Carlo value of the random policy vs exact and "
+    "truncation-aware values."
+)
 ENV = jaxgrid.make("simple")
 PARAMS = ENV.default_params()
 SIZE = ENV.size
@@ -77,6 +72,14 @@ S, A = ENV.n_states, ENV.n_actions
 GOAL = ENV.goal_state
 GAMMA, MAX_STEPS = 0.99, 100
 WORDS = -(-MAX_STEPS // 16)  # one uint32 word holds 16 uniform actions (2 bits each)
+
+# %% tags=["parameters"]
+QUICK = False  # True (or JAXGRID_QUICK=1): 25 repetitions x 5000 episodes, in seconds
+
+# %%
+args = C.setup("value_function", DESCRIPTION, seeds=1000, episodes=5000, quick=QUICK,
+               quick_size={"seeds": 25})
+report = C.new_report()
 
 # %% [markdown]
 # ## The Monte Carlo estimator in JAX
@@ -156,6 +159,13 @@ def monte_carlo(n_reps: int, n_episodes: int, seed: int = 0, chunk: int = 25):
     return sums.astype(np.float64), counts.astype(np.float64)
 
 
+t0 = time.perf_counter()
+sums, counts = monte_carlo(args.seeds, args.episodes)
+V_mc = np.where(counts > 0, sums / np.where(counts > 0, counts, 1.0), 0.0)  # V.get(s, 0.0)
+print(f"{args.seeds} repetitions x {args.episodes} episodes of <= {MAX_STEPS} steps on "
+      f"{len(jax.local_devices())} device(s) in {time.perf_counter() - t0:.1f} s")
+
+
 # %% [markdown]
 # ## Exact values
 # `P_pi` is the random policy's state-transition matrix. The occupancy d_t of non-terminal
@@ -187,6 +197,14 @@ def exact_values() -> dict[str, np.ndarray]:
             "p_finish": np.float64(finished), "v_first_visit_start": v_h[0]}
 
 
+ex = exact_values()
+report["data"] += C.save_results(
+    args.out, "value_function_mc", sums=sums, counts=counts, V=V_mc, V_exact_infinite=ex["inf"],
+    V_exact_truncated=ex["trunc"], gamma=GAMMA, max_steps=MAX_STEPS, episodes=args.episodes)
+print("(raw per-repetition sums/counts saved with np.savez: this estimator is not a "
+      "jaxgrid.Result)")
+
+
 # %% [markdown]
 # ## The tutorial's printout, with 95% CIs across repetitions
 
@@ -211,36 +229,64 @@ def manhattan() -> np.ndarray:
     return np.abs(r - gr) + np.abs(c - gc)
 
 
+m, lo, hi = stats.mean_ci(V_mc, axis=0)
+print(f"=== Value Function (Random Policy): mean [95% CI] of {args.seeds} repetitions of "
+      f"{args.episodes} episodes ===")
+print_grid("V(s) for each grid cell, Monte Carlo:", m, lo, hi)
+print_grid("Exact, truncation-aware (what the estimator converges to):", ex["trunc"])
+print_grid("Exact, infinite-horizon V^pi:", ex["inf"])
+print_grid("Truncation bias, exact target - V^pi:", ex["trunc"] - ex["inf"])
+print(f"\nGoal (3, 3): V={m[GOAL]:.3f}")
+print(f"Start (0,0): V={format_ci(m[0], lo[0], hi[0], 4)} (exact truncation-aware "
+      f"{ex['trunc'][0]:.4f}, infinite-horizon {ex['inf'][0]:.4f})")
+print(f"States with estimates: {(counts > 0).sum(1).mean():.2f} (mean over repetitions)")
+print(f"P(random episode reaches the goal within {MAX_STEPS} steps) = "
+      f"{float(ex['p_finish']):.4f}; MC {counts[:, GOAL].mean() / args.episodes:.4f}")
+
+
+# %% [markdown]
+# ## Figures
+# Heat maps of the Monte Carlo mean and the two exact answers, with the deviations between
+# them; then every cell's value against its distance to the goal.
+
+
+# %%
 def plot_heatmaps(V_mc, ex, se, out: Path, report) -> None:
     mean = V_mc.mean(0)
     fig, axes = plt.subplots(2, 3, figsize=(17, 9.5), gridspec_kw={"hspace": 0.35, "wspace": 0.4})
     vmax = max(mean.max(), ex["inf"].max())
-    grid_heatmap(axes[0, 0], mean.reshape(SIZE, SIZE), f"Monte Carlo mean of {len(V_mc)} "
-                 "repetitions\n(tutorial's estimator, 5000 episodes each)", vmin=0, vmax=vmax,
+    grids.heatmap(axes[0, 0], mean.reshape(SIZE, SIZE), f"Monte Carlo mean of {len(V_mc)} "
+                 "repetitions\n"
+                 f"(tutorial's estimator, {args.episodes} episodes each)", vmin=0, vmax=vmax,
                  label="V(s)")
-    grid_heatmap(axes[0, 1], ex["trunc"].reshape(SIZE, SIZE),
+    grids.heatmap(axes[0, 1], ex["trunc"].reshape(SIZE, SIZE),
                  "Exact: truncation-aware target\n(expectation of the estimator, 100-step cap)",
                  vmin=0, vmax=vmax, label="V(s)")
-    grid_heatmap(axes[0, 2], ex["inf"].reshape(SIZE, SIZE),
+    grids.heatmap(axes[0, 2], ex["inf"].reshape(SIZE, SIZE),
                  "Exact: infinite-horizon V^pi\n(linear solve)", vmin=0, vmax=vmax, label="V(s)")
     z = np.where(se > 0, (mean - ex["trunc"]) / np.where(se > 0, se, 1), 0.0)
-    grid_heatmap(axes[1, 0], z.reshape(SIZE, SIZE),
+    grids.heatmap(axes[1, 0], z.reshape(SIZE, SIZE),
                  "MC mean - truncation-aware target,\nin standard errors (z)", fmt="+.2f",
                  cmap="coolwarm", vmin=-4, vmax=4, label="z")
     bias = mean - ex["inf"]
     m = np.abs(bias).max()
-    grid_heatmap(axes[1, 1], bias.reshape(SIZE, SIZE),
+    grids.heatmap(axes[1, 1], bias.reshape(SIZE, SIZE),
                  "MC mean - infinite-horizon V^pi\n(truncation bias)", fmt="+.4f",
                  cmap="coolwarm", vmin=-m, vmax=m, label="difference")
     sd = V_mc.std(0, ddof=1)
-    grid_heatmap(axes[1, 2], sd.reshape(SIZE, SIZE),
+    grids.heatmap(axes[1, 2], sd.reshape(SIZE, SIZE),
                  "Spread of one tutorial run:\nstd of the estimate across repetitions",
                  fmt=".4f", cmap="magma", label="std")
     fig.suptitle("Random policy on the 4x4 grid (start top-left, goal bottom-right), "
                  "gamma = 0.99, episodes capped at 100 steps", fontsize=12)
-    report["figures"].append(save_figure(fig, out, "value_heatmaps"))
+    report["figures"].append(C.save_figure(fig, out, "value_heatmaps"))
 
 
+se = V_mc.std(0, ddof=1) / np.sqrt(len(V_mc))
+plot_heatmaps(V_mc, ex, se, args.out, report)
+
+
+# %%
 def plot_distance(V_mc, ex, out: Path, report) -> None:
     dist = manhattan()
     m, lo, hi = stats.mean_ci(V_mc, axis=0)
@@ -258,7 +304,10 @@ def plot_distance(V_mc, ex, out: Path, report) -> None:
     ax.set_ylabel("V(s) under the random policy")
     ax.set_title("Value vs distance to the goal (each point is one cell)")
     ax.legend(loc="upper right")
-    report["figures"].append(save_figure(fig, out, "value_vs_distance"))
+    report["figures"].append(C.save_figure(fig, out, "value_vs_distance"))
+
+
+plot_distance(V_mc, ex, args.out, report)
 
 
 # %% [markdown]
@@ -285,15 +334,15 @@ def verdicts(V_mc: np.ndarray, ex: dict, report) -> None:
     for s in np.flatnonzero(nongoal):
         p_tr[s] = sst.ttest_1samp(V_mc[:, s], ex["trunc"][s]).pvalue
         p_inf[s] = sst.ttest_1samp(V_mc[:, s], ex["inf"][s]).pvalue
-    adj_tr, adj_inf = holm(p_tr[nongoal]), holm(p_inf[nongoal])
+    adj_tr, adj_inf = stats.holm(p_tr[nongoal]), stats.holm(p_inf[nongoal])
     dev_tr = np.abs(mean - ex["trunc"])[nongoal].max()
-    report["verdicts"].append(verdict(
+    report["verdicts"].append(C.verdict(
         "the every-visit MC estimate is unbiased for the truncation-aware target "
         "(no state differs)", bool(adj_tr.min() >= 0.05), float(adj_tr.min()),
         f"max |MC - target| = {dev_tr:.5f} over non-goal states"))
     bias = (mean - ex["inf"])[nongoal]
     k = int(np.argmax(np.abs(bias)))
-    report["verdicts"].append(verdict(
+    report["verdicts"].append(C.verdict(
         "truncating episodes at 100 steps biases the MC estimate of V^pi "
         "(some state differs)", bool(adj_inf.min() < 0.05), float(adj_inf.min()),
         f"bias MC - V^pi from {bias.min():+.4f} to {bias.max():+.4f} "
@@ -312,10 +361,10 @@ def verdicts(V_mc: np.ndarray, ex: dict, report) -> None:
         ex["inf"][nongoal & (dist == d)].min() > ex["inf"][nongoal & (dist == d + 1)].max()
         for d in levels[:-1])
     print(f"\nSpearman rho(V, distance), 15 non-goal cells: {rho:.3f} (p = {p:.2g}); "
-          f"per repetition {fmt_ci(r_m, r_lo, r_hi, 3)}; with the goal's V = 0 included: "
+          f"per repetition {format_ci(r_m, r_lo, r_hi, 3)}; with the goal's V = 0 included: "
           f"{rho_goal:.3f}. Strictly ordered by distance: MC {ordered}, exact {ordered_exact}.")
-    report["verdicts"].append(verdict(
-        "states closer to the goal have higher values", bool(rho < 0 and sig(p)),
+    report["verdicts"].append(C.verdict(
+        "states closer to the goal have higher values", bool(rho < 0 and C.sig(p)),
         float(p), f"Spearman rho = {rho:.3f} (per-rep {r_m:.3f} [{r_lo:.3f}, {r_hi:.3f}]); "
         f"strictly ordered by distance: {ordered}; goal itself is V=0 (rho incl. goal "
         f"{rho_goal:.3f})"))
@@ -329,54 +378,14 @@ def verdicts(V_mc: np.ndarray, ex: dict, report) -> None:
           f"(0,0) is the lowest non-goal cell in {is_min.mean():.1%} of repetitions; exact "
           f"V^pi: (0,0) {ex['inf'][corner]:.4f} vs {divmod(nxt, SIZE)} {ex['inf'][nxt]:.4f}. "
           f"Counting the goal's printed V = 0, the goal is the lowest cell.")
-    report["verdicts"].append(verdict(
+    report["verdicts"].append(C.verdict(
         "the corner opposite the goal, (0,0), has the lowest value (non-goal cells)",
-        bool(sig(t.pvalue) and t.mean_diff < 0), float(t.pvalue),
+        bool(C.sig(t.pvalue) and t.mean_diff < 0), float(t.pvalue),
         f"V(0,0) - V{divmod(nxt, SIZE)} = {t.mean_diff:+.4f} [{t.lo:+.4f}, {t.hi:+.4f}]; "
         f"lowest in {is_min.mean():.1%} of repetitions"))
 
 
+verdicts(V_mc, ex, report)
+
 # %%
-DESCRIPTION = (
-    "Every-visit Monte Carlo value of the random policy vs exact and "
-    "truncation-aware values."
-)
-
-
-def main(argv: list[str] | None = None) -> dict:
-    args = parse_args(argv, "value_function", DESCRIPTION, seeds=1000, episodes=5000)
-    out = args.out
-    report = new_report()
-
-    sums, counts = monte_carlo(args.seeds, args.episodes)
-    V_mc = np.where(counts > 0, sums / np.where(counts > 0, counts, 1.0), 0.0)  # V.get(s, 0.0)
-    ex = exact_values()
-    report["data"] += save_results(
-        out, "value_function_mc", sums=sums, counts=counts, V=V_mc, V_exact_infinite=ex["inf"],
-        V_exact_truncated=ex["trunc"], gamma=GAMMA, max_steps=MAX_STEPS, episodes=args.episodes)
-    print("(raw per-repetition sums/counts saved with np.savez: this estimator is not a "
-          "jaxgrid.Result)")
-
-    m, lo, hi = stats.mean_ci(V_mc, axis=0)
-    print(f"=== Value Function (Random Policy): mean [95% CI] of {args.seeds} repetitions of "
-          f"{args.episodes} episodes ===")
-    print_grid("V(s) for each grid cell, Monte Carlo:", m, lo, hi)
-    print_grid("Exact, truncation-aware (what the estimator converges to):", ex["trunc"])
-    print_grid("Exact, infinite-horizon V^pi:", ex["inf"])
-    print_grid("Truncation bias, exact target - V^pi:", ex["trunc"] - ex["inf"])
-    print(f"\nGoal (3, 3): V={m[GOAL]:.3f}")
-    print(f"Start (0,0): V={fmt_ci(m[0], lo[0], hi[0], 4)} (exact truncation-aware "
-          f"{ex['trunc'][0]:.4f}, infinite-horizon {ex['inf'][0]:.4f})")
-    print(f"States with estimates: {(counts > 0).sum(1).mean():.2f} (mean over repetitions)")
-    print(f"P(random episode reaches the goal within {MAX_STEPS} steps) = "
-          f"{float(ex['p_finish']):.4f}; MC {counts[:, GOAL].mean() / args.episodes:.4f}")
-
-    se = V_mc.std(0, ddof=1) / np.sqrt(len(V_mc))
-    plot_heatmaps(V_mc, ex, se, out, report)
-    plot_distance(V_mc, ex, out, report)
-    verdicts(V_mc, ex, report)
-    return finish(args, report)
-
-
-if __name__ == "__main__":
-    main()
+report = C.finish(args, report)

@@ -16,13 +16,13 @@
 # the Figure 6.3 curve. 10 000 steps never binds (the script prints the number of truncated
 # episodes, which should be 0).
 #
-# Run: `python experiments/windy.py [--seeds N] [--episodes N] [--out DIR]`.
+# Run: `python experiments/windy.py [--seeds N] [--episodes N] [--out DIR] [--quick]`, or
+# open it as a notebook (see experiments/README.md).
 
 # %%
 from __future__ import annotations
 
 import sys
-from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -35,24 +35,43 @@ import _common as C  # noqa: E402
 
 import jaxgrid  # noqa: E402
 from jaxgrid import solvers, stats  # noqa: E402
+from jaxgrid.report import format_ci, format_rate, grids  # noqa: E402
+from jaxgrid.report.figures import band, majority_policy  # noqa: E402
 
 ALPHA, GAMMA, EPSILON, MAX_STEPS = 0.5, 1.0, 0.1, 10_000
 OPTIMAL_STEPS = 15
 RATE = 0.9
 UP, DOWN = 0, 2
 
+# %% tags=["parameters"]
+QUICK = False  # True (or JAXGRID_QUICK=1): 64 seeds x 200 episodes, in seconds
+
+# %%
+args = C.setup("windy", "Exercise 1: windy grid world", seeds=1000, episodes=500,
+               quick=QUICK, quick_size={"seeds": 64, "episodes": 200})
+
 
 # %% [markdown]
 # ## 1. Training, (b) steps over the last 50 episodes, (c) states visited
 
 # %%
-def train(args) -> jaxgrid.Result:
-    return jaxgrid.train(
-        "windy", alpha=ALPHA, gamma=GAMMA, epsilon=EPSILON, n_episodes=args.episodes,
-        max_steps=MAX_STEPS, n_seeds=args.seeds, seed=0,
-    )
+env = jaxgrid.make("windy")
+res = jaxgrid.train(
+    env, alpha=ALPHA, gamma=GAMMA, epsilon=EPSILON, n_episodes=args.episodes,
+    max_steps=MAX_STEPS, n_seeds=args.seeds, seed=0,
+)
+print(f"trained {res.n_seeds} seeds x {res.n_episodes} episodes in {res.wall_time:.1f} s "
+      f"({res.total_steps / res.wall_time / 1e6:.1f} M steps/s)")
+model = env.model()
+V, Q, _ = solvers.value_iteration(model.P, model.R, model.terminal, GAMMA)
+Q = np.asarray(Q)
+optimal = np.isclose(Q, Q.max(-1, keepdims=True), rtol=0.0, atol=1e-6)
+print(f"value iteration: V*(start) = {float(V[env.start_state]):.1f} "
+      f"(the optimal path takes {OPTIMAL_STEPS} steps)")
+steps = grids.greedy_path_lengths(model, res.greedy_policy(), env.start_state)
 
 
+# %%
 def reachable(env) -> int:
     """Number of states reachable from the start (breadth-first search on the model)."""
     P = np.asarray(env.model().P)
@@ -64,30 +83,40 @@ def reachable(env) -> int:
     return len(seen)
 
 
-def report(env, res, steps) -> None:
+def print_summary(env, res, steps) -> None:
     last = min(50, res.n_episodes)
     n = res.n_seeds
     truncated = int((res.lengths >= MAX_STEPS).sum())
     rows = [
-        ["first episode length", C.fmt_ci(*stats.mean_ci(res.lengths[:, 0]), 1),
+        ["first episode length", format_ci(*stats.mean_ci(res.lengths[:, 0]), 1),
          f"max {res.lengths[:, 0].max()}"],
         [f"avg steps, last {last} episodes",
-         C.fmt_ci(*stats.mean_ci(res.lengths[:, -last:].mean(-1)), 2), f"optimum {OPTIMAL_STEPS}"],
+         format_ci(*stats.mean_ci(res.lengths[:, -last:].mean(-1)), 2), f"optimum {OPTIMAL_STEPS}"],
         [f"avg reward, last {last} episodes",
-         C.fmt_ci(*stats.mean_ci(res.returns[:, -last:].mean(-1)), 2),
+         format_ci(*stats.mean_ci(res.returns[:, -last:].mean(-1)), 2),
          f"optimum {-(OPTIMAL_STEPS - 1)}"],
-        ["states visited", C.fmt_ci(*stats.mean_ci(res.states_visited), 2),
+        ["states visited", format_ci(*stats.mean_ci(res.states_visited), 2),
          f"range {res.states_visited.min()}-{res.states_visited.max()}; "
          f"{reachable(env)} of {env.n_states} reachable"],
-        ["exploration actions", C.fmt_ci(*stats.mean_ci(res.explore_counts), 0), ""],
-        [f"greedy path = {OPTIMAL_STEPS} steps", C.fmt_rate(int((steps == OPTIMAL_STEPS).sum()),
+        ["exploration actions", format_ci(*stats.mean_ci(res.explore_counts), 0), ""],
+        [f"greedy path = {OPTIMAL_STEPS} steps", format_rate(int((steps == OPTIMAL_STEPS).sum()),
                                                              n), "fraction of seeds"],
-        ["greedy path never reaches goal", C.fmt_rate(int((steps < 0).sum()), n),
+        ["greedy path never reaches goal", format_rate(int((steps < 0).sum()), n),
          "fraction of seeds"],
         ["truncated episodes (any seed)", str(truncated), f"max_steps={MAX_STEPS}"],
     ]
     C.print_table(f"Windy grid, Q-learning ({n} seeds x {res.n_episodes} episodes, "
                   "mean [95% CI])", ["quantity", "value", "note"], rows)
+
+
+print_summary(env, res, steps)
+major, frac = majority_policy(res.greedy_policy(), env.n_actions)
+print("\n(a) Learned policy (majority greedy action; G goal, S start):")
+for r in range(env.rows):
+    print("  " + " ".join("G" if r * env.cols + c == env.goal_state
+                          else env.action_glyphs[major[r * env.cols + c]]
+                          for c in range(env.cols)))
+print("  " + " ".join(str(w) for w in np.asarray(env.default_params().wind)) + "  (wind)")
 
 
 # %% [markdown]
@@ -102,14 +131,17 @@ def report(env, res, steps) -> None:
 def plot_policy(env, res, optimal, out: Path) -> Path:
     pol = res.greedy_policy()
     model = env.model()
-    major, _ = C.majority_policy(pol, env.n_actions)
-    path = C.path_cells(model, major, env.start_state)
+    major, _ = majority_policy(pol, env.n_actions)
+    path = grids.path_cells(model, major, env.start_state)
     fig, ax = plt.subplots(figsize=(10, 5.2), layout="constrained")
-    C.plot_policy(ax, env, pol, f"majority greedy action across {res.n_seeds} seeds "
+    grids.policy_arrows(ax, env, pol, f"majority greedy action across {res.n_seeds} seeds "
                   f"(outlined: its path, {len(path) - 1} steps)", path=path, optimal=optimal)
     wind = np.asarray(env.default_params().wind)
     ax.set_xticks(range(env.cols), [f"{c}\nwind {w}" for c, w in enumerate(wind)])
     return C.save_figure(fig, out, "policy")
+
+
+figs = {"policy": plot_policy(env, res, optimal, args.out)}
 
 
 # %% [markdown]
@@ -132,7 +164,7 @@ def plot_episodes(res, out: Path) -> Path:
     t, done = episodes_vs_steps(res)
     m, lo, hi = stats.mean_ci(done, axis=0)
     fig, ax = plt.subplots(figsize=(7, 4.5), layout="constrained")
-    C.band(ax, t, m, lo, hi, f"Q-learning, mean of {res.n_seeds} seeds (95% CI)")
+    band(ax, t, m, lo, hi, f"Q-learning, mean of {res.n_seeds} seeds (95% CI)")
     p10, p90 = np.percentile(done, [10, 90], axis=0)
     ax.plot(t, p10, color="tab:blue", lw=0.7, ls="--", label="10th / 90th percentile seed")
     ax.plot(t, p90, color="tab:blue", lw=0.7, ls="--")
@@ -151,6 +183,9 @@ def plot_episodes(res, out: Path) -> Path:
     return C.save_figure(fig, out, "episodes_vs_steps")
 
 
+figs["episodes"] = plot_episodes(res, args.out)
+
+
 # %% [markdown]
 # ## 4. Verdict
 #
@@ -167,49 +202,26 @@ def verdicts(env, res, steps, figs) -> list[dict[str, Any]]:
     pol = res.greedy_policy()
     model = env.model()
     downs = np.array([
-        any(pol[i, s] == DOWN for s in C.path_cells(model, pol[i], env.start_state)[:-1])
+        any(pol[i, s] == DOWN for s in grids.path_cells(model, pol[i], env.start_state)[:-1])
         for i in range(n)])
     opt = steps == OPTIMAL_STEPS
-    p = C.rate_test(k, n, RATE)
+    p = stats.rate_test(k, n, RATE)
     other = np.unique(steps[(steps > 0) & ~opt]).tolist()
     return [C.verdict(
         "the greedy path curves to compensate for the wind (optimal 15 steps)",
-        k / n >= RATE and p < C.ALPHA, p, f"{C.fmt_rate(k, n)} of seeds",
+        k / n >= RATE and p < C.ALPHA, p, f"{format_rate(k, n)} of seeds",
         why=f"{downs[opt].mean() if opt.any() else 0:.1%} of the 15-step paths move down "
             f"against the wind after being carried up; {n - k} seeds are not optimal "
             f"(path lengths {other or 'none'}, {int((steps < 0).sum())} never reach the goal)",
         figure=figs["policy"])]
 
 
+
+verdict_list = verdicts(env, res, steps, figs)
+
+# %% [markdown]
+# ## 5. Saved data
+
 # %%
-def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
-    args = C.parse_args(argv, "windy", "Exercise 1: windy grid world", seeds=1000,
-                        episodes=500)
-    env = jaxgrid.make("windy")
-    res = train(args)
-    print(f"trained {res.n_seeds} seeds x {res.n_episodes} episodes in {res.wall_time:.1f} s "
-          f"({res.total_steps / res.wall_time / 1e6:.1f} M steps/s)")
-    m = env.model()
-    V, Q, _ = solvers.value_iteration(m.P, m.R, m.terminal, GAMMA)
-    Q = np.asarray(Q)
-    optimal = np.isclose(Q, Q.max(-1, keepdims=True), rtol=0.0, atol=1e-6)
-    print(f"value iteration: V*(start) = {float(V[env.start_state]):.1f} "
-          f"(the optimal path takes {OPTIMAL_STEPS} steps)")
-    steps = C.greedy_path_lengths(m, res.greedy_policy(), env.start_state)
-    report(env, res, steps)
-    major, frac = C.majority_policy(res.greedy_policy(), env.n_actions)
-    print("\n(a) Learned policy (majority greedy action; G goal, S start):")
-    rows, cols = env.grid_shape
-    for r in range(rows):
-        print("  " + " ".join("G" if r * cols + c == env.goal_state
-                              else env.action_glyphs[major[r * cols + c]] for c in range(cols)))
-    print("  " + " ".join(str(w) for w in np.asarray(env.default_params().wind)) + "  (wind)")
-    figs = {"policy": plot_policy(env, res, optimal, args.out),
-            "episodes": plot_episodes(res, args.out)}
-    out = verdicts(env, res, steps, figs)
-    C.save_results(args.out, "windy", res, greedy_steps=steps)
-    return C.finish(args, {"result": res, "verdicts": out, "figures": figs})
-
-
-if __name__ == "__main__":
-    main(C.notebook_argv())
+C.save_results(args.out, "windy", res, greedy_steps=steps)
+report = C.finish(args, {"result": res, "verdicts": verdict_list, "figures": figs})

@@ -1,57 +1,41 @@
-"""Smoke tests of the exercise experiments: each script's ``main`` on tiny settings.
+"""Smoke tests of the exercise experiments, run as scripts at their quick size.
 
 Checks that the figures are written, the verdict lines are printed with computed
 p-values and every verdict carries a boolean outcome. Sizes are small, so the verdicts
-themselves are not checked.
+themselves are not checked. The quick size is the notebooks' (tests/test_notebooks.py), so
+the notebook runs load these compiled programs from the compilation cache.
 """
 
 from __future__ import annotations
 
-import importlib.util
 import re
-import sys
-from pathlib import Path
 
 import pytest
+
+from tests.scripts import EXPERIMENTS, run_script
 
 pytest.importorskip("matplotlib")
 pytest.importorskip("scipy")
 
-EXPERIMENTS = Path(__file__).resolve().parent.parent / "experiments"
 VERDICT = re.compile(r"^VERDICT: .+ -> (SUPPORTED|NOT SUPPORTED) \(p=\S+, effect=.+\)$", re.M)
 
-# The stochastic dense sweep uses as many episodes as the main run, so its compiled loop is
-# reused (same episode count and lane block) and the test compiles once.
 CASES = {
-    "q_learning_demo": (["--seeds", "16", "--episodes", "120"],
-                        {"learning_curve", "policy", "q_values"}, 4),
-    "windy": (["--seeds", "8", "--episodes", "40"], {"policy", "episodes_vs_steps"}, 1),
-    "epsilon_decay": (["--seeds", "16", "--episodes", "120"],
-                      {"training_curves", "comparison"}, 3),
-    "stochastic": (["--seeds", "16", "--episodes", "120", "--dense-points", "4",
-                    "--dense-episodes", "120"],
-                   {"learning_curves", "policies", "q_spread", "dense_sweep"}, 3),
+    "q_learning_demo": ([], {"learning_curve", "policy", "q_values"}, 4),
+    "windy": ([], {"policy", "episodes_vs_steps"}, 1),
+    "epsilon_decay": ([], {"training_curves", "comparison"}, 3),
+    "stochastic": ([], {"learning_curves", "policies", "q_spread", "dense_sweep"}, 3),
     # three learners (both verdicts need Q-learning, Dyna-Q and a policy-gradient learner)
-    # on the 4x4 grid only: three compilations
-    "landscape": (["--seeds", "16", "--episodes", "40", "--envs", "simple", "--learners",
-                   "q_learning,dyna_q,actor_critic"], {"curves_simple", "final_gaps"}, 2),
+    # on the 4x4 grid only; the notebook test runs all of them
+    "landscape": (["--envs", "simple", "--learners", "q_learning,dyna_q,actor_critic"],
+                  {"curves_simple", "final_gaps"}, 2),
 }
-
-
-def load(name: str):
-    if str(EXPERIMENTS) not in sys.path:
-        sys.path.insert(0, str(EXPERIMENTS))
-    spec = importlib.util.spec_from_file_location(f"_exp_{name}", EXPERIMENTS / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
 
 
 @pytest.mark.parametrize("name", sorted(CASES))
 def test_experiment_runs(name, tmp_path, capsys):
     argv, figures, n_verdicts = CASES[name]
     out = tmp_path / name
-    report = load(name).main([*argv, "--out", str(out)])
+    report = run_script(name, "--quick", *argv, "--out", str(out))["report"]
     text = capsys.readouterr().out
     lines = VERDICT.findall(text)
     assert len(lines) == n_verdicts, text
@@ -66,14 +50,51 @@ def test_experiment_runs(name, tmp_path, capsys):
     assert "95% CI" in text or "[95% CI]" in text
 
 
-def test_common_helpers():
-    import numpy as np
+def _common():
+    import sys
 
-    C = load("_common")
-    assert C.holm([0.01, 0.04, 0.03]) == pytest.approx([0.03, 0.06, 0.06])
+    if str(EXPERIMENTS) not in sys.path:
+        sys.path.insert(0, str(EXPERIMENTS))
+    import _common
+
+    return _common
+
+
+def test_verdict_formatting():
+    C = _common()
     assert C.fmt_p(0.0) == "<1e-300"
-    same = C.compare_paired(np.ones(5), np.ones(5))
-    assert same["identical"] and same["p_paired"] == 1.0
-    better = C.compare_paired(np.arange(10.0) + 1.0, np.arange(10.0) + np.linspace(0, 0.5, 10))
-    assert better["diff"] > 0 and better["p_paired"] < 0.05
-    assert C.rate_test(10, 10, 0.5) == pytest.approx(0.5**10)
+    assert C.fmt_p(0.0123) == "0.012" and C.fmt_p(3.4e-12) == "3.40e-12"
+    assert not C.sig(float("nan")) and C.sig(0.01) and not C.sig(0.05)
+
+
+@pytest.mark.parametrize(("argv", "env", "quick", "expect"), [
+    ([], None, False, (1000, 500)),
+    (["--quick"], None, False, (64, 200)),
+    ([], "1", False, (64, 200)),
+    ([], "0", False, (1000, 500)),
+    ([], None, True, (64, 200)),                       # the notebook's parameter cell
+    (["--quick", "--seeds", "7"], None, False, (7, 200)),  # explicit options win
+])
+def test_setup_sizes(argv, env, quick, expect, tmp_path, monkeypatch):
+    C = _common()
+    monkeypatch.setattr("sys.argv", ["x.py", *argv, "--out", str(tmp_path / "o")])
+    if env is None:
+        monkeypatch.delenv(C.QUICK_ENV, raising=False)
+    else:
+        monkeypatch.setenv(C.QUICK_ENV, env)
+    args = C.setup("x", "test", seeds=1000, episodes=500, quick=quick,
+                   quick_size={"seeds": 64, "episodes": 200})
+    assert (args.seeds, args.episodes) == expect
+    assert args.quick == (expect[1] == 200)
+    assert (tmp_path / "o").is_dir()
+
+
+def test_setup_ignores_kernel_argv(tmp_path, monkeypatch):
+    """Under a Jupyter kernel ``sys.argv`` is the kernel's (``-f kernel.json``): not parsed."""
+    C = _common()
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(C, "IN_NOTEBOOK", True)
+    monkeypatch.setattr("sys.argv", ["ipykernel_launcher.py", "-f", "/tmp/kernel-1.json"])
+    args = C.setup("x", "test", seeds=10, episodes=5)
+    assert (args.seeds, args.episodes) == (10, 5)
+    assert (tmp_path / "runs" / "x").is_dir()

@@ -42,6 +42,14 @@ def majority_policy(policies: np.ndarray, n_actions: int) -> tuple[np.ndarray, n
     return counts.argmax(-1), counts.max(-1) / policies.shape[-2]
 
 
+def band(ax: Any, x: Any, mean: Any, lo: Any, hi: Any, label: str, **kw: Any) -> Any:
+    """Plot ``mean`` against ``x`` on ``ax`` with its band ``[lo, hi]`` in the same colour;
+    returns the line."""
+    (line,) = ax.plot(x, mean, label=label, **kw)
+    ax.fill_between(x, lo, hi, color=line.get_color(), alpha=0.25, lw=0)
+    return line
+
+
 def learning_curves(result: Any, window: int | None = None):
     """Mean return per setting against episode, with 95% bands across seeds."""
     from jaxgrid import stats

@@ -22,6 +22,19 @@ def format_table(header: Sequence[str], rows: Sequence[Sequence[Any]], *,
     return "\n".join(lines)
 
 
+def format_ci(est: float, lo: float, hi: float, digits: int = 3) -> str:
+    """``est [lo, hi]``; ``format_ci(*stats.mean_ci(sample))`` gives a sample's mean and 95% CI."""
+    return f"{est:.{digits}f} [{lo:.{digits}f}, {hi:.{digits}f}]"
+
+
+def format_rate(k: int, n: int) -> str:
+    """A proportion ``k / n`` with its Wilson 95% interval (``scipy.stats.binomtest``)."""
+    from scipy import stats as sst
+
+    ci = sst.binomtest(int(k), int(n)).proportion_ci(0.95, method="wilson")
+    return f"{k / n:.3f} [{ci.low:.3f}, {ci.high:.3f}]"
+
+
 def short(v: Any) -> str:
     """A coordinate as a short label: vectors as ``(a,b,c)``."""
     if isinstance(v, tuple | list):
