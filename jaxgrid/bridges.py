@@ -69,25 +69,21 @@ def reference_returns(env: Any, params: Any = None, *, max_steps: int) -> tuple[
     ``None`` means the environment's defaults.
     """
     from jaxgrid import solvers
+    from jaxgrid.report.reference import optimal_returns
     from jaxgrid.validation import check_int
 
     max_steps = check_int("max_steps", max_steps, minimum=1)
     single = params is None or not isinstance(params, list | tuple)
+    best = optimal_returns(env, params, max_steps=max_steps)
     models = [env.model(p) for p in ([params] if single else params)]
-    if not models:
-        raise ValueError("params is an empty sequence; give at least one params object")
     P = np.stack([m.P for m in models])
     R = np.stack([m.R for m in models])
     T = np.stack([m.terminal for m in models])
     starts = np.stack([m.start_probs for m in models])  # [models, S]
-
-    def from_start(V: np.ndarray) -> np.ndarray:
-        return np.einsum("ms,ms->m", V, starts)
-
-    best = from_start(solvers.finite_horizon_value(P, R, T, 1.0, max_steps)[0])
     uniform = np.full(R.shape, 1.0 / R.shape[-1])
-    rand = from_start(solvers.finite_horizon_evaluation(P, R, T, uniform, 1.0, max_steps))
-    return (float(best[0]), float(rand[0])) if single else (best, rand)
+    V = solvers.finite_horizon_evaluation(P, R, T, uniform, 1.0, max_steps)
+    rand = np.einsum("ms,ms->m", V, starts)
+    return (best, float(rand[0])) if single else (best, rand)
 
 
 def rliable_scores(
@@ -244,50 +240,24 @@ def _text(v: Any) -> str:
     return str(v)
 
 
-def _setting_params(result: Result, env: Any) -> list[Any]:
-    """The params object of every setting (C order), as the run used them (float32)."""
-    names = env.param_names()
-    recorded = dict(result.config.get("env_params") or {})
-    fixed = {k: v for k, v in recorded.items() if k not in result.axes}
-    for key, value in fixed.items():
-        if isinstance(value, list):
-            raise ValueError(f"config['env_params'][{key!r}] is a sweep list {value!r}, but "
-                             f"the result has no {key!r} axis; select settings with "
-                             "Result.sel/isel, which keep the config in step")
-    swept = [a for a in result.axes if a in names]
-    settings = result.settings() if result.axes else [{}]
-    return [env.make_params(**fixed, **{a: s[a] for a in swept}) for s in settings]
-
-
 def _tasks(result: Result, *, env: Any, max_steps: int | None, last: int,
            measure: str) -> _Tasks:
-    from jaxgrid import solvers
-    from jaxgrid.validation import check_int
+    from jaxgrid.report import reference
 
     if env is None:
-        env = result.environment()
+        env = reference.result_environment(result)
         label = str(result.config.get("env", repr(env)))
     else:
+        env = reference.result_environment(result, env)
         label = repr(env)
-        recorded = result.config.get("env")
-        if recorded is not None and str(recorded) != label:
-            raise ValueError(f"env={label} is not the environment the result was trained on "
-                             f"({recorded})")
-    S, A = result.q.shape[-2:]
-    if (env.n_states, env.n_actions) != (S, A):
-        raise ValueError(f"env={label} has {env.n_states} states and {env.n_actions} actions, "
-                         f"the result's Q-tables {S} and {A}")
-    if max_steps is None:
-        if "max_steps" not in result.config:
-            raise ValueError("the result's config records no max_steps; pass max_steps=")
-        max_steps = check_int("config['max_steps']", result.config["max_steps"], minimum=1)
-    params = _setting_params(result, env)
+    max_steps = reference.max_steps_of(result, max_steps)
+    params = reference.setting_params(result, env)
     best, rand = reference_returns(env, params, max_steps=max_steps)
     n = result.n_seeds
     if measure == "final":
         raw = result.final_return(last).reshape(-1, n).astype(np.float64)
     else:
-        raw = _greedy_returns(result, env, params, max_steps, solvers)
+        raw = reference.greedy_returns(result, env, params, max_steps=max_steps)
     span = best - rand
     # Labels name the environment, the params the run fixed and the setting, so that a
     # setting selected from a sweep is the same task as a run with that setting alone.
@@ -305,18 +275,3 @@ def _tasks(result: Result, *, env: Any, max_steps: int | None, last: int,
     scores = (raw - rand[:, None]) / span[:, None]
     return _Tasks(np.ascontiguousarray(scores.T), labels, best, rand,
                   np.full(len(labels), max_steps))
-
-
-def _greedy_returns(result: Result, env: Any, params: list[Any], max_steps: int,
-                    solvers: Any) -> np.ndarray:
-    """Exact expected return of each seed's greedy policy, ``[settings, seeds]``."""
-    n = result.n_seeds
-    policies = result.greedy_policy().reshape(-1, n, env.n_states)
-    out = np.empty((len(params), n))
-    eye = np.eye(env.n_actions)
-    for i, p in enumerate(params):
-        m = env.model(p)
-        unique, inverse = np.unique(policies[i], axis=0, return_inverse=True)
-        V = solvers.finite_horizon_evaluation(m.P, m.R, m.terminal, eye[unique], 1.0, max_steps)
-        out[i] = m.start_value(V)[inverse.reshape(-1)]
-    return out

@@ -1,0 +1,298 @@
+r"""Exact references for learning curves: the optimum of the plotted quantity and the exact
+value of each seed's learned greedy policy, from the environment's model.
+
+A training return is a sum over an episode truncated after ``H = max_steps`` steps, so the
+best any policy can expect of it is the optimal ``H``-step value from the start,
+
+.. math:: G^*_H = \sum_s \mu_0(s)\, V^*_H(s), \qquad
+   V^*_H(s) = \max_\pi \mathbb E_\pi\Big[\sum_{t=0}^{H-1} \gamma^t R_{t+1}
+   \,\Big|\, S_0 = s\Big],
+
+computed by backward induction (:func:`jaxgrid.solvers.finite_horizon_value`; Puterman
+1994, section 4.5; ``H`` sweeps of value iteration from zero, Sutton & Barto 2018, section
+4.4), with ``mu_0`` the start distribution (``model.start_probs``). Two quantities are
+plotted, and each has its own optimum:
+
+* ``quantity="return"``: the undiscounted return ``Result.returns`` (``gamma = 1``
+  above), what learning curves show. This is *not* the discounted ``V*(start)`` the agent
+  maximises: a discount below 1 trades reward for speed, and the truncation at ``H``
+  caps what can be collected.
+* ``quantity="discounted"``: the discounted return ``Result.discounted_returns``
+  (``train(discounted=True)``, ``sum_k gamma^k r_k`` of each episode), with each
+  setting's own ``gamma``. This is ``V*(start)`` of the truncated episode; it differs from
+  the infinite-horizon ``V*(start)`` by at most ``gamma^H max_s |V*(s)|``.
+
+The greedy value of a seed is ``G^{pi}_H``, the same expectation under its final greedy
+policy ``pi(s) = argmax_a Q(s, a)`` (the first maximum, exactly as
+:meth:`jaxgrid.Result.greedy_policy` and the training loop with ``tie_break="first"``;
+a ``tie_break="random"`` run is scored by that same first-maximum policy), computed by
+:func:`jaxgrid.solvers.finite_horizon_evaluation` (Sutton & Barto 2018, section 4.1,
+eq. 4.5, ``H`` sweeps). From them, per seed ``i`` of a setting:
+
+* the **online gap** ``G*_H - mean of the last episodes' returns of seed i``: how far the
+  behaviour (epsilon-greedy, still learning) falls short of the optimum of the plotted
+  quantity;
+* the **greedy gap** ``G*_H - G^{pi_i}_H``: how far the learned greedy policy falls
+  short, free of exploration and of sampling noise (0 for an optimal greedy policy).
+
+Everything is computed in float64 from the model (:meth:`Environment.model`), per setting:
+a sweep over environment parameters (``p_success``, ...) gets one optimum per value.
+An environment with no exact model (a custom :class:`~jaxgrid.envs.Environment` that does
+not implement ``outcomes``), or a result whose environment cannot be rebuilt from its
+config and is not passed (``env=``, needed for a :class:`~jaxgrid.envs.TabularMDP`), has
+no reference: :func:`exact_reference` raises :class:`NoExactModel` (a ``ValueError``), or
+returns ``None`` with ``missing="none"``, which is how ``jaxgrid report`` skips the gaps.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import numpy as np
+
+__all__ = ["QUANTITIES", "NoExactModel", "Reference", "exact_reference", "greedy_returns",
+           "max_steps_of", "optimal_returns", "result_environment", "setting_params"]
+
+#: The plotted quantities a reference can be computed for (see the module docstring).
+QUANTITIES = ("return", "discounted")
+
+#: Bytes of the per-policy transition matrices evaluated at once (greedy values).
+_CHUNK_BYTES = 32 << 20
+
+
+class NoExactModel(ValueError):
+    """The environment of a result has no exact model that a reference can come from."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Reference:
+    """Exact references of one result, per setting (see the module docstring).
+
+    * ``optimum`` float64 ``(*sweep)``: ``G*_H`` of ``quantity`` from the start.
+    * ``greedy`` float64 ``(*sweep, seed)``: ``G^{pi}_H`` of each seed's final greedy
+      policy, or ``None`` when not computed (``exact_reference(greedy=False)``).
+    * ``quantity``: ``"return"`` or ``"discounted"``; ``gamma`` float64 ``(*sweep)`` its
+      discount per setting (1.0 for ``"return"``); ``max_steps`` the horizon ``H``.
+    """
+
+    optimum: np.ndarray
+    greedy: np.ndarray | None
+    quantity: str
+    gamma: np.ndarray
+    max_steps: int
+
+    def check_matches(self, result: Any, what: str = "reference") -> None:
+        """Raise ``ValueError`` unless this reference has ``result``'s settings and seeds."""
+        if self.optimum.shape != tuple(result.sweep_shape):
+            raise ValueError(f"{what}: its optimum has shape {self.optimum.shape}, the "
+                             f"result's sweep {tuple(result.sweep_shape)}; compute it from "
+                             "this result (exact_reference(result))")
+        seeds = (*result.sweep_shape, result.n_seeds)
+        if self.greedy is not None and self.greedy.shape != seeds:
+            raise ValueError(f"{what}: its greedy values have shape {self.greedy.shape}, the "
+                             f"result's settings x seeds {seeds}")
+
+    def online_gap(self, result: Any, last: int = 100) -> np.ndarray:
+        """``G*_H`` minus each seed's mean ``quantity`` over its last ``last`` episodes,
+        float64 ``(*sweep, seed)``."""
+        from jaxgrid.validation import check_int
+
+        self.check_matches(result)
+        last = min(check_int("last", last, minimum=1), result.n_episodes)
+        values = result.returns
+        if self.quantity == "discounted":
+            values = result.discounted_returns
+            if values is None:
+                raise ValueError("the reference is of the discounted return, but the result "
+                                 "recorded none; train with discounted=True")
+        final = values[..., -last:].astype(np.float64).mean(-1)
+        return self.optimum[..., None] - final
+
+    def greedy_gap(self) -> np.ndarray:
+        """``G*_H - G^{pi}_H`` per setting and seed, float64 ``(*sweep, seed)``."""
+        if self.greedy is None:
+            raise ValueError("this reference has no greedy values; use "
+                             "exact_reference(result, greedy=True)")
+        return self.optimum[..., None] - self.greedy
+
+
+def optimal_returns(env: Any, params: Any = None, *, max_steps: int,
+                    gamma: Any = 1.0) -> Any:
+    """``G*_H``: the best expected return within ``max_steps`` steps from the start.
+
+    ``gamma = 1`` (the default) gives the undiscounted return of ``Result.returns``;
+    a ``gamma`` below 1 the discounted one. ``params`` is one params object (a float is
+    returned) or a list of them (a float64 array, one entry each, in one batched
+    backward induction); ``None`` means the environment's defaults. ``gamma`` is a scalar
+    or one value per params object.
+    """
+    from jaxgrid import solvers
+    from jaxgrid.validation import check_int
+
+    max_steps = check_int("max_steps", max_steps, minimum=1)
+    single = params is None or not isinstance(params, list | tuple)
+    models = [_model(env, p) for p in ([params] if single else params)]
+    if not models:
+        raise ValueError("params is an empty sequence; give at least one params object")
+    g = _gammas(gamma, len(models))
+    P, R, T, mu = (np.stack([getattr(m, k) for m in models])
+                   for k in ("P", "R", "terminal", "start_probs"))
+    V = solvers.finite_horizon_value(P, R, T, g, max_steps)[0]
+    best = np.einsum("ms,ms->m", V, mu)
+    return float(best[0]) if single else best
+
+
+def greedy_returns(result: Any, env: Any, params: list[Any], *, max_steps: int,
+                   gamma: Any = 1.0) -> np.ndarray:
+    """``G^{pi}_H`` of each seed's final greedy policy, float64 ``[settings, seeds]``.
+
+    ``pi`` is :meth:`~jaxgrid.Result.greedy_policy` (first maximum of the final Q-table);
+    ``params`` holds one params object per setting, in C order (:func:`setting_params`),
+    and ``gamma`` a scalar or one discount per setting. Seeds with the same policy are
+    evaluated once; the rest in chunks of at most 32 MiB of policy transition matrices.
+    """
+    from jaxgrid import solvers
+    from jaxgrid.validation import check_int
+
+    max_steps = check_int("max_steps", max_steps, minimum=1)
+    n, S, A = result.n_seeds, env.n_states, env.n_actions
+    policies = result.greedy_policy().reshape(-1, n, S)
+    if len(params) != len(policies):
+        raise ValueError(f"params has {len(params)} entries, the result "
+                         f"{len(policies)} settings; give one params object per setting")
+    g = _gammas(gamma, len(params))
+    out = np.empty((len(params), n))
+    eye = np.eye(A)
+    step = max(1, _CHUNK_BYTES // (8 * S * S))
+    for i, p in enumerate(params):
+        m = _model(env, p)
+        unique, inverse = np.unique(policies[i], axis=0, return_inverse=True)
+        V = np.concatenate([
+            solvers.finite_horizon_evaluation(m.P, m.R, m.terminal, eye[unique[k:k + step]],
+                                              g[i], max_steps)
+            for k in range(0, len(unique), step)])
+        out[i] = m.start_value(V)[inverse.reshape(-1)]
+    return out
+
+
+def exact_reference(result: Any, env: Any = None, *, quantity: str = "return",
+                    max_steps: int | None = None, greedy: bool = True,
+                    missing: str = "raise") -> Reference | None:
+    """The exact optimum of ``quantity`` per setting and each seed's greedy value.
+
+    Args:
+      result: a :class:`~jaxgrid.Result`.
+      env: the environment it was trained on; by default rebuilt from its config (pass it
+        for a :class:`~jaxgrid.envs.TabularMDP`).
+      quantity: ``"return"`` (undiscounted, ``Result.returns``) or ``"discounted"``
+        (``Result.discounted_returns``, each setting's ``gamma``).
+      max_steps: the horizon ``H``; by default ``config["max_steps"]``, the truncation the
+        episodes had.
+      greedy: also evaluate every seed's greedy policy (``Reference.greedy``).
+      missing: ``"raise"`` (:class:`NoExactModel` when there is no exact model) or
+        ``"none"`` (return ``None`` then).
+
+    Returns:
+      a :class:`Reference`, e.g. ``exact_reference(result).optimum`` for the dashed lines
+      of :func:`jaxgrid.report.figures.learning_curves` and
+      ``reference.greedy_gap()`` for the greedy gaps.
+    """
+    from jaxgrid.validation import check_choice
+
+    check_choice("quantity", quantity, QUANTITIES)
+    check_choice("missing", missing, ("raise", "none"))
+    if not isinstance(greedy, bool | np.bool_):
+        raise TypeError(f"greedy must be True or False, got {greedy!r}")
+    max_steps = max_steps_of(result, max_steps)
+    try:
+        env = result_environment(result, env)
+        params = setting_params(result, env)
+        gamma = _setting_gammas(result) if quantity == "discounted" else np.ones(len(params))
+        best = optimal_returns(env, params, max_steps=max_steps, gamma=gamma)
+    except NoExactModel:
+        if missing == "none":
+            return None
+        raise
+    shape = tuple(result.sweep_shape)
+    values = (greedy_returns(result, env, params, max_steps=max_steps, gamma=gamma)
+              if greedy else None)
+    return Reference(
+        optimum=np.asarray(best, np.float64).reshape(shape),
+        greedy=None if values is None else values.reshape(*shape, result.n_seeds),
+        quantity=quantity, gamma=gamma.reshape(shape), max_steps=max_steps)
+
+
+def result_environment(result: Any, env: Any = None) -> Any:
+    """The environment of ``result``: ``env`` checked against the recorded one, or the one
+    rebuilt from its config (:class:`NoExactModel` when it cannot be)."""
+    if env is None:
+        try:
+            env = result.environment()
+        except ValueError as err:
+            raise NoExactModel(str(err)) from None
+    else:
+        recorded = result.config.get("env")
+        if recorded is not None and str(recorded) != repr(env):
+            raise ValueError(f"env={env!r} is not the environment the result was trained on "
+                             f"({recorded})")
+    S, A = result.q.shape[-2:]
+    if (env.n_states, env.n_actions) != (S, A):
+        raise ValueError(f"env={env!r} has {env.n_states} states and {env.n_actions} actions, "
+                         f"the result's Q-tables {S} and {A}")
+    return env
+
+
+def setting_params(result: Any, env: Any) -> list[Any]:
+    """The params object of every setting (C order), as the run used them (float32)."""
+    names = env.param_names()
+    recorded = dict(result.config.get("env_params") or {})
+    fixed = {k: v for k, v in recorded.items() if k not in result.axes}
+    for key, value in fixed.items():
+        if isinstance(value, list):
+            raise ValueError(f"config['env_params'][{key!r}] is a sweep list {value!r}, but "
+                             f"the result has no {key!r} axis; select settings with "
+                             "Result.sel/isel, which keep the config in step")
+    swept = [a for a in result.axes if a in names]
+    settings = result.settings() if result.axes else [{}]
+    return [env.make_params(**fixed, **{a: s[a] for a in swept}) for s in settings]
+
+
+def max_steps_of(result: Any, max_steps: int | None = None) -> int:
+    """The horizon ``H``: ``max_steps`` if given (checked), else ``config["max_steps"]``."""
+    from jaxgrid.validation import check_int
+
+    if max_steps is not None:
+        return check_int("max_steps", max_steps, minimum=1)
+    if "max_steps" not in result.config:
+        raise ValueError("the result's config records no max_steps; pass max_steps=")
+    return check_int("config['max_steps']", result.config["max_steps"], minimum=1)
+
+
+# --- internals ------------------------------------------------------------------------------
+def _model(env: Any, params: Any) -> Any:
+    try:
+        return env.model(params)
+    except NotImplementedError:
+        raise NoExactModel(f"{env!r} has no exact model (its outcomes() or terminal_mask() "
+                           "is not implemented)") from None
+
+
+def _setting_gammas(result: Any) -> np.ndarray:
+    """Each setting's discount (C order): its ``gamma`` coordinate, else the config's."""
+    settings = result.settings() if result.axes else [{}]
+    recorded = result.config.get("gamma")
+    if "gamma" not in result.axes and (recorded is None or np.ndim(recorded) != 0):
+        raise ValueError(f"the result's config records no scalar gamma ({recorded!r}) and "
+                         "gamma is not a sweep axis")
+    return np.asarray([float(s.get("gamma", recorded)) for s in settings], np.float64)
+
+
+def _gammas(gamma: Any, n: int) -> np.ndarray:
+    g = np.asarray(gamma, np.float64)
+    if g.ndim == 0:
+        g = np.full(n, float(g))
+    if g.shape != (n,) or not np.all((g >= 0) & (g <= 1)):
+        raise ValueError(f"gamma must be a discount in [0, 1] or one per params object "
+                         f"({n}), got {gamma!r}")
+    return g
