@@ -66,10 +66,13 @@ examples:
   jaxgrid report runs/stoch --last 50 --no-figures
 
 Prints, per setting, the mean final return (mean of the last LAST episodes per seed)
-with a 95% t-interval, the interquartile mean (IQM) and the mean episode length, and
-writes figures into DIR/figures: learning_curves.png (mean with 95% band),
-final_performance.png (intervals per setting) and, for grid environments, policy.png
-(greedy action per state, majority over seeds).
+with a 95% t-interval, the interquartile mean (IQM) and the mean episode length; where the
+environment has an exact model, the optimum (best expected undiscounted return within
+max_steps, by finite-horizon DP), the online gap (optimum - final return) and the greedy
+gap (optimum - exact return of each seed's greedy policy), means with 95% t-intervals.
+Writes figures into DIR/figures: learning_curves.png (mean with 95% band, the optimum
+dashed), final_performance.png (intervals per setting) and, for grid environments,
+policy.png (greedy action per state, majority over seeds).
 """
 
 MERGE_EXAMPLES = """\
@@ -399,7 +402,7 @@ def _load_for_report(path: Path):
 
 
 def _cmd_report(args: argparse.Namespace) -> int:
-    from jaxgrid.report import figures, tables
+    from jaxgrid.report import figures, reference, tables
 
     if args.last < 1:
         raise CLIError(f"--last must be a positive integer, got {args.last}")
@@ -408,9 +411,19 @@ def _cmd_report(args: argparse.Namespace) -> int:
     print(f"{cfg.get('env')} {cfg.get('algo')}: {result.n_seeds} seeds x "
           f"{result.n_episodes} episodes, max_steps={cfg.get('max_steps')}, "
           f"seed={cfg.get('seed')}")
-    print(tables.result_table(result, args.last))
+    try:
+        ref = reference.exact_reference(result)
+    except reference.NoExactModel as err:
+        ref = None
+        print(f"(no exact optimum or gaps: {' '.join(str(err).split())})")
+    print(tables.result_table(result, args.last, ref))
+    if ref is not None:
+        print(f"(online gap = optimum - final return; greedy gap = optimum - exact return of "
+              f"each seed's greedy policy; optimum = best expected undiscounted return within "
+              f"max_steps={ref.max_steps}, by finite-horizon DP)")
     if not args.no_figures:
-        for p in figures.write_figures(result, folder / "figures", args.last, args.window):
+        for p in figures.write_figures(result, folder / "figures", args.last, args.window,
+                                       ref):
             print(f"wrote {p}")
     return 0
 

@@ -193,7 +193,7 @@ class Result:
 
         return to_dataframe(self, what, last, value_name)
 
-    def summary_frame(self, last: int = 100):
+    def summary_frame(self, last: int = 100, *, gaps: bool = False, env: Any = None):
         """One row per setting: the numbers :meth:`summary` prints, as a DataFrame.
 
         Columns: one per sweep axis (schedule and vector labels as strings, as in
@@ -204,13 +204,26 @@ class Result:
         same last episodes; ``length_first``, over the first ``min(100, n_episodes)``
         episodes; ``explore_mean``, the mean number of exploration actions per seed.
         ``attrs`` records ``last``, ``first`` and ``level``. Needs pandas.
+
+        ``gaps=True`` adds the columns of ``jaxgrid report`` that need the exact model
+        (:mod:`jaxgrid.report.reference`; ``env`` as there, rebuilt from the config by
+        default): ``optimum``, the best expected undiscounted return within
+        ``max_steps``; ``online_gap_mean``/``_lo``/``_hi``, the optimum minus the final
+        return; ``greedy_gap_mean``/``_lo``/``_hi``, the optimum minus the exact return of
+        each seed's greedy policy (means across seeds with 95% t-intervals).
         """
         from jaxgrid.io import _require
 
         pd = _require("pandas", "summary_frame")
+        from jaxgrid.report.reference import exact_reference
         from jaxgrid.report.tables import summary_columns
 
-        table = summary_columns(self, last)
+        if not isinstance(gaps, bool | np.bool_):
+            raise TypeError(f"gaps must be True or False, got {gaps!r}")
+        if env is not None and not gaps:
+            raise ValueError("env= is used only with gaps=True (the exact model of the gaps)")
+        reference = exact_reference(self, env) if gaps else None
+        table = summary_columns(self, last, reference)
         frame = pd.DataFrame(table.pop("columns"))
         frame.attrs.update(table)
         return frame

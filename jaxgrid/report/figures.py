@@ -42,11 +42,52 @@ def majority_policy(policies: np.ndarray, n_actions: int) -> tuple[np.ndarray, n
     return counts.argmax(-1), counts.max(-1) / policies.shape[-2]
 
 
-def learning_curves(result: Any, window: int | None = None):
-    """Mean return per setting against episode, with 95% bands across seeds."""
+def optimum_line(ax: Any, value: float, *, color: Any = None, label: str | None = None,
+                 **kwargs: Any) -> Any:
+    """Draw the exact optimum ``value`` on ``ax`` as a dashed horizontal reference line.
+
+    ``value`` is typically one entry of ``exact_reference(result).optimum``
+    (:mod:`jaxgrid.report.reference`): the best expected return of the plotted quantity
+    within ``max_steps``. ``color`` defaults to a dark grey; give the curve's colour
+    (``line.get_color()``) to pair the line with its curve. Other keywords go to
+    ``ax.axhline``. Returns the ``Line2D``.
+    """
+    value = float(value)
+    if not np.isfinite(value):
+        raise ValueError(f"optimum_line: value must be a finite number, got {value!r}")
+    style = {"ls": "--", "lw": 1.0, "alpha": 0.9, "color": "0.25" if color is None else color}
+    return ax.axhline(value, label=label, **{**style, **kwargs})
+
+
+def _optima(result: Any, reference: Any) -> np.ndarray | None:
+    """The optimum per setting (C order) of a reference or an array of optima."""
+    if reference is None:
+        return None
+    if hasattr(reference, "optimum"):
+        if reference.quantity != "return":
+            raise ValueError(f"reference: learning_curves plots undiscounted returns, but the "
+                             f"reference is of quantity={reference.quantity!r}")
+        reference.check_matches(result)
+        reference = reference.optimum
+    optima = np.asarray(reference, np.float64).reshape(-1)
+    n_settings = int(np.prod(result.sweep_shape))
+    if optima.size != n_settings or not np.all(np.isfinite(optima)):
+        raise ValueError(f"reference must be a Reference or {n_settings} finite optima, one per "
+                         f"setting, got {np.asarray(reference)!r}")
+    return optima
+
+
+def learning_curves(result: Any, window: int | None = None, reference: Any = None):
+    """Mean return per setting against episode, with 95% bands across seeds.
+
+    ``reference``: a :class:`~jaxgrid.report.reference.Reference` of the result
+    (``exact_reference(result)``) or one optimum per setting; each setting's exact
+    optimum is drawn as a dashed line in its curve's colour (:func:`optimum_line`).
+    """
     from jaxgrid import stats
 
     labels = setting_labels(result)
+    optima = _optima(result, reference)
     n, E = result.n_seeds, result.n_episodes
     returns = result.returns.reshape(-1, n, E)
     window = min(window or max(1, E // 100), E)
@@ -62,11 +103,16 @@ def learning_curves(result: Any, window: int | None = None):
             mean = lo = hi = returns[i, 0, : nb * window].reshape(nb, window).mean(-1)
         (line,) = ax.plot(x, mean, label=label, lw=1.4)
         ax.fill_between(x, lo, hi, color=line.get_color(), alpha=0.25, lw=0)
+        if optima is not None:
+            optimum_line(ax, optima[i], color=line.get_color())
+    if optima is not None:  # one legend entry for all the dashed lines
+        ax.plot([], [], color="0.25", ls="--", lw=1.0,
+                label=f"exact optimum within max_steps={result.config.get('max_steps', '?')}")
     ax.set_xlabel("episode")
     ax.set_ylabel("return" + (f" (mean of {window} episodes)" if window > 1 else ""))
     ax.set_title(f"{result.config.get('env', '')} {result.config.get('algo', '')}: "
                  f"mean over {n} seeds, 95% band", fontsize=9)
-    if len(labels) > 1:
+    if len(labels) > 1 or optima is not None:
         ax.legend(fontsize=7, loc="best")
     return fig
 
@@ -124,12 +170,14 @@ def policy_map(env: Any, result: Any):
 
 
 def write_figures(result: Any, folder: str | Path, last: int = 100,
-                  window: int | None = None) -> list[Path]:
-    """``learning_curves.png``, ``final_performance.png`` and, for grid environments that
-    can be rebuilt from the result's config, ``policy.png`` in ``folder``."""
+                  window: int | None = None, reference: Any = None) -> list[Path]:
+    """``learning_curves.png`` (with the exact optima of ``reference``, if given),
+    ``final_performance.png`` and, for grid environments that can be rebuilt from the
+    result's config, ``policy.png`` in ``folder``."""
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
-    written = [save_figure(learning_curves(result, window), folder / "learning_curves.png"),
+    written = [save_figure(learning_curves(result, window, reference),
+                           folder / "learning_curves.png"),
                save_figure(final_performance(result, last), folder / "final_performance.png")]
     try:
         env = result.environment()

@@ -36,7 +36,7 @@ def setting_labels(result: Any) -> list[str]:
     return [", ".join(f"{a}={short(v)}" for a, v in s.items()) for s in result.settings()]
 
 
-def summary_columns(result: Any, last: int = 100) -> dict[str, Any]:
+def summary_columns(result: Any, last: int = 100, reference: Any = None) -> dict[str, Any]:
     """The per-setting summary numbers of a result (plain NumPy; no pandas needed).
 
     ``{"columns": {axis labels..., seeds, return_mean, return_lo, return_hi, return_iqm,
@@ -44,8 +44,14 @@ def summary_columns(result: Any, last: int = 100) -> dict[str, Any]:
     return (each seed's mean over the last ``last`` episodes) with its 95% t-interval (NaN
     with one seed) and IQM across seeds, the mean length over the same episodes and over
     the first ``min(100, n_episodes)``, and the mean exploration actions per seed.
+
+    With a ``reference`` (:func:`jaxgrid.report.reference.exact_reference` of this result,
+    ``quantity="return"``) the columns go on with ``optimum`` (``G*_H``, the best expected
+    undiscounted return within ``max_steps``), the online gap ``G*_H - final return``
+    (``online_gap_mean``, ``_lo``, ``_hi``) and the greedy gap ``G*_H - G^{pi}_H`` of each
+    seed's greedy policy (``greedy_gap_mean``, ``_lo``, ``_hi``), each a mean across seeds
+    with the same 95% t-interval as the return.
     """
-    from jaxgrid import stats
     from jaxgrid.io import _coord_array
     from jaxgrid.validation import check_int
 
@@ -53,24 +59,55 @@ def summary_columns(result: Any, last: int = 100) -> dict[str, Any]:
     first = min(100, result.n_episodes)
     n = result.n_seeds
     final = result.final_return(last).reshape(-1, n)
-    if n >= 2:
-        mean, lo, hi = (np.atleast_1d(np.asarray(x, np.float64))
-                        for x in stats.mean_ci(final, axis=-1))
-    else:
-        mean = final.astype(np.float64).mean(-1)
-        lo = hi = np.full_like(mean, np.nan)
+    mean, lo, hi = _mean_ci(final)
     columns: dict[str, Any] = {}
     for i, name in enumerate(result.axes):
         labels = _coord_array(list(result.coords[name]))
         columns[name] = labels[np.indices(result.sweep_shape).reshape(len(result.axes), -1)[i]]
     columns.update(
         seeds=np.full(len(mean), n, np.int64), return_mean=mean, return_lo=lo, return_hi=hi,
-        return_iqm=np.atleast_1d(np.asarray(stats.iqm(final, axis=-1), np.float64)),
+        return_iqm=_iqm(final),
         length_mean=result.lengths[..., -last:].mean(-1).reshape(-1, n).mean(-1),
         length_first=result.lengths[..., :first].mean(-1).reshape(-1, n).mean(-1),
         explore_mean=result.explore_counts.reshape(-1, n).mean(-1),
     )
+    if reference is not None:
+        columns.update(gap_columns(result, reference, last))
     return {"columns": columns, "last": last, "first": first, "level": 0.95}
+
+
+def gap_columns(result: Any, reference: Any, last: int = 100) -> dict[str, np.ndarray]:
+    """``optimum``, ``online_gap_{mean,lo,hi}`` and ``greedy_gap_{mean,lo,hi}`` per setting
+    (see :func:`summary_columns`); the greedy columns are NaN without greedy values."""
+    if reference.quantity != "return":
+        raise ValueError(f"reference: the table compares undiscounted returns, but the "
+                         f"reference is of quantity={reference.quantity!r}; use "
+                         "exact_reference(result, quantity='return')")
+    reference.check_matches(result)
+    n = result.n_seeds
+    online = _mean_ci(reference.online_gap(result, last).reshape(-1, n))
+    greedy = (_mean_ci(reference.greedy_gap().reshape(-1, n)) if reference.greedy is not None
+              else (np.full(len(online[0]), np.nan),) * 3)
+    out = {"optimum": reference.optimum.reshape(-1).astype(np.float64)}
+    for name, (m, lo, hi) in (("online_gap", online), ("greedy_gap", greedy)):
+        out.update({f"{name}_mean": m, f"{name}_lo": lo, f"{name}_hi": hi})
+    return out
+
+
+def _mean_ci(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Mean over the last axis with its 95% t-interval (NaN bounds with one sample)."""
+    from jaxgrid import stats
+
+    if x.shape[-1] >= 2:
+        return tuple(np.atleast_1d(np.asarray(v, np.float64)) for v in stats.mean_ci(x, axis=-1))
+    mean = x.astype(np.float64).mean(-1)
+    return mean, np.full_like(mean, np.nan), np.full_like(mean, np.nan)
+
+
+def _iqm(x: np.ndarray) -> np.ndarray:
+    from jaxgrid import stats
+
+    return np.atleast_1d(np.asarray(stats.iqm(x, axis=-1), np.float64))
 
 
 def _ci(lo: float, hi: float) -> str:
@@ -92,10 +129,22 @@ def summary_table(result: Any, last: int = 100) -> str:
             + f"\n({result.n_seeds} seeds per setting, {result.n_episodes} episodes each)")
 
 
-def result_table(result: Any, last: int = 100) -> str:
+def _number(x: float) -> str:
+    """``x`` to 4 decimals, with no ``-0.0000`` for a round-off below zero."""
+    return "n/a" if np.isnan(x) else f"{round(float(x), 4) + 0.0:.4f}"
+
+
+def _gap_ci(lo: float, hi: float) -> str:
+    return "n/a" if np.isnan(lo) else f"[{_number(lo)}, {_number(hi)}]"
+
+
+def result_table(result: Any, last: int = 100, reference: Any = None) -> str:
     """Per setting: mean final return with a 95% t-interval, IQM and mean length over the
-    same last episodes (the table of ``jaxgrid report``)."""
-    table = summary_columns(result, max(1, min(last, result.n_episodes)))
+    same last episodes (the table of ``jaxgrid report``); with a ``reference``
+    (:func:`jaxgrid.report.reference.exact_reference`), then the exact ``optimum``, the
+    ``online gap`` and the ``greedy gap`` with their 95% t-intervals
+    (:func:`summary_columns`)."""
+    table = summary_columns(result, max(1, min(last, result.n_episodes)), reference)
     c = table["columns"]
     settings = result.settings() if result.axes else [{}]
     rows = [[*(short(s[a]) for a in result.axes), str(c["seeds"][i]),
@@ -104,4 +153,11 @@ def result_table(result: Any, last: int = 100) -> str:
             for i, s in enumerate(settings)]
     header = [*result.axes, "seeds", f"final return (last {table['last']})", "95% CI", "IQM",
               "mean length"]
+    if reference is not None:
+        for i, row in enumerate(rows):
+            row += [_number(c["optimum"][i]), _number(c["online_gap_mean"][i]),
+                    _gap_ci(c["online_gap_lo"][i], c["online_gap_hi"][i]),
+                    _number(c["greedy_gap_mean"][i]),
+                    _gap_ci(c["greedy_gap_lo"][i], c["greedy_gap_hi"][i])]
+        header += ["optimum", "online gap", "95% CI", "greedy gap", "95% CI"]
     return format_table(header, rows)
