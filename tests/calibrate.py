@@ -9,7 +9,8 @@ prints the false-failure rates that tests/README.md lists. Run it after changing
 learner, an environment or a threshold:
 
     python -m tests.calibrate            # a few minutes on 2 cores
-    python -m tests.calibrate taxi       # one part: core (test_core, test_landscape) or taxi
+    python -m tests.calibrate taxi       # one part: core (test_core, test_landscape), taxi
+                                         # or reference (test_reference)
 """
 
 from __future__ import annotations
@@ -82,15 +83,33 @@ def taxi() -> None:
     report("taxi Q-learning within 1% of V*", gaps <= 0.01, tg.TAXI_SEEDS, tg.TAXI_WITHIN_1PCT)
 
 
+def reference() -> None:
+    """tests/test_reference.py::test_q_learning_greedy_gap_is_zero_and_online_gap_positive."""
+    from jaxgrid.report.reference import exact_reference
+    from tests import test_reference as tr
+
+    r = jaxgrid.train("simple", n_seeds=N, seed=SEED, progress=False, **tr.QL_SETTINGS)
+    ref = exact_reference(r)
+    online = ref.online_gap(r, last=100)
+    print(f"reference online gaps: min {online.min():.3g}, mean {online.mean():.3g}", flush=True)
+    report("reference Q-learning greedy gap 0", np.abs(ref.greedy_gap()) < 1e-12, tr.QL_SEEDS,
+           tr.QL_GREEDY_OPTIMAL)
+
+
+PARTS = ("core", "taxi", "reference")
+
+
 def main(parts: list[str] | None = None) -> None:
-    parts = parts or ["core", "taxi"]
-    unknown = set(parts) - {"core", "taxi"}
+    parts = parts or list(PARTS)
+    unknown = set(parts) - set(PARTS)
     if unknown:
-        raise SystemExit(f"unknown part(s) {sorted(unknown)}; known: core, taxi")
+        raise SystemExit(f"unknown part(s) {sorted(unknown)}; known: {', '.join(PARTS)}")
     if "core" in parts:
         core()
     if "taxi" in parts:
         taxi()
+    if "reference" in parts:
+        reference()
 
 
 def core() -> None:
