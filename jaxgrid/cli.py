@@ -418,9 +418,9 @@ def _cmd_report(args: argparse.Namespace) -> int:
         print(f"(no exact optimum or gaps: {' '.join(str(err).split())})")
     print(tables.result_table(result, args.last, ref))
     if ref is not None:
-        print(f"(online gap = optimum - final return; greedy gap = optimum - exact return of "
-              f"each seed's greedy policy; optimum = best expected undiscounted return within "
-              f"max_steps={ref.max_steps}, by finite-horizon DP)")
+        print(f"(optimum: the best expected undiscounted return within max_steps="
+              f"{ref.max_steps}, by finite-horizon DP;\n online gap = optimum - final return; "
+              "greedy gap = optimum - exact return of each seed's greedy policy)")
     if not args.no_figures:
         for p in figures.write_figures(result, folder / "figures", args.last, args.window,
                                        ref):
