@@ -163,6 +163,37 @@ def test_greedy_value_matches_the_sampler_on_the_stochastic_grid():
     assert 0.0 < exact < float(ref.optimum)  # slips cost, and this path is not the best
 
 
+@pytest.mark.parametrize("case", ["windy", "stochastic"])
+def test_greedy_values_equal_the_solvers_policy_evaluation(case):
+    """The early-stopping evaluation equals finite_horizon_evaluation of the one-hot greedy
+    policies: on the windy grid after 30 episodes (many policies loop forever, gamma = 1)
+    and on the noisy grid, undiscounted and discounted, for every setting."""
+    from jaxgrid import solvers
+
+    if case == "windy":
+        kw = dict(alpha=0.5, gamma=1.0, n_episodes=30, max_steps=500)
+        env = jaxgrid.WindyGridWorld()
+    else:
+        kw = dict(env_params={"p_success": [0.8, 0.5]}, alpha=0.5, gamma=[0.9, 1.0],
+                  n_episodes=50, max_steps=100, discounted=True)
+        env = jaxgrid.StochasticGridWorld()
+    r = jaxgrid.train(env, epsilon=0.1, n_seeds=64, seed=3, progress=False, **kw)
+    settings = r.settings() if r.axes else [{}]
+    policies = r.greedy_policy().reshape(len(settings), 64, env.n_states)
+    for quantity in ("return", "discounted"):
+        ref = exact_reference(r, quantity=quantity)
+        greedy = ref.greedy.reshape(len(settings), 64)
+        for i, s in enumerate(settings):
+            m = env.model(env.make_params(**{k: v for k, v in s.items() if k == "p_success"}))
+            gamma = s.get("gamma", r.config["gamma"]) if quantity == "discounted" else 1.0
+            V = solvers.finite_horizon_evaluation(m.P, m.R, m.terminal,
+                                                  np.eye(env.n_actions)[policies[i]], gamma,
+                                                  kw["max_steps"])
+            np.testing.assert_allclose(greedy[i], m.start_value(V), rtol=0, atol=1e-12)
+    if case == "windy":
+        assert np.mean(ref.greedy_gap() > 1) > 0.1  # the loops are there
+
+
 # --- the gaps of a trained seed set -------------------------------------------------------------
 def test_q_learning_greedy_gap_is_zero_and_online_gap_positive():
     """Q-learning on the 4x4 grid with epsilon = 0.1: the greedy policies are optimal (>= 97%

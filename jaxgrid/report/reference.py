@@ -52,7 +52,8 @@ from typing import Any
 import numpy as np
 
 __all__ = ["QUANTITIES", "NoExactModel", "Reference", "exact_reference", "greedy_returns",
-           "max_steps_of", "optimal_returns", "result_environment", "setting_params"]
+           "max_steps_of", "optimal_returns", "policy_returns", "result_environment",
+           "setting_params"]
 
 #: The plotted quantities a reference can be computed for (see the module docstring).
 QUANTITIES = ("return", "discounted")
@@ -150,30 +151,78 @@ def greedy_returns(result: Any, env: Any, params: list[Any], *, max_steps: int,
     ``pi`` is :meth:`~jaxgrid.Result.greedy_policy` (first maximum of the final Q-table);
     ``params`` holds one params object per setting, in C order (:func:`setting_params`),
     and ``gamma`` a scalar or one discount per setting. Seeds with the same policy are
-    evaluated once; the rest in chunks of at most 32 MiB of policy transition matrices.
+    evaluated once (:func:`policy_returns`).
     """
-    from jaxgrid import solvers
     from jaxgrid.validation import check_int
 
     max_steps = check_int("max_steps", max_steps, minimum=1)
-    n, S, A = result.n_seeds, env.n_states, env.n_actions
+    n, S = result.n_seeds, env.n_states
     policies = result.greedy_policy().reshape(-1, n, S)
     if len(params) != len(policies):
         raise ValueError(f"params has {len(params)} entries, the result "
                          f"{len(policies)} settings; give one params object per setting")
     g = _gammas(gamma, len(params))
     out = np.empty((len(params), n))
-    eye = np.eye(A)
-    step = max(1, _CHUNK_BYTES // (8 * S * S))
     for i, p in enumerate(params):
         m = _model(env, p)
         unique, inverse = np.unique(policies[i], axis=0, return_inverse=True)
-        V = np.concatenate([
-            solvers.finite_horizon_evaluation(m.P, m.R, m.terminal, eye[unique[k:k + step]],
-                                              g[i], max_steps)
-            for k in range(0, len(unique), step)])
-        out[i] = m.start_value(V)[inverse.reshape(-1)]
+        out[i] = policy_returns(m, unique, g[i], max_steps)[inverse.reshape(-1)]
     return out
+
+
+def policy_returns(model: Any, policies: np.ndarray, gamma: float,
+                   horizon: int) -> np.ndarray:
+    """``G^pi_H = sum_s mu_0(s) V^pi_H(s)`` of deterministic policies ``policies`` int
+    ``[U, S]`` from the model's start distribution, float64 ``[U]``.
+
+    The backup of :func:`jaxgrid.solvers.finite_horizon_evaluation` (Sutton & Barto 2018,
+    section 4.1, eq. 4.5), ``v_{k+1} = r_pi + gamma P_pi v_k`` (0 on terminal states) from
+    ``v_0 = 0``, with the one-hot policy's ``P_pi`` taken by indexing, gives the same
+    numbers; but a policy leaves the loop once its values on the states it can reach from
+    the start stop changing (``v_{k+1} == v_k`` there exactly: those states' backups read
+    only each other, so every later sweep repeats them). A policy that ends its episodes
+    in a few steps thus costs a few sweeps even when ``horizon`` is 10,000, whatever it
+    does in states it never reaches. Policies go in chunks of at most 32 MiB of ``P_pi``.
+    """
+    S = model.P.shape[0]
+    step = max(1, _CHUNK_BYTES // (8 * S * S))
+    V = np.concatenate([_chunk_values(model, policies[k:k + step], gamma, horizon)
+                        for k in range(0, len(policies), step)]).reshape(len(policies), S)
+    return np.asarray(model.start_value(V), np.float64).reshape(len(policies))
+
+
+def _chunk_values(model: Any, policies: np.ndarray, gamma: float,
+                  horizon: int) -> np.ndarray:
+    """``V^pi_H`` on the states each policy reaches from the start (elsewhere stale)."""
+    live = ~np.asarray(model.terminal, bool)
+    states = np.arange(len(live))
+    P = np.where(live[:, None], np.asarray(model.P, np.float64)[states, policies], 0.0)
+    R = np.where(live, np.asarray(model.R, np.float64)[states, policies], 0.0)
+    reach = _reachable(P > 0, np.asarray(model.start_probs) > 0)
+    V = np.zeros(R.shape)
+    active = np.arange(len(policies))
+    Pa, Ra, Va, reach_a = P, R, V, reach
+    for _ in range(horizon):
+        Vn = np.where(live, Ra + gamma * np.matmul(Pa, Va[..., None])[..., 0], 0.0)
+        moving = np.any((Vn != Va) & reach_a, axis=-1)
+        V[active] = Vn
+        if not moving.all():
+            active = active[moving]
+            if not active.size:
+                break
+            Pa, Ra, Vn, reach_a = Pa[moving], Ra[moving], Vn[moving], reach_a[moving]
+        Va = Vn
+    return V
+
+
+def _reachable(edges: np.ndarray, start: np.ndarray) -> np.ndarray:
+    """``[U, S]``: the states each policy's ``edges[u, s, s']`` lead to from ``start``."""
+    reach = np.broadcast_to(start, edges.shape[:-1]).copy()
+    while True:
+        new = reach | np.any(edges & reach[..., :, None], axis=-2)
+        if np.array_equal(new, reach):
+            return reach
+        reach = new
 
 
 def exact_reference(result: Any, env: Any = None, *, quantity: str = "return",
