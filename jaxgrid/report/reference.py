@@ -66,7 +66,7 @@ class NoExactModel(ValueError):
     """The environment of a result has no exact model that a reference can come from."""
 
 
-@dataclasses.dataclass(frozen=True)
+@dataclasses.dataclass(frozen=True, eq=False)  # arrays: no elementwise ==
 class Reference:
     """Exact references of one result, per setting (see the module docstring).
 
