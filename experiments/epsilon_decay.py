@@ -39,21 +39,15 @@ sys.path.insert(0, str(Path(__file__).resolve().parent if "__file__" in globals(
 import _common as C  # noqa: E402
 
 import jaxgrid  # noqa: E402
-from jaxgrid import solvers, stats  # noqa: E402
-from jaxgrid.report import format_ci, format_rate  # noqa: E402
-from jaxgrid.report.figures import band  # noqa: E402
+from jaxgrid import stats  # noqa: E402
+from jaxgrid.report import exact_reference, format_ci, format_rate  # noqa: E402
+from jaxgrid.report.figures import band, optimum_line  # noqa: E402
 
 ALPHA, GAMMA, MAX_STEPS = 0.1, 0.99, 100
 TEST_EPISODES = 100
 NAMES = ("fixed 0.1", "linear 1.0->0.01", "exponential 0.99^e", "fixed 0.5")
 DECAY, FIXED = (1, 2), (0, 3)
-
 ENV = jaxgrid.make("simple")
-_M = ENV.model()
-#: The best expected undiscounted return within MAX_STEPS (finite-horizon DP, gamma=1):
-#: 0.95, the 6-step path (five -0.01 steps, then +1).
-OPTIMAL_RETURN = float(_M.start_value(np.asarray(
-    solvers.finite_horizon_value(_M.P, _M.R, _M.terminal, 1.0, MAX_STEPS)[0])))
 
 
 def schedules(n_episodes: int) -> list[Any]:
@@ -88,6 +82,10 @@ eps_table = np.stack([jaxgrid.schedules.parse(s).values(res.n_episodes)
                       if isinstance(s, str) else np.full(res.n_episodes, s)
                       for s in schedules(res.n_episodes)])
 test_returns = test.returns.reshape(4, res.n_seeds, -1).mean(-1)
+# The best expected reward within MAX_STEPS (finite-horizon DP, gamma=1): 0.95, the 6-step
+# path (five -0.01 steps, then +1); the same for every schedule.
+OPTIMAL_RETURN = float(exact_reference(res, greedy=False).optimum.flat[0])
+print(f"exact optimum within {MAX_STEPS} steps: {OPTIMAL_RETURN:.4f}")
 
 
 # %% [markdown]
@@ -140,11 +138,9 @@ def plot_training(res, eps_table, out: Path) -> Path:
         axes[2].plot(np.arange(E), eps_table[k], label=name)
     axes[0].set_ylabel(f"reward per episode ({window}-episode blocks, 95% CI)")
     axes[0].set_title("training reward")
-    axes[0].axhline(OPTIMAL_RETURN, color="k", ls="--", lw=1,
-                    label=f"exact optimum {OPTIMAL_RETURN:.2f}")
+    optimum_line(axes[0], OPTIMAL_RETURN, label=f"exact optimum {OPTIMAL_RETURN:.2f}")
     axes[1].set_ylim(0.85, 0.955)
-    axes[1].axhline(OPTIMAL_RETURN, color="k", ls="--", lw=1,
-                    label=f"exact optimum {OPTIMAL_RETURN:.2f}")
+    optimum_line(axes[1], OPTIMAL_RETURN, label=f"exact optimum {OPTIMAL_RETURN:.2f}")
     axes[1].set_title("zoom: 0.85-0.95")
     axes[2].set_ylabel("epsilon")
     axes[2].set_title("schedules")

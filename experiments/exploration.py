@@ -40,6 +40,7 @@ import _common as C  # noqa: E402
 import jaxgrid  # noqa: E402
 from jaxgrid import solvers, stats  # noqa: E402
 from jaxgrid.report import format_ci, format_rate  # noqa: E402
+from jaxgrid.report.figures import optimum_line  # noqa: E402
 
 C.set_plot_style()
 
@@ -156,8 +157,8 @@ def plot_curves(result, optimum: float, out: Path, report) -> None:
         ax.set_ylabel(f"return (mean of {window}-episode blocks)")
     axes[0].legend(loc="lower right")
     axes[0].set_title(f"Q-learning, 4x4 grid: mean return of {result.n_seeds} seeds (95% CI)")
-    axes[1].axhline(optimum, color="0.5", ls=":", lw=1.5,
-                    label=f"optimum {optimum:.2f} (epsilon = 0 lies on it)")
+    optimum_line(axes[0], optimum, label=f"exact optimum {optimum:.2f}")
+    optimum_line(axes[1], optimum, label=f"exact optimum {optimum:.2f} (epsilon = 0 lies on it)")
     axes[1].set_xlim(max(0, n_ep - 200), n_ep)
     axes[1].set_ylim(0.85, 0.96)
     axes[1].legend(loc="lower right")

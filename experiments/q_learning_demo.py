@@ -36,8 +36,8 @@ import _common as C  # noqa: E402
 
 import jaxgrid  # noqa: E402
 from jaxgrid import solvers, stats  # noqa: E402
-from jaxgrid.report import format_ci, format_rate, grids  # noqa: E402
-from jaxgrid.report.figures import band, majority_policy  # noqa: E402
+from jaxgrid.report import exact_reference, format_ci, format_rate, grids  # noqa: E402
+from jaxgrid.report.figures import band, majority_policy, optimum_line  # noqa: E402
 
 ALPHA, GAMMA, EPSILON, MAX_STEPS = 0.1, 0.99, 0.2, 100
 BLOCKS = (0, 100, 300, 500, 900)
@@ -82,14 +82,6 @@ def progress_table(res: jaxgrid.Result) -> None:
                   ["episodes", "avg reward", "avg steps"], rows)
 
 
-def best_return(env) -> float:
-    """The exact optimum of the plotted reward: the best expected undiscounted return within
-    ``MAX_STEPS`` steps from the start (finite-horizon DP, gamma=1)."""
-    m = env.model()
-    V, _, _ = solvers.finite_horizon_value(m.P, m.R, m.terminal, 1.0, MAX_STEPS)
-    return float(m.start_value(np.asarray(V)))
-
-
 def plot_learning(res: jaxgrid.Result, out: Path) -> Path:
     window = 1
     fig, axes = plt.subplots(1, 2, figsize=(11, 3.6), layout="constrained")
@@ -105,8 +97,9 @@ def plot_learning(res: jaxgrid.Result, out: Path) -> Path:
         ax.set_xlabel("episode (log scale, 1 = first)")
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
-    axes[0].axhline(best_return(env), color="k", ls="--", lw=1,
-                    label=f"exact optimum {best_return(env):.2f}")
+    # the best expected reward within max_steps (finite-horizon DP), from jaxgrid.report
+    best = float(exact_reference(res, greedy=False).optimum)
+    optimum_line(axes[0], best, label=f"exact optimum {best:.2f}")
     axes[1].axhline(6, color="k", ls=":", label="optimal path (6 steps)")
     axes[1].set_ylim(0, None)
     axes[1].legend(fontsize=8)

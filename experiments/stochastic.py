@@ -49,7 +49,7 @@ import _common as C  # noqa: E402
 import jaxgrid  # noqa: E402
 from jaxgrid import solvers, stats  # noqa: E402
 from jaxgrid.report import format_ci, grids  # noqa: E402
-from jaxgrid.report.figures import band, majority_policy  # noqa: E402
+from jaxgrid.report.figures import band, majority_policy, optimum_line  # noqa: E402
 
 ALPHA, GAMMA, EPSILON, MAX_STEPS = 0.1, 0.99, 0.1, 100
 P_MAIN = (1.0, 0.8, 0.5)
@@ -92,7 +92,8 @@ def train(args, p_values, n_episodes) -> jaxgrid.Result:
 def exact(env, p_values) -> dict[str, np.ndarray]:
     """P, R, terminal, V*, Q* for each p_success (value iteration, gamma=0.99), and ``best``:
     the best expected undiscounted return within MAX_STEPS from the start (finite-horizon
-    DP, gamma=1), the exact optimum of the plotted reward per episode."""
+    DP, gamma=1), the exact optimum of the plotted reward per episode (what
+    ``jaxgrid.report.exact_reference(result).optimum`` gives for a result)."""
     models = [env.model(env.make_params(p_success=p)) for p in p_values]
     P = np.stack([m.P for m in models])
     R = np.stack([m.R for m in models])
@@ -169,7 +170,7 @@ def plot_curves(res, p_values, ex, conv_point, conv_boot, out: Path) -> Path:
         lc = stats.learning_curve(res.returns[j], axis_seed=0, window=window)
         for ax in axes:
             band(ax, lc.episodes + 1, lc.mean, lc.lo, lc.hi, f"p_success={p}", color=f"C{j}")
-            ax.axhline(ex["best"][j], color=f"C{j}", ls="--", lw=0.8)
+            optimum_line(ax, ex["best"][j], color=f"C{j}", lw=0.8)
         lo, hi = np.percentile(conv_boot[j], [2.5, 97.5])
         axes[1].axvspan(lo, hi + 1e-9, color=f"C{j}", alpha=0.15)
         axes[1].axvline(conv_point[j], color=f"C{j}", ls="--", lw=1)
