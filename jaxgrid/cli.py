@@ -14,6 +14,7 @@ import importlib
 import sys
 import tomllib
 import warnings
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any, NoReturn
 
@@ -160,12 +161,14 @@ def _build_parser() -> argparse.ArgumentParser:
     r.add_argument("--window", type=int, default=None,
                    help="episodes per point of the learning curves (default: about 100 points)")
     r.add_argument("--no-figures", action="store_true", help="print the tables only")
+    r.add_argument("--no-progress", action="store_true", help="no progress bar")
 
     m = sub.add_parser("merge", help="merge finished chunks (e.g. of shards) into result.nc",
                        formatter_class=fmt, epilog=MERGE_EXAMPLES,
                        description="Merge the chunks of DIR into DIR/result.nc once every "
                                    "chunk exists.")
     m.add_argument("dir", metavar="DIR", help="sweep output folder")
+    m.add_argument("--no-progress", action="store_true", help="no progress bar")
     return parser
 
 
@@ -354,7 +357,7 @@ def _cmd_sweep(args: argparse.Namespace, extra: list[str]) -> int:
     kwargs = _sweep_options(args, extra)
     out = kwargs.pop("out_dir")
     shard = kwargs.get("shard")
-    result = sweep.run_sweep(out, progress=not args.no_progress, **kwargs)
+    result = sweep.run_sweep(out, progress=not args.no_progress, lazy=True, **kwargs)
     if shard is not None:
         status = sweep.sweep_status(out)
         print(f"shard {shard} done; {len(status['done'])} of {status['n_chunks']} chunks "
@@ -365,7 +368,7 @@ def _cmd_sweep(args: argparse.Namespace, extra: list[str]) -> int:
     if kwargs.get("summary_only"):
         print(f"wrote {Path(out) / sweep.SUMMARY}")
         return 0
-    print(result.summary(last=min(100, result.n_episodes)))
+    print(result.summary(last=min(100, result.n_episodes), progress=not args.no_progress))
     print(f"wrote {Path(out) / sweep.RESULT}")
     return 0
 
@@ -373,19 +376,20 @@ def _cmd_sweep(args: argparse.Namespace, extra: list[str]) -> int:
 def _cmd_merge(args: argparse.Namespace) -> int:
     from jaxgrid import sweep
 
-    result = sweep.merge(args.dir)
-    name = sweep.SUMMARY if not isinstance(result, jaxgrid.Result) else sweep.RESULT
+    result = sweep.merge(args.dir, lazy=True, progress=not args.no_progress)
+    name = sweep.SUMMARY if isinstance(result, Mapping) else sweep.RESULT
     print(f"wrote {Path(args.dir) / name}")
     return 0
 
 
-def _load_for_report(path: Path):
+def _load_for_report(path: Path, progress: bool):
+    """The result to report, lazily (its arrays stay on disk), and its folder."""
     from jaxgrid import io, sweep
 
     if path.is_file():
-        return io.load(path), path.parent
+        return io.load(path, lazy=True), path.parent
     if (path / sweep.RESULT).exists():
-        return io.load(path / sweep.RESULT), path
+        return io.load(path / sweep.RESULT, lazy=True), path
     if (path / sweep.SUMMARY).exists():
         raise CLIError(f"{path} holds a summary-only sweep; report needs a full result "
                        "(rerun without --summary-only)")
@@ -394,23 +398,30 @@ def _load_for_report(path: Path):
         if status["missing"]:
             raise CLIError(f"sweep in {path} is incomplete ({len(status['missing'])} of "
                            f"{status['n_chunks']} chunks missing); rerun it to finish")
-        return sweep.merge(path), path
+        return sweep.merge(path, lazy=True, progress=progress), path
     raise CLIError(f"{path} holds no jaxgrid result (no result.nc or manifest.json)")
 
 
 def _cmd_report(args: argparse.Namespace) -> int:
-    from jaxgrid.report import figures, tables
+    from jaxgrid.report import data, figures, tables
 
     if args.last < 1:
         raise CLIError(f"--last must be a positive integer, got {args.last}")
-    result, folder = _load_for_report(Path(args.dir))
+    if args.window is not None and args.window < 1:
+        raise CLIError(f"--window must be a positive integer, got {args.window}")
+    progress = not args.no_progress
+    result, folder = _load_for_report(Path(args.dir), progress)
+    # One streamed pass over the result's seed blocks gives the table and every figure.
+    numbers = data.collect(result, min(args.last, result.n_episodes), args.window,
+                           curves=not args.no_figures, policy=not args.no_figures,
+                           progress=progress)
     cfg = result.config
     print(f"{cfg.get('env')} {cfg.get('algo')}: {result.n_seeds} seeds x "
           f"{result.n_episodes} episodes, max_steps={cfg.get('max_steps')}, "
           f"seed={cfg.get('seed')}")
-    print(tables.result_table(result, args.last))
+    print(tables.result_table(numbers))
     if not args.no_figures:
-        for p in figures.write_figures(result, folder / "figures", args.last, args.window):
+        for p in figures.write_figures(numbers, folder / "figures"):
             print(f"wrote {p}")
     return 0
 

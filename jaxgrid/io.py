@@ -13,13 +13,15 @@ xarray, pandas and h5netcdf are optional: install them with ``pip install jaxgri
 
 from __future__ import annotations
 
+import dataclasses
 import datetime as _dt
 import importlib
 import json
 import os
 import tempfile
+from collections.abc import Iterable
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -149,56 +151,77 @@ def to_xarray(result: Result):
     the creation time.
     """
     xr = _require("xarray", "to_xarray")
+    S, A = result.q.shape[-2:]
+    coords, attrs = dataset_layout(
+        tuple(result.axes), result.coords, result.config, result.n_seeds, result.n_episodes,
+        S, A, total_steps=int(result.total_steps), wall_time=float(result.wall_time))
+    data = {name: (variable_dims(name, result.axes), getattr(result, name))
+            for name in RESULT_VARS if getattr(result, name) is not None}
+    return xr.Dataset(data, coords=coords, attrs=attrs)
+
+
+#: Data variables of a saved result, in file order (``discounted_returns`` is optional).
+RESULT_VARS = ("returns", "lengths", "q", "explore_counts", "states_visited",
+               "discounted_returns")
+
+
+def variable_dims(name: str, axes: tuple[str, ...] | list[str]) -> tuple[str, ...]:
+    """The dimensions of data variable ``name`` of a result with sweep ``axes``."""
+    if name == "q":
+        return (*axes, "seed", "state", "action")
+    if name in _SEED_VARS:
+        return (*axes, "seed")
+    if name in _EPISODE_VARS:
+        return (*axes, "seed", "episode")
+    raise ValueError(f"unknown result variable {name!r}; variables are {list(RESULT_VARS)}")
+
+
+def dataset_layout(axes: tuple[str, ...], coords: dict[str, list[Any]], config: dict[str, Any],
+                   n_seeds: int, n_episodes: int, n_states: int, n_actions: int, *,
+                   total_steps: int, wall_time: float) -> tuple[dict[str, Any], dict[str, Any]]:
+    """The coordinates and attributes of a result's dataset (everything but its arrays).
+
+    Shared by :func:`to_xarray` and the streamed writer :func:`save_blocks`, so that both
+    write the same file layout.
+    """
     import jax
 
     import jaxgrid
 
-    axes = tuple(result.axes)
     for name in axes:
         if name in ("seed", "episode", "state", "action"):
             raise ValueError(f"sweep axis name {name!r} clashes with a jaxgrid dimension")
-    seed_dims = (*axes, "seed")
-    data: dict[str, Any] = {
-        "returns": ((*seed_dims, "episode"), result.returns),
-        "lengths": ((*seed_dims, "episode"), result.lengths),
-        "q": ((*seed_dims, "state", "action"), result.q),
-        "explore_counts": (seed_dims, result.explore_counts),
-        "states_visited": (seed_dims, result.states_visited),
-    }
-    if result.discounted_returns is not None:
-        data["discounted_returns"] = ((*seed_dims, "episode"), result.discounted_returns)
-    S, A = result.q.shape[-2:]
-    coords: dict[str, Any] = {
+    out: dict[str, Any] = {
         # Seed labels are seed indices: a run with first_seed=k holds seeds k, k+1, ...
-        "seed": int(result.config.get("first_seed", 0)) + np.arange(result.n_seeds),
-        "episode": np.arange(result.n_episodes),
-        "state": np.arange(S),
-        "action": np.arange(A),
+        "seed": int(config.get("first_seed", 0)) + np.arange(n_seeds),
+        "episode": np.arange(n_episodes),
+        "state": np.arange(n_states),
+        "action": np.arange(n_actions),
     }
     for name in axes:
-        values = list(result.coords[name])
-        coords[name] = _coord_array(values)
+        values = list(coords[name])
+        out[name] = _coord_array(values)
         if values and isinstance(values[0], tuple | list):
             try:
                 vec = np.asarray(values)
             except ValueError:
                 vec = None
             if vec is not None and vec.ndim == 2:
-                coords[f"{name}_value"] = ((name, f"{name}_component"), vec)
+                out[f"{name}_value"] = ((name, f"{name}_component"), vec)
     attrs = {
         "format": FORMAT,
         "format_version": FORMAT_VERSION,
-        "config": dumps(result.config),
+        "config": dumps(config),
         "axes": dumps(list(axes)),
-        "coords": dumps({a: list(result.coords[a]) for a in axes}),
+        "coords": dumps({a: list(coords[a]) for a in axes}),
         "jaxgrid_version": jaxgrid.__version__,
         "jax_version": jax.__version__,
-        "seed": int(result.config.get("seed", 0)),
-        "total_steps": int(result.total_steps),
-        "wall_time": float(result.wall_time),
+        "seed": int(config.get("seed", 0)),
+        "total_steps": int(total_steps),
+        "wall_time": float(wall_time),
         "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
     }
-    return xr.Dataset(data, coords=coords, attrs=attrs)
+    return out, attrs
 
 
 def from_xarray(ds, path: str | os.PathLike = "<dataset>") -> Result:
@@ -297,6 +320,124 @@ def save(result: Result, path: str | os.PathLike, *, compress: bool = True) -> P
     )
 
 
+@dataclasses.dataclass(frozen=True)
+class ResultHeader:
+    """Everything of a result but its arrays: what a streamed writer or reader needs first."""
+
+    axes: tuple[str, ...]
+    coords: dict[str, list[Any]]
+    config: dict[str, Any]
+    n_seeds: int
+    n_episodes: int
+    n_states: int
+    n_actions: int
+    wall_time: float = 0.0
+
+    @property
+    def sweep_shape(self) -> tuple[int, ...]:
+        return tuple(len(self.coords[a]) for a in self.axes)
+
+    @property
+    def n_settings(self) -> int:
+        return int(np.prod(self.sweep_shape, dtype=np.int64))
+
+
+class SeedBlock(NamedTuple):
+    """Seeds ``lo:hi`` of every setting: arrays ``(setting, seed, ...)`` named like
+    :class:`~jaxgrid.Result`'s fields (settings flattened in C order of the sweep axes)."""
+
+    lo: int
+    hi: int
+    arrays: dict[str, np.ndarray]
+
+
+#: Target size of one HDF5 chunk of a streamed result (whole seeds, one setting).
+STREAM_CHUNK_BYTES = 1 << 22
+
+
+def _seeds_per_chunk(block_seeds: int, seed_bytes: int) -> int:
+    """The largest divisor of ``block_seeds`` whose seeds take at most STREAM_CHUNK_BYTES
+    (at least 1): HDF5 chunks that never straddle two incoming blocks, so every chunk is
+    compressed once."""
+    k = max(1, -(-block_seeds * seed_bytes // STREAM_CHUNK_BYTES))
+    while block_seeds % k:
+        k += 1
+    return block_seeds // k
+
+
+def save_blocks(path: str | os.PathLike, header: ResultHeader, blocks: Iterable[SeedBlock],
+                *, block_seeds: int, compress: bool = True) -> tuple[Path, int]:
+    """Write a result that arrives seed block by seed block, holding one block at a time.
+
+    The file is the one :func:`save` writes for the same arrays (same variables,
+    coordinates and attributes; :func:`load` gives equal arrays), written atomically.
+    ``blocks`` must cover seeds ``0 .. n_seeds`` in order; every block but the last has
+    ``block_seeds`` seeds, and HDF5 chunks divide that size, so each is compressed once.
+    A block may carry ``steps`` (per-seed step counts), summed into ``total_steps``.
+    Returns the path and the total number of steps.
+    """
+    xr = _require("xarray", "save_blocks")
+    h5netcdf = _require("h5netcdf", "save_blocks")
+    path = Path(path)
+    coords, attrs = dataset_layout(header.axes, header.coords, header.config, header.n_seeds,
+                                   header.n_episodes, header.n_states, header.n_actions,
+                                   total_steps=0, wall_time=header.wall_time)
+    total = [0]
+
+    def write(tmp: str) -> None:
+        xr.Dataset(coords=coords, attrs=attrs).to_netcdf(tmp, engine="h5netcdf")
+        with h5netcdf.File(tmp, "a") as f:
+            total[0] = _write_blocks(f, header, blocks, block_seeds, compress)
+            f.attrs["total_steps"] = np.int64(total[0])
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    return atomic_write(path, write), total[0]
+
+
+def _write_blocks(f: Any, header: ResultHeader, blocks: Iterable[SeedBlock], block_seeds: int,
+                  compress: bool) -> int:
+    """The blocks' arrays into the open file ``f``; returns the summed ``steps``."""
+    n_seeds, total, expect = header.n_seeds, 0, 0
+    variables: dict[str, Any] = {}
+    for block in blocks:
+        if block.lo != expect or not block.lo < block.hi <= n_seeds:
+            raise ValueError(f"save_blocks: block of seeds {block.lo}:{block.hi} does not "
+                             f"follow seed {expect} (blocks must cover 0:{n_seeds} in order)")
+        expect = block.hi
+        total += _write_block(f, header, block, variables, block_seeds, compress)
+        del block  # hold one block: the next is read after this one is dropped
+    if expect != n_seeds:
+        raise ValueError(f"save_blocks: the blocks end at seed {expect} of {n_seeds}")
+    return total
+
+
+def _write_block(f: Any, header: ResultHeader, block: SeedBlock, variables: dict[str, Any],
+                 block_seeds: int, compress: bool) -> int:
+    """One block into ``f`` (creating the variables at the first); returns its steps."""
+    steps = 0
+    at = (slice(None),) * len(header.axes) + (slice(block.lo, block.hi),)
+    for name, v in block.arrays.items():
+        if name == "steps":
+            steps += int(v.sum(dtype=np.int64))
+            continue
+        if name not in variables:
+            variables[name] = _create_variable(f, header, name, v, block_seeds, compress)
+        variables[name][at] = v.reshape(*header.sweep_shape, *v.shape[1:])
+    return steps
+
+
+def _create_variable(f: Any, header: ResultHeader, name: str, block: np.ndarray,
+                     block_seeds: int, compress: bool) -> Any:
+    dims = variable_dims(name, header.axes)
+    rest = block.shape[2:]
+    seeds = _seeds_per_chunk(min(block_seeds, header.n_seeds),
+                             block.dtype.itemsize * int(np.prod(rest, dtype=np.int64)))
+    chunks = (1,) * len(header.axes) + (seeds, *rest)
+    extra: dict[str, Any] = (dict(compression="gzip", compression_opts=4, shuffle=True)
+                             if compress else {})
+    return f.create_variable(name, dims, block.dtype, chunks=chunks, **extra)
+
+
 def open_netcdf(path: str | os.PathLike, what: str = "a jaxgrid result"):
     """``xarray.open_dataset`` of a jaxgrid netCDF file (lazy), with errors that name it.
 
@@ -335,19 +476,8 @@ def result_bytes(ds) -> int:
     return int(sum(v.nbytes for v in ds.data_vars.values()))
 
 
-def load(path: str | os.PathLike) -> Result:
-    """Read a file written by :func:`save` (or ``run_sweep``) back into a ``Result``.
-
-    ``path`` is the file or a sweep folder (its ``result.nc``). Every error names the
-    file: ``FileNotFoundError`` when it is missing, :class:`NotAResultError` when it is
-    not a jaxgrid result, :class:`DamagedFileError` when it is truncated or corrupt,
-    :class:`NewerFormatError` when a newer jaxgrid wrote it, and
-    :class:`~jaxgrid.memory.InsufficientMemoryError` before loading one that does not fit
-    in the available memory.
-    """
-    from jaxgrid.memory import format_bytes, require
-
-    path = Path(path)
+def _result_file(path: Path) -> Path:
+    """The result file at ``path``: the file itself, or a sweep folder's ``result.nc``."""
     if path.is_dir():
         folder, path = path, path / "result.nc"
         if not path.exists():
@@ -359,6 +489,32 @@ def load(path: str | os.PathLike) -> Result:
                 raise FileNotFoundError(f"{folder}: the sweep in this folder has no result.nc "
                                         f"yet; finish it, then run `jaxgrid merge {folder}`")
             raise FileNotFoundError(f"{folder}: no jaxgrid result in this folder (no result.nc)")
+    return path
+
+
+def load(path: str | os.PathLike, *, lazy: bool = False) -> Result:
+    """Read a file written by :func:`save` (or ``run_sweep``) back into a ``Result``.
+
+    ``path`` is the file or a sweep folder (its ``result.nc``). Every error names the
+    file: ``FileNotFoundError`` when it is missing, :class:`NotAResultError` when it is
+    not a jaxgrid result, :class:`DamagedFileError` when it is truncated or corrupt,
+    :class:`NewerFormatError` when a newer jaxgrid wrote it, and
+    :class:`~jaxgrid.memory.InsufficientMemoryError` before loading one that does not fit
+    in the available memory.
+
+    With ``lazy=True`` no array is loaded: the return value is a
+    :class:`~jaxgrid.lazy.LazyResult`, whose summaries and reports read the arrays in
+    blocks of seeds, one block in memory at a time (for results larger than memory).
+    """
+    from jaxgrid.memory import format_bytes, require
+
+    if not isinstance(lazy, bool):
+        raise TypeError(f"load: lazy must be True or False, got {lazy!r}")
+    path = _result_file(Path(path))
+    if lazy:
+        from jaxgrid.lazy import LazyResult
+
+        return LazyResult(path)
     with open_netcdf(path) as ds:
         _check_result_attrs(ds, path)
         need = result_bytes(ds)

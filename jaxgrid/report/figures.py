@@ -12,6 +12,7 @@ from typing import Any
 
 import numpy as np
 
+from jaxgrid.report.data import ReportData, collect
 from jaxgrid.report.tables import setting_labels
 
 ARROW_GLYPHS = {"^": "\u2191", ">": "\u2192", "v": "\u2193", "<": "\u2190"}
@@ -39,46 +40,50 @@ def majority_policy(policies: np.ndarray, n_actions: int) -> tuple[np.ndarray, n
     """Most common greedy action per state across seeds (``policies`` ``[..., seed, S]``,
     seeds on axis -2) and the fraction of seeds choosing it."""
     counts = np.stack([(policies == a).sum(-2) for a in range(n_actions)], -1)
-    return counts.argmax(-1), counts.max(-1) / policies.shape[-2]
+    return majority_of_counts(counts)
+
+
+def majority_of_counts(counts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`majority_policy` from counts ``[..., S, A]`` of seeds per greedy action."""
+    return counts.argmax(-1), counts.max(-1) / counts.sum(-1)
 
 
 def learning_curves(result: Any, window: int | None = None):
-    """Mean return per setting against episode, with 95% bands across seeds."""
-    from jaxgrid import stats
+    """Mean return per setting against episode, with 95% bands across seeds.
 
-    labels = setting_labels(result)
-    n, E = result.n_seeds, result.n_episodes
-    returns = result.returns.reshape(-1, n, E)
-    window = min(window or max(1, E // 100), E)
+    ``result``: a :class:`~jaxgrid.Result`, a :class:`~jaxgrid.lazy.LazyResult` (read in
+    one streamed pass) or a :class:`~jaxgrid.report.data.ReportData` with its curve.
+    """
+    data = collect(result, 1, window, policy=False) if not isinstance(result, ReportData) \
+        else result
+    if data.curve is None:
+        raise ValueError("learning_curves: this ReportData has no curve (collect it with "
+                         "curves=True)")
+    labels = setting_labels(data)
+    curve, window = data.curve, data.window
     fig = _figure(figsize=(7, 4.2), layout="tight")
     ax = fig.subplots()
     for i, label in enumerate(labels):
-        if n >= 2:
-            curve = stats.learning_curve(returns[i], axis_seed=0, window=window)
-            x, mean, lo, hi = curve.episodes, curve.mean, curve.lo, curve.hi
-        else:
-            nb = E // window
-            x = np.arange(nb) * window + (window - 1) / 2
-            mean = lo = hi = returns[i, 0, : nb * window].reshape(nb, window).mean(-1)
-        (line,) = ax.plot(x, mean, label=label, lw=1.4)
-        ax.fill_between(x, lo, hi, color=line.get_color(), alpha=0.25, lw=0)
+        (line,) = ax.plot(curve.episodes, curve.mean[i], label=label, lw=1.4)
+        ax.fill_between(curve.episodes, curve.lo[i], curve.hi[i], color=line.get_color(),
+                        alpha=0.25, lw=0)
     ax.set_xlabel("episode")
     ax.set_ylabel("return" + (f" (mean of {window} episodes)" if window > 1 else ""))
-    ax.set_title(f"{result.config.get('env', '')} {result.config.get('algo', '')}: "
-                 f"mean over {n} seeds, 95% band", fontsize=9)
+    ax.set_title(f"{data.config.get('env', '')} {data.config.get('algo', '')}: "
+                 f"mean over {data.n_seeds} seeds, 95% band", fontsize=9)
     if len(labels) > 1:
         ax.legend(fontsize=7, loc="best")
     return fig
 
 
 def final_performance(result: Any, last: int = 100):
-    """Mean final return per setting with its 95% interval, and the IQM."""
+    """Mean final return per setting with its 95% interval, and the IQM (``result`` as in
+    :func:`learning_curves`; a ``ReportData`` brings its own ``last``)."""
     from jaxgrid import stats
 
-    labels = setting_labels(result)
-    n = result.n_seeds
-    last = max(1, min(last, result.n_episodes))
-    final = result.final_return(last).reshape(-1, n)
+    data = collect(result, max(1, min(last, result.n_episodes)), curves=False, policy=False)
+    labels = setting_labels(data)
+    n, final = data.n_seeds, data.final
     fig = _figure(figsize=(7, 0.45 * len(labels) + 1.4), layout="tight")
     ax = fig.subplots()
     y = np.arange(len(labels))
@@ -89,17 +94,23 @@ def final_performance(result: Any, last: int = 100):
         ax.plot([stats.iqm(final[i])], [y[i]], "x", color="C3", label="IQM" if i == 0 else None)
     ax.set_yticks(y, labels, fontsize=7)
     ax.invert_yaxis()
-    ax.set_xlabel(f"final return (mean of last {last} episodes)")
+    ax.set_xlabel(f"final return (mean of last {data.last} episodes)")
     ax.legend(fontsize=7, loc="best")
     return fig
 
 
 def policy_map(env: Any, result: Any):
-    """Majority greedy action per cell of a grid environment, shaded by agreement."""
+    """Majority greedy action per cell of a grid environment, shaded by agreement
+    (``result`` as in :func:`learning_curves`)."""
+    data = collect(result, 1, curves=False) if not isinstance(result, ReportData) else result
+    if data.policy_counts is None:
+        raise ValueError("policy_map: this ReportData has no greedy-action counts (collect "
+                         "it with policy=True)")
     rows, cols = env.grid_shape
-    S, A = env.n_states, env.n_actions
-    labels = setting_labels(result)
-    majority, share = majority_policy(result.greedy_policy().reshape(-1, result.n_seeds, S), A)
+    S = env.n_states
+    labels = setting_labels(data)
+    majority, share = majority_of_counts(data.policy_counts)
+    A = env.n_actions
     terminal = np.asarray(env.model().terminal, bool)
     glyphs = [ARROW_GLYPHS.get(g, g) for g in env.action_glyphs] or [str(a) for a in range(A)]
     k = min(len(labels), 12)
@@ -124,17 +135,23 @@ def policy_map(env: Any, result: Any):
 
 
 def write_figures(result: Any, folder: str | Path, last: int = 100,
-                  window: int | None = None) -> list[Path]:
+                  window: int | None = None, *, progress: bool = False) -> list[Path]:
     """``learning_curves.png``, ``final_performance.png`` and, for grid environments that
-    can be rebuilt from the result's config, ``policy.png`` in ``folder``."""
+    can be rebuilt from the result's config, ``policy.png`` in ``folder``.
+
+    ``result`` as in :func:`learning_curves`: a lazy result is read in one streamed pass
+    for all three (``progress`` shows it); a ``ReportData`` brings its ``last`` and
+    ``window``.
+    """
+    data = collect(result, max(1, min(last, result.n_episodes)), window, progress=progress)
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
-    written = [save_figure(learning_curves(result, window), folder / "learning_curves.png"),
-               save_figure(final_performance(result, last), folder / "final_performance.png")]
+    written = [save_figure(learning_curves(data), folder / "learning_curves.png"),
+               save_figure(final_performance(data), folder / "final_performance.png")]
     try:
-        env = result.environment()
+        env = data.environment()
     except ValueError:  # not rebuildable (a TabularMDP of arrays): no policy map
         env = None
     if env is not None and env.grid_shape is not None:
-        written.append(save_figure(policy_map(env, result), folder / "policy.png"))
+        written.append(save_figure(policy_map(env, data), folder / "policy.png"))
     return written

@@ -39,38 +39,40 @@ def setting_labels(result: Any) -> list[str]:
 def summary_columns(result: Any, last: int = 100) -> dict[str, Any]:
     """The per-setting summary numbers of a result (plain NumPy; no pandas needed).
 
-    ``{"columns": {axis labels..., seeds, return_mean, return_lo, return_hi, return_iqm,
-    length_mean, length_first, explore_mean}, "last", "first", "level"}``: the mean final
-    return (each seed's mean over the last ``last`` episodes) with its 95% t-interval (NaN
-    with one seed) and IQM across seeds, the mean length over the same episodes and over
-    the first ``min(100, n_episodes)``, and the mean exploration actions per seed.
+    ``result`` is a :class:`~jaxgrid.Result`, a :class:`~jaxgrid.lazy.LazyResult` (read
+    in one streamed pass) or a :class:`~jaxgrid.report.data.ReportData` (its own
+    ``last``). ``{"columns": {axis labels..., seeds, return_mean, return_lo, return_hi,
+    return_iqm, length_mean, length_first, explore_mean}, "last", "first", "level"}``: the
+    mean final return (each seed's mean over the last ``last`` episodes) with its 95%
+    t-interval (NaN with one seed) and IQM across seeds, the mean length over the same
+    episodes and over the first ``min(100, n_episodes)``, and the mean exploration
+    actions per seed.
     """
     from jaxgrid import stats
     from jaxgrid.io import _coord_array
-    from jaxgrid.validation import check_int
+    from jaxgrid.report.data import LEVEL, collect
 
-    last = min(check_int("last", last, minimum=1), result.n_episodes)
-    first = min(100, result.n_episodes)
-    n = result.n_seeds
-    final = result.final_return(last).reshape(-1, n)
-    if n >= 2:
+    data = collect(result, last, curves=False, policy=False)
+    final = data.final
+    if data.n_seeds >= 2:
         mean, lo, hi = (np.atleast_1d(np.asarray(x, np.float64))
-                        for x in stats.mean_ci(final, axis=-1))
+                        for x in stats.mean_ci(final, axis=-1, level=LEVEL))
     else:
         mean = final.astype(np.float64).mean(-1)
         lo = hi = np.full_like(mean, np.nan)
     columns: dict[str, Any] = {}
-    for i, name in enumerate(result.axes):
-        labels = _coord_array(list(result.coords[name]))
-        columns[name] = labels[np.indices(result.sweep_shape).reshape(len(result.axes), -1)[i]]
+    shape = data.sweep_shape
+    for i, name in enumerate(data.axes):
+        labels = _coord_array(list(data.coords[name]))
+        columns[name] = labels[np.indices(shape).reshape(len(data.axes), -1)[i]]
     columns.update(
-        seeds=np.full(len(mean), n, np.int64), return_mean=mean, return_lo=lo, return_hi=hi,
+        seeds=np.full(len(mean), data.n_seeds, np.int64), return_mean=mean, return_lo=lo,
+        return_hi=hi,
         return_iqm=np.atleast_1d(np.asarray(stats.iqm(final, axis=-1), np.float64)),
-        length_mean=result.lengths[..., -last:].mean(-1).reshape(-1, n).mean(-1),
-        length_first=result.lengths[..., :first].mean(-1).reshape(-1, n).mean(-1),
-        explore_mean=result.explore_counts.reshape(-1, n).mean(-1),
+        length_mean=data.length_last.mean(-1), length_first=data.length_first.mean(-1),
+        explore_mean=data.explore.mean(-1),
     )
-    return {"columns": columns, "last": last, "first": first, "level": 0.95}
+    return {"columns": columns, "last": data.last, "first": data.first, "level": LEVEL}
 
 
 def _ci(lo: float, hi: float) -> str:
@@ -79,14 +81,16 @@ def _ci(lo: float, hi: float) -> str:
 
 def summary_table(result: Any, last: int = 100) -> str:
     """What :meth:`jaxgrid.Result.summary` prints: per setting the mean final return with
-    its 95% t-interval, the IQM, the mean length of the first episodes and explore counts."""
+    its 95% t-interval, the IQM, the mean length of the first episodes and explore counts
+    (``result`` as in :func:`summary_columns`)."""
     table = summary_columns(result, last)
     c = table["columns"]
-    rows = [[*(str(c[a][i]) for a in result.axes), f"{c['return_mean'][i]:.4f}",
+    axes = tuple(result.axes)
+    rows = [[*(str(c[a][i]) for a in axes), f"{c['return_mean'][i]:.4f}",
              _ci(c["return_lo"][i], c["return_hi"][i]), f"{c['return_iqm'][i]:.4f}",
              f"{c['length_first'][i]:.2f}", f"{c['explore_mean'][i]:.1f}"]
             for i in range(len(c["seeds"]))]
-    header = [*result.axes, f"return(last {table['last']})", "95% CI", "IQM",
+    header = [*axes, f"return(last {table['last']})", "95% CI", "IQM",
               f"len(first {table['first']})", "explore"]
     return (format_table(header, rows)
             + f"\n({result.n_seeds} seeds per setting, {result.n_episodes} episodes each)")
@@ -94,7 +98,8 @@ def summary_table(result: Any, last: int = 100) -> str:
 
 def result_table(result: Any, last: int = 100) -> str:
     """Per setting: mean final return with a 95% t-interval, IQM and mean length over the
-    same last episodes (the table of ``jaxgrid report``)."""
+    same last episodes (the table of ``jaxgrid report``; ``result`` as in
+    :func:`summary_columns`)."""
     table = summary_columns(result, max(1, min(last, result.n_episodes)))
     c = table["columns"]
     settings = result.settings() if result.axes else [{}]

@@ -26,7 +26,6 @@ import numpy as np
 from jaxgrid import config as cfg
 from jaxgrid import io as jio
 from jaxgrid.memory import require
-from jaxgrid.result import Result
 from jaxgrid.sweep.chunks import ChunkPlan
 from jaxgrid.sweep.storage import (
     MANIFEST,
@@ -83,6 +82,7 @@ def run_sweep(
     shard: tuple[int, int] | str | None = None,
     summary_only: bool = False,
     final_last: int = 100,
+    lazy: bool = False,
     **train_kwargs: Any,
 ):
     """Run a :func:`jaxgrid.train` sweep in resumable chunks of ``chunk_seeds`` seeds.
@@ -104,11 +104,17 @@ def run_sweep(
         explore counts and visited states; returns an ``xarray.Dataset`` (see
         :func:`merge`) written to ``out_dir/summary.nc`` instead of ``result.nc``.
       final_last: episodes averaged into the per-seed final return in summary mode.
+      lazy: return a :class:`~jaxgrid.lazy.LazyResult` of ``out_dir/result.nc`` instead of
+        the result in memory (see :func:`merge`); only then may the merged records exceed
+        the available memory (checked before anything runs otherwise).
 
     Returns:
       The merged :class:`~jaxgrid.result.Result` (also saved as ``out_dir/result.nc``),
-      the summary dataset with ``summary_only=True``, or ``None`` for a shard.
+      a :class:`~jaxgrid.lazy.LazyResult` with ``lazy=True``, the summary dataset with
+      ``summary_only=True``, or ``None`` for a shard.
     """
+    if not isinstance(lazy, bool):
+        raise TypeError(f"run_sweep: lazy must be True or False, got {lazy!r}")
     if "env" in train_kwargs:
         if env is not None:
             raise TypeError("run_sweep got env twice")
@@ -128,7 +134,8 @@ def run_sweep(
     jio._require("xarray", "run_sweep")  # fail before training, not at the merge
     jio._require("h5netcdf", "run_sweep")
     plan = ChunkPlan(env, chunk_seeds=chunk_seeds, summary_only=summary_only,
-                     final_last=final_last, **train_kwargs)
+                     final_last=final_last, in_memory=not lazy and shard is None,
+                     **train_kwargs)
     shard_i, shard_n = parse_shard(shard) if shard is not None else (0, 1)
     manifest = prepare(out, plan)
     mine = [c for c in range(plan.n_chunks) if c % shard_n == shard_i]
@@ -159,7 +166,7 @@ def run_sweep(
             bar.close()
     if shard is not None:
         return None
-    return merge(out)
+    return merge(out, lazy=lazy, progress=progress)
 
 
 def sweep_status(out_dir: str | os.PathLike) -> dict[str, Any]:
@@ -173,11 +180,25 @@ def sweep_status(out_dir: str | os.PathLike) -> dict[str, Any]:
     return {"n_chunks": manifest["n_chunks"], "done": done, "missing": missing}
 
 
-def merge(out_dir: str | os.PathLike):
+def merge(out_dir: str | os.PathLike, *, lazy: bool = False, progress: bool = False):
     """Merge the chunks of ``out_dir`` into ``result.nc`` (or ``summary.nc``) and return it.
 
-    Raises ``ValueError`` naming the missing chunks if the sweep is not complete.
+    The chunks are read one at a time (each checked against its checksum) and written
+    into ``result.nc`` as they come, so merging holds one chunk, whatever the size of the
+    sweep. With ``lazy=False`` the merged :class:`~jaxgrid.Result` is returned in memory:
+    that is refused before anything is written, with
+    :class:`~jaxgrid.memory.InsufficientMemoryError`, where it does not fit. With
+    ``lazy=True`` a :class:`~jaxgrid.lazy.LazyResult` of ``result.nc`` is returned
+    instead (its summaries and reports stream over seed blocks). A summary-only sweep
+    returns its ``xarray.Dataset`` either way (per-seed summaries only). ``progress``
+    shows a bar over the chunks.
+
+    Raises ``ValueError`` naming the missing chunks if the sweep is not complete, and
+    ``FileNotFoundError`` / :class:`~jaxgrid.io.DamagedFileError` naming a chunk file that
+    is missing or fails its checksum.
     """
+    if not isinstance(lazy, bool):
+        raise TypeError(f"merge: lazy must be True or False, got {lazy!r}")
     out = Path(out_dir)
     manifest = read_manifest(out)
     if manifest is None:
@@ -194,47 +215,47 @@ def merge(out_dir: str | os.PathLike):
     shape = tuple(len(coords[a]) for a in axes)
     n_seeds = int(config["n_seeds"])
     entries = [manifest["chunks"][str(c)] for c in range(n_chunks)]
-    # The merged arrays (the chunk files are uncompressed) plus one chunk being read; a
-    # summary keeps only its per-seed arrays (at most 32 bytes a seed) beside the running
-    # aggregates.
     sizes = [int(e.get("bytes", 0)) for e in entries]
-    if manifest["identity"].get("summary_only"):
-        need = 32 * int(np.prod(shape, dtype=np.int64)) * n_seeds + 2 * max(sizes, default=0)
-    else:
-        need = sum(sizes) + max(sizes, default=0)
-    require(need, f"merging the {n_chunks} chunks of {out}",
-            "merge on a machine with more memory, or run the sweep with summary_only=True "
-            "(`jaxgrid sweep --summary-only`), which keeps per-episode aggregates instead of "
-            "per-seed records")
     wall = float(sum(e.get("wall_time", 0.0) for e in entries))
     if manifest["identity"].get("summary_only"):
+        # The per-seed summaries (at most 32 bytes a seed) beside two chunks.
+        need = 32 * int(np.prod(shape, dtype=np.int64)) * n_seeds + 2 * max(sizes, default=0)
+        require(need, f"merging the {n_chunks} chunks of {out}",
+                "merge on a machine with more memory")
         return merge_summary(out, entries, config, axes, coords, shape, n_seeds, wall)
-    full: dict[str, np.ndarray] = {}
-    total_steps = 0
-    for c, entry in enumerate(entries):
-        arrays = read_chunk(out, entry, c)
-        lo, hi = entry["seed_lo"], entry["seed_hi"]
-        if not full:
-            for k, v in arrays.items():
-                full[k] = np.empty((v.shape[0], n_seeds, *v.shape[2:]), v.dtype)
-        for k, v in arrays.items():
-            full[k][:, lo:hi] = v
-        total_steps += int(arrays["steps"].sum())
-    del full["steps"]
-
-    def shaped(name: str) -> np.ndarray | None:
-        if name not in full:
-            return None
-        v = full[name]
-        return v.reshape(*shape, *v.shape[1:])
-
-    result = Result(
-        returns=shaped("returns"), lengths=shaped("lengths"), q=shaped("q"),
-        explore_counts=shaped("explore_counts"), states_visited=shaped("states_visited"),
-        discounted_returns=shaped("discounted_returns"), axes=axes, coords=coords,
-        config=config, total_steps=total_steps, wall_time=wall,
-    )
-    jio.save(result, out / RESULT)
-    return result
+    if not lazy:  # the merged arrays (the chunk files are uncompressed) and one chunk
+        require(sum(sizes) + max(sizes, default=0), f"merging the {n_chunks} chunks of {out}",
+                "merge with lazy=True (what `jaxgrid merge` does), which returns a "
+                "LazyResult whose reports stream over seed blocks, or run the sweep with "
+                "summary_only=True (`jaxgrid sweep --summary-only`)")
+    for c in range(n_chunks):  # fail before writing anything
+        if not chunk_path(out, c).exists():
+            raise FileNotFoundError(f"{chunk_path(out, c)}: chunk {c} of the sweep is "
+                                    "missing; rerun the sweep command to recompute it")
+    first = read_chunk(out, entries[0], 0)
+    header = jio.ResultHeader(axes, {a: list(coords[a]) for a in axes}, config, n_seeds,
+                              int(config["n_episodes"]), *first["q"].shape[-2:], wall)
+    blocks = _chunk_blocks(out, entries, first, progress)
+    del first
+    block_seeds = int(entries[0]["seed_hi"]) - int(entries[0]["seed_lo"])
+    jio.save_blocks(out / RESULT, header, blocks, block_seeds=block_seeds)
+    return jio.load(out / RESULT, lazy=lazy)
 
 
+def _chunk_blocks(out: Path, entries: list[dict[str, Any]], first: dict[str, np.ndarray],
+                  progress: bool):
+    """The chunks as :class:`~jaxgrid.io.SeedBlock` s, read one at a time (the first one
+    already read)."""
+    bar = progress_bar(len(entries), 0, progress, f"jaxgrid merge {out.name}")
+    try:
+        for c, entry in enumerate(entries):
+            block = jio.SeedBlock(int(entry["seed_lo"]), int(entry["seed_hi"]),
+                                  first if c == 0 else read_chunk(out, entry, c))
+            first = None
+            yield block
+            del block
+            if bar is not None:
+                bar.update(1)
+    finally:
+        if bar is not None:
+            bar.close()

@@ -23,11 +23,13 @@ class ChunkPlan:
     Chunk ``c`` trains seeds ``c * chunk_seeds ..`` of every setting in one compiled call
     of ``lanes`` lanes (every chunk, the last one included, has that size: nothing
     compiles twice). Memory is planned here, before anything runs: one chunk's device
-    buffers and host arrays, and, unless ``summary_only``, the merged result.
+    buffers and host arrays, and, where ``in_memory`` and not ``summary_only``, the merged
+    result (a lazy merge holds one chunk).
     """
 
     def __init__(self, env: Any, *, chunk_seeds: int, summary_only: bool, final_last: int,
-                 memory_budget: int = config.DEFAULT_MEMORY_BUDGET, **settings: Any) -> None:
+                 in_memory: bool = True, memory_budget: int = config.DEFAULT_MEMORY_BUDGET,
+                 **settings: Any) -> None:
         self.plan = plan = Plan(env, **settings)
         memory_budget = check_int("memory_budget", memory_budget, minimum=1)
         self.chunk_seeds = min(check_int("chunk_seeds", chunk_seeds, minimum=1), plan.n_seeds)
@@ -45,11 +47,13 @@ class ChunkPlan:
                 f"{plural(plan.n_episodes, 'episode')}")
         require(self.lanes * plan.lane_bytes + plan.host_bytes(self.lanes),
                 f"{what} (chunks of {self.chunk_seeds} seeds)", "lower chunk_seeds")
-        if not self.summary_only:  # merging holds every chunk's arrays at once
+        if in_memory and not self.summary_only:  # the merged result is returned in memory
             require(plan.host_bytes(plan.n_lanes) + plan.host_bytes(self.lanes),
                     f"{what} (merged into one result)",
-                    "use summary_only=True (`jaxgrid sweep --summary-only`), which keeps "
-                    "per-episode aggregates instead of per-seed records, or fewer seeds")
+                    "use lazy=True (what `jaxgrid sweep` does), which returns a LazyResult "
+                    "whose reports stream over seed blocks, or summary_only=True "
+                    "(`jaxgrid sweep --summary-only`), which keeps per-episode aggregates "
+                    "instead of per-seed records")
 
     @property
     def grid(self):

@@ -1,0 +1,249 @@
+"""The numbers of a report, from a result in memory or streamed over a result on disk.
+
+:func:`collect` gives a :class:`ReportData`: per seed, the mean return and length of the
+last episodes, the mean length of the first ones and the exploration actions (kept in
+memory: 28 bytes a seed and setting); per setting, the learning curve with its 95% band
+and the greedy-action counts behind the policy maps. The tables
+(:mod:`jaxgrid.report.tables`) and figures (:mod:`jaxgrid.report.figures`) are drawn from it.
+
+From a :class:`~jaxgrid.Result` the numbers are computed on its arrays. From a
+:class:`~jaxgrid.lazy.LazyResult` they are computed in one pass over its seed blocks:
+
+* per-seed summaries are computed block by block with the same NumPy reductions, so the
+  table (means, t-intervals and IQMs across seeds, which need every seed's value) is
+  bitwise the in-memory one;
+* the learning curve's mean and variance across seeds are merged block by block with Chan
+  et al.'s pairwise update (the in-memory path sums all seeds at once): equal to float64
+  rounding, not bitwise;
+* greedy-action counts are integer sums: equal exactly.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any
+
+import numpy as np
+
+from jaxgrid.stats.curves import LearningCurve
+
+__all__ = ["LEVEL", "ReportData", "collect"]
+
+#: Confidence level of every interval of a report.
+LEVEL = 0.95
+#: Bytes kept per seed and setting by a streamed report (final return float32, two mean
+#: lengths float64, explore counts int64).
+SEED_BYTES = 28
+
+
+@dataclasses.dataclass
+class ReportData:
+    """What the report of a result shows; arrays have one row per setting (C order of
+    the sweep axes).
+
+    ``final``: each seed's mean return over the last ``last`` episodes (float32, as
+    :meth:`jaxgrid.Result.final_return`); ``length_last`` / ``length_first``: each
+    seed's mean episode length over the last ``last`` / first ``first`` episodes
+    (float64); ``explore``: exploration actions per seed (int64); ``curve``: the mean
+    return per block of ``window`` episodes with its pointwise 95% t-band across seeds
+    (``None`` if not collected; with one seed the band is the curve); ``policy_counts``:
+    ``(setting, state, action)`` number of seeds whose final greedy action (first
+    maximum) is that action (``None`` if not collected).
+    """
+
+    axes: tuple[str, ...]
+    coords: dict[str, list[Any]]
+    config: dict[str, Any]
+    n_seeds: int
+    n_episodes: int
+    last: int
+    first: int
+    final: np.ndarray
+    length_last: np.ndarray
+    length_first: np.ndarray
+    explore: np.ndarray
+    window: int | None = None
+    curve: LearningCurve | None = None
+    policy_counts: np.ndarray | None = None
+
+    @property
+    def sweep_shape(self) -> tuple[int, ...]:
+        return tuple(len(self.coords[a]) for a in self.axes)
+
+    def settings(self) -> list[dict[str, Any]]:
+        """One dict of axis values per setting, in C order of the sweep axes."""
+        import itertools
+
+        values = [self.coords[a] for a in self.axes]
+        return [dict(zip(self.axes, combo, strict=True)) for combo in itertools.product(*values)]
+
+    def environment(self):
+        """The environment of the result, rebuilt from its config (see
+        :meth:`jaxgrid.Result.environment`)."""
+        from jaxgrid.result import env_from_config
+
+        return env_from_config(self.config)
+
+    def summary_frame(self):
+        """:meth:`jaxgrid.Result.summary_frame`'s rows (needs pandas)."""
+        from jaxgrid.io import _require
+        from jaxgrid.report.tables import summary_columns
+
+        pd = _require("pandas", "summary_frame")
+        table = summary_columns(self)
+        frame = pd.DataFrame(table.pop("columns"))
+        frame.attrs.update(table)
+        return frame
+
+
+def _check_window(window: int | None, n_episodes: int) -> int:
+    """``window`` as the figures use it: default about 100 points, at most every episode."""
+    from jaxgrid.validation import check_int
+
+    if window is None:
+        return max(1, n_episodes // 100)
+    return min(check_int("window", window, minimum=1), n_episodes)
+
+
+def collect(result: Any, last: int = 100, window: int | None = None, *, curves: bool = True,
+            policy: bool = True, progress: bool = False) -> ReportData:
+    """The :class:`ReportData` of a :class:`~jaxgrid.Result` or
+    :class:`~jaxgrid.lazy.LazyResult` (streamed, one seed block in memory at a time).
+
+    ``last`` (>= 1, at most the number of episodes) episodes make the final return;
+    ``window`` episodes each point of the learning curve (default: about 100 points);
+    ``curves`` / ``policy`` say whether to compute the curve and greedy-action counts;
+    ``progress`` shows a bar over the blocks of a lazy result. A ``ReportData`` passes
+    through unchanged. Raises :class:`~jaxgrid.memory.InsufficientMemoryError` before a
+    streamed pass whose per-seed summaries do not fit in memory.
+    """
+    from jaxgrid.lazy import LazyResult
+    from jaxgrid.validation import check_int
+
+    if isinstance(result, ReportData):
+        return result
+    last = min(check_int("last", last, minimum=1), result.n_episodes)
+    window = _check_window(window, result.n_episodes) if curves else None
+    if isinstance(result, LazyResult):
+        return _streamed(result, last, window, policy, progress)
+    return _in_memory(result, last, window, policy)
+
+
+def _header(result: Any, last: int, window: int | None) -> dict[str, Any]:
+    return dict(axes=tuple(result.axes), coords=result.coords, config=result.config,
+                n_seeds=result.n_seeds, n_episodes=result.n_episodes, last=last,
+                first=min(100, result.n_episodes), window=window)
+
+
+def seed_summaries(arrays: dict[str, np.ndarray], last: int, first: int) -> dict[str, np.ndarray]:
+    """Per-seed summaries of arrays ``(setting, seed, ...)``: the reductions the in-memory
+    report makes, row by row (so a block gives the same values as the whole result)."""
+    returns, lengths = arrays["returns"], arrays["lengths"]
+    return {"final": returns[..., -last:].mean(axis=-1),
+            "length_last": lengths[..., -last:].mean(-1),
+            "length_first": lengths[..., :first].mean(-1),
+            "explore": np.asarray(arrays["explore_counts"], np.int64)}
+
+
+def greedy_counts(q: np.ndarray) -> np.ndarray:
+    """``(setting, state, action)``: seeds whose greedy action (first maximum) is each
+    action, from Q-tables ``(setting, seed, state, action)``."""
+    greedy = np.argmax(q, axis=-1)
+    return np.stack([(greedy == a).sum(1, dtype=np.int64) for a in range(q.shape[-1])], -1)
+
+
+def _in_memory(result: Any, last: int, window: int | None, policy: bool) -> ReportData:
+    from jaxgrid import stats
+
+    n, E = result.n_seeds, result.n_episodes
+    flat = {name: getattr(result, name).reshape(-1, n, *getattr(result, name).shape[
+        len(result.axes) + 1:]) for name in ("returns", "lengths", "explore_counts", "q")}
+    curve = None
+    if window is not None:
+        if n >= 2:
+            parts = [stats.learning_curve(r, axis_seed=0, window=window, level=LEVEL)
+                     for r in flat["returns"]]
+            curve = LearningCurve(parts[0].episodes, *(np.stack([getattr(p, f) for p in parts])
+                                                       for f in ("mean", "lo", "hi")))
+        else:
+            curve = _single_seed_curve(flat["returns"], window)
+    counts = greedy_counts(flat["q"]) if policy else None
+    return ReportData(**_header(result, last, window), **seed_summaries(flat, last, min(100, E)),
+                      curve=curve, policy_counts=counts)
+
+
+def _single_seed_curve(returns: np.ndarray, window: int) -> LearningCurve:
+    """The curve of a one-seed result (no band): block means of its only seed."""
+    nb = returns.shape[-1] // window
+    mean = returns[:, 0, : nb * window].reshape(-1, nb, window).mean(-1)
+    return LearningCurve(np.arange(nb) * window + (window - 1) / 2, mean, mean, mean)
+
+
+class CurveAccumulator:
+    """Mean and sum of squared deviations across seeds of each seed's block-averaged
+    curve, merged block by block (Chan et al.'s update, as summary-only sweeps)."""
+
+    def __init__(self, n_settings: int, n_episodes: int, window: int) -> None:
+        self.window, self.nb = window, n_episodes // window
+        self.count = 0
+        self.mean = np.zeros((n_settings, self.nb))
+        self.m2 = np.zeros((n_settings, self.nb))
+
+    def add(self, returns: np.ndarray) -> None:
+        """Add the seeds of ``returns`` ``(setting, seed, episode)``."""
+        from jaxgrid.sweep.summary import chan_merge
+
+        w, nb, k = self.window, self.nb, returns.shape[1]
+        blocks = returns[..., : nb * w].astype(np.float64).reshape(
+            returns.shape[0], k, nb, w).mean(-1)
+        mean = blocks.mean(1)
+        m2 = ((blocks - mean[:, None]) ** 2).sum(1)
+        self.count, self.mean, self.m2 = chan_merge(self.count, self.mean, self.m2, k, mean, m2)
+
+    def curve(self) -> LearningCurve:
+        """The mean curve with the pointwise Student-t band of :func:`jaxgrid.stats.mean_ci`."""
+        from scipy import stats as sst
+
+        episodes = np.arange(self.nb) * self.window + (self.window - 1) / 2.0
+        n = self.count
+        if n < 2:
+            return LearningCurve(episodes, self.mean, self.mean, self.mean)
+        sem = np.sqrt(self.m2 / (n - 1)) / math.sqrt(n)
+        tq = sst.t.ppf(0.5 + LEVEL / 2.0, n - 1)
+        return LearningCurve(episodes, self.mean, self.mean - tq * sem, self.mean + tq * sem)
+
+
+def _add_block(block: Any, out: dict[str, np.ndarray], acc: CurveAccumulator | None,
+               counts: np.ndarray | None, last: int, first: int) -> None:
+    """One seed block into the per-seed summaries ``out``, the curve and the counts."""
+    for key, v in seed_summaries(block.arrays, last, first).items():
+        out[key][:, block.lo:block.hi] = v
+    if acc is not None:
+        acc.add(block.arrays["returns"])
+    if counts is not None:
+        counts += greedy_counts(block.arrays["q"])
+
+
+def _streamed(lazy: Any, last: int, window: int | None, policy: bool,
+              progress: bool) -> ReportData:
+    from jaxgrid.memory import require
+
+    n_set, n, first = lazy.n_settings, lazy.n_seeds, min(100, lazy.n_episodes)
+    need = SEED_BYTES * n_set * n + 3 * lazy.block_nbytes()
+    require(need, f"the report of {lazy.path} ({n_set} settings x {n} seeds, streamed: "
+                  f"{SEED_BYTES} bytes a seed and setting, and one block of seeds)",
+            "report it on a machine with more memory, or select fewer settings with "
+            "xarray.open_dataset(path, engine='h5netcdf')")
+    out = {"final": np.empty((n_set, n), np.float32),
+           "length_last": np.empty((n_set, n)), "length_first": np.empty((n_set, n)),
+           "explore": np.empty((n_set, n), np.int64)}
+    acc = CurveAccumulator(n_set, lazy.n_episodes, window) if window is not None else None
+    counts = np.zeros((n_set, lazy.header.n_states, lazy.header.n_actions), np.int64)
+    names = ("returns", "lengths", "explore_counts") + (("q",) if policy else ())
+    for block in lazy.blocks(progress=progress, variables=names):
+        _add_block(block, out, acc, counts if policy else None, last, first)
+        del block  # hold one block: the next is read after this one is dropped
+    return ReportData(**_header(lazy, last, window), **out,
+                      curve=acc.curve() if acc is not None else None,
+                      policy_counts=counts if policy else None)
