@@ -39,13 +39,14 @@ class LazyResult:
     ``axes``, ``coords``, ``config``, ``sweep_shape``, ``n_seeds``, ``n_episodes``,
     ``total_steps`` and ``wall_time`` are those of the :class:`~jaxgrid.Result` that
     :meth:`load` would give. :meth:`blocks` iterates over the arrays in seed blocks of
-    about ``block_bytes`` bytes (every variable and setting); the statistics methods
-    stream over them.
+    about ``block_bytes`` bytes (every variable and setting; default :data:`BLOCK_BYTES`);
+    the statistics methods stream over them.
     """
 
-    def __init__(self, path: str | os.PathLike, *, block_bytes: int = BLOCK_BYTES) -> None:
+    def __init__(self, path: str | os.PathLike, *, block_bytes: int | None = None) -> None:
         self.path = Path(path)
-        self.block_bytes = check_int("block_bytes", block_bytes, minimum=1)
+        self.block_bytes = check_int("block_bytes", BLOCK_BYTES if block_bytes is None
+                                     else block_bytes, minimum=1)
         with jio.open_netcdf(self.path) as ds:
             jio._check_result_attrs(ds, self.path)
             try:

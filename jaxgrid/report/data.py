@@ -35,6 +35,9 @@ LEVEL = 0.95
 #: Bytes kept per seed and setting by a streamed report (final return float32, two mean
 #: lengths float64, explore counts int64).
 SEED_BYTES = 28
+#: Blocks' worth of memory a streamed pass holds: the block and its temporaries (the
+#: float64 copy of its returns for the curve, the greedy actions of its Q-tables).
+BLOCK_COPIES = 2
 
 
 @dataclasses.dataclass
@@ -176,7 +179,7 @@ def _in_memory(result: Any, last: int, window: int | None, policy: bool) -> Repo
 def _single_seed_curve(returns: np.ndarray, window: int) -> LearningCurve:
     """The curve of a one-seed result (no band): block means of its only seed."""
     nb = returns.shape[-1] // window
-    mean = returns[:, 0, : nb * window].reshape(-1, nb, window).mean(-1)
+    mean = returns[:, 0, : nb * window].astype(np.float64).reshape(-1, nb, window).mean(-1)
     return LearningCurve(np.arange(nb) * window + (window - 1) / 2, mean, mean, mean)
 
 
@@ -230,7 +233,7 @@ def _streamed(lazy: Any, last: int, window: int | None, policy: bool,
     from jaxgrid.memory import require
 
     n_set, n, first = lazy.n_settings, lazy.n_seeds, min(100, lazy.n_episodes)
-    need = SEED_BYTES * n_set * n + 3 * lazy.block_nbytes()
+    need = SEED_BYTES * n_set * n + BLOCK_COPIES * lazy.block_nbytes()
     require(need, f"the report of {lazy.path} ({n_set} settings x {n} seeds, streamed: "
                   f"{SEED_BYTES} bytes a seed and setting, and one block of seeds)",
             "report it on a machine with more memory, or select fewer settings with "
