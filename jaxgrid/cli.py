@@ -71,6 +71,10 @@ with a 95% t-interval, the interquartile mean (IQM) and the mean episode length,
 writes figures into DIR/figures: learning_curves.png (mean with 95% band),
 final_performance.png (intervals per setting) and, for grid environments, policy.png
 (greedy action per state, majority over seeds).
+
+The result is read in one pass over blocks of seeds (about 64 MiB, one in memory at a
+time), keeping 28 bytes a seed and setting: sweeps larger than memory are reported too.
+A complete sweep folder without result.nc is merged first (chunk by chunk).
 """
 
 MERGE_EXAMPLES = """\
@@ -78,6 +82,9 @@ examples:
   jaxgrid sweep --config sweep.toml --shard 0/2 &
   jaxgrid sweep --config sweep.toml --shard 1/2 &
   wait; jaxgrid merge runs/stoch
+
+Chunks are read one at a time (each checked against its checksum) and written into
+result.nc as they come, so merging needs memory for one chunk whatever the sweep's size.
 """
 
 MAIN_EXAMPLES = """\

@@ -207,7 +207,7 @@ def test_oversized_sweep_merge_and_load_are_refused(saved, tmp_path, monkeypatch
         sweep.merge(_copy(saved, tmp_path))
     with pytest.raises(memory.InsufficientMemoryError, match="loading .*result.nc"):
         io.load(saved[0])
-    assert main(["report", str(saved[0]), "--no-figures"]) == 2
+    assert main(["report", str(saved[0]), "--no-figures"]) == 2  # streamed: 2 blocks > 10 kB
     monkeypatch.setattr(memory, "available_bytes", lambda: None)  # unknown: never refuses
     assert io.load(saved[0]).n_seeds == KW["n_seeds"]
 

@@ -5,9 +5,11 @@
 seeds in one compiled call and is written atomically to ``out_dir/chunks`` with a
 checksum in ``out_dir/manifest.json`` (:mod:`jaxgrid.sweep.storage`). A rerun skips the
 chunks that are complete and valid and recomputes the rest. At the end the chunks are
-merged into ``out_dir/result.nc``, bitwise equal to one uninterrupted ``train`` call:
-seed ``i``'s result depends only on ``(seed, setting, i)``. With ``summary_only`` the
-chunks keep per-episode aggregates instead (:mod:`jaxgrid.sweep.summary`).
+merged into ``out_dir/result.nc``, one chunk at a time (:func:`merge`), bitwise equal to
+one uninterrupted ``train`` call: seed ``i``'s result depends only on ``(seed, setting,
+i)``. With ``lazy=True`` the result stays on disk (a :class:`~jaxgrid.lazy.LazyResult`),
+so the sweep's records may exceed memory. With ``summary_only`` the chunks keep
+per-episode aggregates instead (:mod:`jaxgrid.sweep.summary`).
 
 For job arrays, ``run_sweep(..., shard=(i, N))`` runs only the chunks whose index is
 ``i`` modulo ``N``; :func:`merge` assembles ``result.nc`` once every chunk exists.
