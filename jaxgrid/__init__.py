@@ -30,6 +30,7 @@ from jaxgrid.envs import (  # noqa: E402
     make,
 )
 from jaxgrid.io import load, save  # noqa: E402
+from jaxgrid.lazy import LazyResult  # noqa: E402
 from jaxgrid.result import Result  # noqa: E402
 from jaxgrid.training import train  # noqa: E402
 
@@ -47,6 +48,7 @@ __all__ = [
     "Environment",
     "ExplicitMDP",
     "FrozenLake",
+    "LazyResult",
     "Result",
     "SimpleGridWorld",
     "StochasticGridWorld",

@@ -192,6 +192,9 @@ def test_report_of_a_result_larger_than_memory(done, reference, tmp_path, monkey
         data.collect(lz, 10)  # what still cannot be done: the per-seed summaries must fit
     assert main(["report", str(out), "--no-progress"]) == 2
     assert "28 bytes a seed" in capsys.readouterr().err
+    monkeypatch.setattr(memory, "available_bytes", lambda: 1000)
+    with pytest.raises(memory.InsufficientMemoryError, match="3 chunks .* one at a time"):
+        sweep.merge(out, lazy=True)  # nor can a chunk that does not fit
 
 
 def test_run_sweep_lazy_needs_no_memory_for_the_merged_result(tmp_path, monkeypatch):

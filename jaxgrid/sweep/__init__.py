@@ -225,7 +225,11 @@ def merge(out_dir: str | os.PathLike, *, lazy: bool = False, progress: bool = Fa
         require(need, f"merging the {n_chunks} chunks of {out}",
                 "merge on a machine with more memory")
         return merge_summary(out, entries, config, axes, coords, shape, n_seeds, wall)
-    if not lazy:  # the merged arrays (the chunk files are uncompressed) and one chunk
+    if lazy:  # one chunk read, and the one being written
+        require(2 * max(sizes, default=0), f"merging the {n_chunks} chunks of {out} one at "
+                "a time", "merge on a machine with more memory, or run the sweep with a "
+                "smaller chunk_seeds")
+    else:  # the merged arrays (the chunk files are uncompressed) and one chunk
         require(sum(sizes) + max(sizes, default=0), f"merging the {n_chunks} chunks of {out}",
                 "merge with lazy=True (what `jaxgrid merge` does), which returns a "
                 "LazyResult whose reports stream over seed blocks, or run the sweep with "
