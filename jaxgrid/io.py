@@ -27,7 +27,8 @@ import numpy as np
 
 from jaxgrid.result import Result
 
-__all__ = ["load", "save", "to_csv", "to_dataframe", "to_parquet", "to_xarray"]
+__all__ = ["ResultHeader", "SeedBlock", "load", "save", "save_blocks", "to_csv", "to_dataframe",
+           "to_parquet", "to_xarray"]
 
 #: Identifies files written by :func:`save`.
 FORMAT = "jaxgrid-result"

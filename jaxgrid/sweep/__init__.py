@@ -17,6 +17,7 @@ For job arrays, ``run_sweep(..., shard=(i, N))`` runs only the chunks whose inde
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import time
 import warnings
@@ -205,47 +206,61 @@ def merge(out_dir: str | os.PathLike, *, lazy: bool = False, progress: bool = Fa
     manifest = read_manifest(out)
     if manifest is None:
         raise FileNotFoundError(f"{str(out)!r} holds no jaxgrid sweep ({MANIFEST} not found)")
+    entries = _complete_entries(out, manifest)
+    config = jio._decode(manifest["config"])
+    axes = tuple(manifest["axes"])
+    coords = jio._decode(manifest["coords"])
+    shape = tuple(len(coords[a]) for a in axes)
+    n_seeds = int(config["n_seeds"])
+    sizes = [int(e.get("bytes", 0)) for e in entries]
+    wall = float(sum(e.get("wall_time", 0.0) for e in entries))
+    what = f"merging the {len(entries)} chunks of {out}"
+    if manifest["identity"].get("summary_only"):
+        # The per-seed summaries (at most 32 bytes a seed) beside two chunks.
+        need = 32 * int(np.prod(shape, dtype=np.int64)) * n_seeds + 2 * max(sizes)
+        require(need, what, "merge on a machine with more memory")
+        return merge_summary(out, entries, config, axes, coords, shape, n_seeds, wall)
+    if lazy:  # one chunk read, and the one being written
+        require(2 * max(sizes), f"{what} one at a time", "merge on a machine with more "
+                "memory, or run the sweep with a smaller chunk_seeds")
+    else:  # the merged arrays (the chunk files are uncompressed) and one chunk
+        require(sum(sizes) + max(sizes), what,
+                "merge with lazy=True (what `jaxgrid merge` does), which returns a "
+                "LazyResult whose reports stream over seed blocks, or run the sweep with "
+                "summary_only=True (`jaxgrid sweep --summary-only`)")
+    header = jio.ResultHeader(axes, {a: list(coords[a]) for a in axes}, config, n_seeds,
+                              int(config["n_episodes"]), 0, 0, wall)
+    _write_records(out, entries, header, progress)
+    return jio.load(out / RESULT, lazy=lazy)
+
+
+def _complete_entries(out: Path, manifest: dict[str, Any]) -> list[dict[str, Any]]:
+    """The manifest entries of every chunk, in order; an incomplete sweep, or a chunk
+    file that is gone, is refused before anything is read."""
     n_chunks = manifest["n_chunks"]
     missing = [c for c in range(n_chunks) if str(c) not in manifest["chunks"]]
     if missing:
         shown = ", ".join(map(str, missing[:10])) + (" ..." if len(missing) > 10 else "")
         raise ValueError(f"sweep in {str(out)!r} is incomplete: {len(missing)} of {n_chunks} "
                          f"chunks missing ({shown}); run the remaining shards first")
-    config = jio._decode(manifest["config"])
-    axes = tuple(manifest["axes"])
-    coords = jio._decode(manifest["coords"])
-    shape = tuple(len(coords[a]) for a in axes)
-    n_seeds = int(config["n_seeds"])
-    entries = [manifest["chunks"][str(c)] for c in range(n_chunks)]
-    sizes = [int(e.get("bytes", 0)) for e in entries]
-    wall = float(sum(e.get("wall_time", 0.0) for e in entries))
-    if manifest["identity"].get("summary_only"):
-        # The per-seed summaries (at most 32 bytes a seed) beside two chunks.
-        need = 32 * int(np.prod(shape, dtype=np.int64)) * n_seeds + 2 * max(sizes, default=0)
-        require(need, f"merging the {n_chunks} chunks of {out}",
-                "merge on a machine with more memory")
-        return merge_summary(out, entries, config, axes, coords, shape, n_seeds, wall)
-    if lazy:  # one chunk read, and the one being written
-        require(2 * max(sizes, default=0), f"merging the {n_chunks} chunks of {out} one at "
-                "a time", "merge on a machine with more memory, or run the sweep with a "
-                "smaller chunk_seeds")
-    else:  # the merged arrays (the chunk files are uncompressed) and one chunk
-        require(sum(sizes) + max(sizes, default=0), f"merging the {n_chunks} chunks of {out}",
-                "merge with lazy=True (what `jaxgrid merge` does), which returns a "
-                "LazyResult whose reports stream over seed blocks, or run the sweep with "
-                "summary_only=True (`jaxgrid sweep --summary-only`)")
-    for c in range(n_chunks):  # fail before writing anything
+    for c in range(n_chunks):
         if not chunk_path(out, c).exists():
             raise FileNotFoundError(f"{chunk_path(out, c)}: chunk {c} of the sweep is "
                                     "missing; rerun the sweep command to recompute it")
+    return [manifest["chunks"][str(c)] for c in range(n_chunks)]
+
+
+def _write_records(out: Path, entries: list[dict[str, Any]], header: jio.ResultHeader,
+                   progress: bool) -> None:
+    """Stream the chunks' records into ``out/result.nc`` (the table shape is read from
+    the first chunk)."""
     first = read_chunk(out, entries[0], 0)
-    header = jio.ResultHeader(axes, {a: list(coords[a]) for a in axes}, config, n_seeds,
-                              int(config["n_episodes"]), *first["q"].shape[-2:], wall)
+    n_states, n_actions = first["q"].shape[-2:]
+    header = dataclasses.replace(header, n_states=int(n_states), n_actions=int(n_actions))
     blocks = _chunk_blocks(out, entries, first, progress)
     del first
     block_seeds = int(entries[0]["seed_hi"]) - int(entries[0]["seed_lo"])
     jio.save_blocks(out / RESULT, header, blocks, block_seeds=block_seeds)
-    return jio.load(out / RESULT, lazy=lazy)
 
 
 def _chunk_blocks(out: Path, entries: list[dict[str, Any]], first: dict[str, np.ndarray],
