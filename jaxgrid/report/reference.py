@@ -95,8 +95,9 @@ class Reference:
                              f"result's settings x seeds {seeds}")
 
     def online_gap(self, result: Any, last: int = 100) -> np.ndarray:
-        """``G*_H`` minus each seed's mean ``quantity`` over its last ``last`` episodes,
-        float64 ``(*sweep, seed)``."""
+        """``G*_H`` minus each seed's mean ``quantity`` over its last ``last`` episodes
+        (the float32 mean of :meth:`~jaxgrid.Result.final_return`), float64
+        ``(*sweep, seed)``."""
         from jaxgrid.validation import check_int
 
         self.check_matches(result)
@@ -107,7 +108,8 @@ class Reference:
             if values is None:
                 raise ValueError("the reference is of the discounted return, but the result "
                                  "recorded none; train with discounted=True")
-        final = values[..., -last:].astype(np.float64).mean(-1)
+        # each seed's float32 mean, as Result.final_return and the report's table take it
+        final = values[..., -last:].mean(-1).astype(np.float64)
         return self.optimum[..., None] - final
 
     def greedy_gap(self) -> np.ndarray:
@@ -145,28 +147,44 @@ def optimal_returns(env: Any, params: Any = None, *, max_steps: int,
 
 
 def greedy_returns(result: Any, env: Any, params: list[Any], *, max_steps: int,
-                   gamma: Any = 1.0) -> np.ndarray:
+                   gamma: Any = 1.0, progress: bool = False) -> np.ndarray:
     """``G^{pi}_H`` of each seed's final greedy policy, float64 ``[settings, seeds]``.
 
     ``pi`` is :meth:`~jaxgrid.Result.greedy_policy` (first maximum of the final Q-table);
     ``params`` holds one params object per setting, in C order (:func:`setting_params`),
     and ``gamma`` a scalar or one discount per setting. Seeds with the same policy are
-    evaluated once (:func:`policy_returns`).
+    evaluated once (:func:`policy_returns`). A :class:`~jaxgrid.lazy.LazyResult` is read
+    block by block (only its Q-tables), so only the values are held: 8 bytes a seed.
     """
     from jaxgrid.validation import check_int
 
     max_steps = check_int("max_steps", max_steps, minimum=1)
     n, S = result.n_seeds, env.n_states
-    policies = result.greedy_policy().reshape(-1, n, S)
-    if len(params) != len(policies):
+    n_settings = int(np.prod(result.sweep_shape))
+    if len(params) != n_settings:
         raise ValueError(f"params has {len(params)} entries, the result "
-                         f"{len(policies)} settings; give one params object per setting")
+                         f"{n_settings} settings; give one params object per setting")
     g = _gammas(gamma, len(params))
+    models = [_model(env, p) for p in params]
     out = np.empty((len(params), n))
-    for i, p in enumerate(params):
-        m = _model(env, p)
+    if hasattr(result, "blocks"):  # a LazyResult: one block of Q-tables at a time
+        for block in result.blocks(progress=progress, variables=("q",)):
+            policies = np.argmax(block.arrays["q"], axis=-1).reshape(n_settings, -1, S)
+            out[:, block.lo:block.hi] = _policy_values(models, policies, g, max_steps)
+            del block
+        return out
+    policies = result.greedy_policy().reshape(-1, n, S)
+    return _policy_values(models, policies, g, max_steps)
+
+
+def _policy_values(models: list[Any], policies: np.ndarray, gamma: np.ndarray,
+                   max_steps: int) -> np.ndarray:
+    """``G^pi_H`` of ``policies`` ``[settings, seeds, S]``, each distinct policy of a setting
+    evaluated once."""
+    out = np.empty(policies.shape[:2])
+    for i, m in enumerate(models):
         unique, inverse = np.unique(policies[i], axis=0, return_inverse=True)
-        out[i] = policy_returns(m, unique, g[i], max_steps)[inverse.reshape(-1)]
+        out[i] = policy_returns(m, unique, gamma[i], max_steps)[inverse.reshape(-1)]
     return out
 
 
@@ -227,11 +245,14 @@ def _reachable(edges: np.ndarray, start: np.ndarray) -> np.ndarray:
 
 def exact_reference(result: Any, env: Any = None, *, quantity: str = "return",
                     max_steps: int | None = None, greedy: bool = True,
-                    missing: str = "raise") -> Reference | None:
+                    missing: str = "raise", progress: bool = False) -> Reference | None:
     """The exact optimum of ``quantity`` per setting and each seed's greedy value.
 
     Args:
-      result: a :class:`~jaxgrid.Result`.
+      result: a :class:`~jaxgrid.Result`, or a :class:`~jaxgrid.lazy.LazyResult` (its
+        Q-tables are read in one streamed pass over seed blocks for the greedy values;
+        ``progress`` shows it), or, with ``greedy=False``, anything with a result's config,
+        axes and coordinates (a :class:`~jaxgrid.report.data.ReportData`).
       env: the environment it was trained on; by default rebuilt from its config (pass it
         for a :class:`~jaxgrid.envs.TabularMDP`).
       quantity: ``"return"`` (undiscounted, ``Result.returns``) or ``"discounted"``
@@ -264,8 +285,8 @@ def exact_reference(result: Any, env: Any = None, *, quantity: str = "return",
             return None
         raise
     shape = tuple(result.sweep_shape)
-    values = (greedy_returns(result, env, params, max_steps=max_steps, gamma=gamma)
-              if greedy else None)
+    values = (greedy_returns(result, env, params, max_steps=max_steps, gamma=gamma,
+                             progress=progress) if greedy else None)
     return Reference(
         optimum=np.asarray(best, np.float64).reshape(shape),
         greedy=None if values is None else values.reshape(*shape, result.n_seeds),
@@ -285,8 +306,9 @@ def result_environment(result: Any, env: Any = None) -> Any:
         if recorded is not None and str(recorded) != repr(env):
             raise ValueError(f"env={env!r} is not the environment the result was trained on "
                              f"({recorded})")
-    S, A = result.q.shape[-2:]
-    if (env.n_states, env.n_actions) != (S, A):
+    shape = _table_shape(result)
+    if shape is not None and (env.n_states, env.n_actions) != shape:
+        S, A = shape
         raise ValueError(f"env={env!r} has {env.n_states} states and {env.n_actions} actions, "
                          f"the result's Q-tables {S} and {A}")
     return env
@@ -319,6 +341,19 @@ def max_steps_of(result: Any, max_steps: int | None = None) -> int:
 
 
 # --- internals ------------------------------------------------------------------------------
+def _table_shape(result: Any) -> tuple[int, int] | None:
+    """``(S, A)`` of the result's Q-tables, from its arrays, its file's header (a lazy
+    result) or its greedy-action counts (a report's numbers); ``None`` if unknown."""
+    q = getattr(result, "q", None)
+    if q is not None:
+        return tuple(int(x) for x in np.shape(q)[-2:])
+    header = getattr(result, "header", None)
+    if header is not None:
+        return int(header.n_states), int(header.n_actions)
+    counts = getattr(result, "policy_counts", None)
+    return None if counts is None else tuple(int(x) for x in counts.shape[-2:])
+
+
 def _model(env: Any, params: Any) -> Any:
     try:
         return env.model(params)
