@@ -17,7 +17,7 @@ from jaxgrid.host import configure_host, enable_compilation_cache
 # creates its CPU backend. JAXGRID_CPU_DEVICES=0 leaves XLA_FLAGS alone.
 configure_host()
 
-from jaxgrid import bridges, envs, learners, schedules, solvers, stats  # noqa: E402
+from jaxgrid import envs, learners, schedules, scores, solvers, stats  # noqa: E402
 from jaxgrid.envs import (  # noqa: E402
     CliffWalking,
     Environment,
@@ -54,7 +54,6 @@ __all__ = [
     "StochasticGridWorld",
     "TabularMDP",
     "WindyGridWorld",
-    "bridges",
     "devices",
     "enable_compilation_cache",
     "envs",
@@ -63,6 +62,7 @@ __all__ = [
     "make",
     "save",
     "schedules",
+    "scores",
     "solvers",
     "stats",
     "train",

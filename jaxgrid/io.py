@@ -5,7 +5,7 @@ with dimensions ``(*sweep axes, seed, episode, state, action)``; ``save`` writes
 netCDF (h5netcdf engine) atomically and ``load`` reads it back into a ``Result`` whose
 arrays, axes, coordinates and config equal the saved ones exactly. ``to_dataframe``
 gives the tidy long format (one row per setting x seed x episode, or per setting x
-seed) that seaborn takes; :func:`jaxgrid.bridges.rliable_scores` gives rliable's score
+seed) that seaborn takes; :func:`jaxgrid.scores.rliable_scores` gives rliable's score
 dicts. :class:`~jaxgrid.result.Result` has all of these as methods too.
 
 xarray, pandas and h5netcdf are optional: install them with ``pip install jaxgrid[io]``.

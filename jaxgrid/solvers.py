@@ -25,7 +25,7 @@ parameter, before anything is computed. The functions can also be called inside
 Precision. On concrete inputs (the usual eager call) every solver computes in float64
 NumPy on the host, whatever ``jax_enable_x64`` says, and returns NumPy arrays: float64
 values, int32 policies. These are the ground truth the tests and the normalisation of
-scores (``jaxgrid.bridges``) rely on: value iteration on Gymnasium's FrozenLake 8x8
+scores (``jaxgrid.scores``) rely on: value iteration on Gymnasium's FrozenLake 8x8
 agrees with a float64 reference to 1e-10, where float32 was 1.4e-5 off. Traced inputs
 (inside ``jit``/``vmap``) run the same algorithms as JAX code in the dtype of the trace
 (float32 unless x64 is on), accurate to roughly ``1e-6 * |V|_max / (1 - gamma)`` in

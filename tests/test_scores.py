@@ -1,4 +1,4 @@
-"""jaxgrid.bridges: rliable score dicts normalised by the exact optimum.
+"""jaxgrid.scores: rliable score dicts normalised by the exact optimum.
 
 The references are recomputed here by plain NumPy backward induction on the exact models,
 and the dicts are fed to rliable itself: its point estimates must equal jaxgrid.stats'.
@@ -13,7 +13,8 @@ import numpy as np
 import pytest
 
 import jaxgrid
-from jaxgrid import bridges, stats
+from jaxgrid import scores as js
+from jaxgrid import stats
 
 KW = dict(alpha=0.5, gamma=0.99, epsilon=[0.1, 0.3], n_episodes=30, max_steps=30,
           n_seeds=16, progress=False)
@@ -60,7 +61,7 @@ def task_models(results):
 
 
 def test_scores_are_normalised_by_the_exact_optimum(runs):
-    scores = bridges.rliable_scores(runs, last=10)
+    scores = js.rliable_scores(runs, last=10)
     assert list(scores) == ["Q", "SARSA"]
     grid = "StochasticGridWorld(size=4, slip='different')"
     assert scores.tasks == [f"{grid}: epsilon={e}, p_success={p}"
@@ -83,7 +84,7 @@ def test_rliable_estimates_equal_jaxgrid_stats(runs):
     from rliable import library as rly
     from rliable import metrics
 
-    scores = bridges.rliable_scores(runs, last=10)
+    scores = js.rliable_scores(runs, last=10)
 
     def aggregates(x):
         return np.array([metrics.aggregate_mean(x), metrics.aggregate_median(x),
@@ -105,7 +106,7 @@ def test_rliable_estimates_equal_jaxgrid_stats(runs):
 
 
 def test_greedy_measure_is_the_exact_value_of_each_greedy_policy(runs):
-    scores = bridges.rliable_scores(runs, measure="greedy")
+    scores = js.rliable_scores(runs, measure="greedy")
     models = task_models(runs["SARSA"])
     policies = np.concatenate([r.greedy_policy().reshape(-1, 16, r.q.shape[-2])
                                for r in runs["SARSA"]])
@@ -119,11 +120,11 @@ def test_greedy_measure_is_the_exact_value_of_each_greedy_policy(runs):
 
 def test_the_optimum_scores_one_and_random_play_zero(runs):
     r = runs["Q"][0]
-    scores = bridges.rliable_scores(r)
+    scores = js.rliable_scores(r)
     values = {}
     for name, target in (("optimal", scores.optimum), ("random", scores.random)):
         fill = np.broadcast_to(target.reshape(r.sweep_shape)[..., None, None], r.returns.shape)
-        values[name] = bridges.rliable_scores(
+        values[name] = js.rliable_scores(
             {name: dataclasses.replace(r, returns=np.array(fill, np.float64))})[name]
     np.testing.assert_allclose(values["optimal"], 1.0, rtol=0, atol=1e-12)
     np.testing.assert_allclose(values["random"], 0.0, rtol=0, atol=1e-12)
@@ -131,18 +132,18 @@ def test_the_optimum_scores_one_and_random_play_zero(runs):
 
 def test_selections_sequences_and_algorithm_axes(runs):
     q_grid, q_lake = runs["Q"]
-    full = bridges.rliable_scores(q_grid)
+    full = js.rliable_scores(q_grid)
     assert list(full) == ["q_learning"]
-    alone = bridges.rliable_scores(q_grid.sel(epsilon=0.3, p_success=0.8))
+    alone = js.rliable_scores(q_grid.sel(epsilon=0.3, p_success=0.8))
     assert alone.tasks == [f"{q_grid.config['env']}: p_success=0.8"]
     np.testing.assert_array_equal(alone["q_learning"][:, 0], full["q_learning"][:, 3])
-    both = bridges.rliable_scores([q_grid, runs["SARSA"][0]])  # grouped by config["algo"]
+    both = js.rliable_scores([q_grid, runs["SARSA"][0]])  # grouped by config["algo"]
     assert list(both) == ["q_learning", "sarsa"]
-    split = bridges.rliable_scores({"Q": [q_grid, q_lake]}, algorithm_axis="epsilon")
+    split = js.rliable_scores({"Q": [q_grid, q_lake]}, algorithm_axis="epsilon")
     assert list(split) == ["Q epsilon=0.1", "Q epsilon=0.3"]
     assert split.tasks == [f"{q_grid.config['env']}: p_success=1.0",
                            f"{q_grid.config['env']}: p_success=0.8", repr(LAKE)]
-    whole = bridges.rliable_scores({"Q": [q_grid, q_lake]})["Q"]
+    whole = js.rliable_scores({"Q": [q_grid, q_lake]})["Q"]
     np.testing.assert_array_equal(split["Q epsilon=0.3"], whole[:, [2, 3, 5]])
 
 
@@ -154,45 +155,45 @@ def test_an_environment_that_cannot_be_rebuilt_is_passed_in():
     r = jaxgrid.train(env, epsilon=0.0, n_episodes=5, max_steps=4, n_seeds=2, progress=False)
     with pytest.raises(ValueError, match=r"cannot rebuild the environment 'TabularMDP"
                                          r".*pass the Environment object"):
-        bridges.rliable_scores(r)
-    scores = bridges.rliable_scores(r, env=env, max_steps=4)
+        js.rliable_scores(r)
+    scores = js.rliable_scores(r, env=env, max_steps=4)
     # Optimal: action 0 twice, 0 -> 1 -> the goal, earning 1; random: NumPy backward induction.
     assert scores.optimum[0] == 1.0 and scores.random[0] == pytest.approx(np_references(
         env.model(), 4)[1], abs=1e-15)
-    assert bridges.reference_returns(env, max_steps=4) == (1.0, scores.random[0])
+    assert js.reference_returns(env, max_steps=4) == (1.0, scores.random[0])
     with pytest.raises(ValueError, match=r"env=SimpleGridWorld\(size=4\) is not the "
                                          r"environment the result was trained on"):
-        bridges.rliable_scores(r, env=jaxgrid.SimpleGridWorld())
+        js.rliable_scores(r, env=jaxgrid.SimpleGridWorld())
 
 
 def test_bad_input_fails_fast(runs):
     q_grid, q_lake = runs["Q"]
     with pytest.raises(ValueError, match="unknown measure 'best'.*'final', 'greedy'"):
-        bridges.rliable_scores(q_grid, measure="best")
+        js.rliable_scores(q_grid, measure="best")
     with pytest.raises(ValueError, match="last must be a positive integer, got 0"):
-        bridges.rliable_scores(q_grid, last=0)
+        js.rliable_scores(q_grid, last=0)
     with pytest.raises(ValueError, match="max_steps must be a positive integer, got 0"):
-        bridges.rliable_scores(q_grid, max_steps=0)
+        js.rliable_scores(q_grid, max_steps=0)
     with pytest.raises(ValueError, match=r"algorithm_axis='alpha' is not a sweep axis.*"
                                          r"\['epsilon', 'p_success'\]"):
-        bridges.rliable_scores(q_grid, algorithm_axis="alpha")
+        js.rliable_scores(q_grid, algorithm_axis="alpha")
     with pytest.raises(ValueError, match="algorithm 'lake' has tasks .* every algorithm needs "
                                          "the same tasks"):
-        bridges.rliable_scores({"grid": q_grid, "lake": q_lake})
+        js.rliable_scores({"grid": q_grid, "lake": q_lake})
     fewer = dataclasses.replace(q_lake, **{n: getattr(q_lake, n)[:, :8] for n in (
         "returns", "lengths", "q", "explore_counts", "states_visited")})
     with pytest.raises(ValueError, match=r"different numbers of seeds \(\[8, 16\]\)"):
-        bridges.rliable_scores({"Q": [q_grid, fewer]})
+        js.rliable_scores({"Q": [q_grid, fewer]})
     stale = dataclasses.replace(q_grid.isel(p_success=0), config=q_grid.config)
     with pytest.raises(ValueError, match=r"config\['env_params'\]\['p_success'\] is a sweep "
                                          "list"):
-        bridges.rliable_scores(stale)
+        js.rliable_scores(stale)
     for bad in ([], {}, "q", [q_grid, "q"], {"Q": []}):
         with pytest.raises((TypeError, ValueError), match="results"):
-            bridges.rliable_scores(bad)
+            js.rliable_scores(bad)
     one_action = jaxgrid.TabularMDP(np.eye(2)[[1, 1]][:, None, :], np.zeros((2, 1)),
                                     terminal=[False, True])
     r = jaxgrid.train(one_action, n_episodes=2, max_steps=3, n_seeds=2, progress=False)
     with pytest.raises(ValueError, match=r"task 'TabularMDP.*' cannot be normalised: the "
                                          "optimum and the uniform-random policy both expect 0"):
-        bridges.rliable_scores(r, env=one_action)
+        js.rliable_scores(r, env=one_action)

@@ -16,7 +16,7 @@ model in float64, so 1.0 is optimal and 0.0 is random. The environment is rebuil
 ``rliable.library.get_interval_estimates`` and ``rliable.metrics``::
 
     from rliable import library as rly, metrics
-    scores = jaxgrid.bridges.rliable_scores({"Q-learning": r_q, "SARSA": r_sarsa})
+    scores = jaxgrid.scores.rliable_scores({"Q-learning": r_q, "SARSA": r_sarsa})
     points, intervals = rly.get_interval_estimates(
         scores, lambda x: np.array([metrics.aggregate_iqm(x)]), reps=2000)
 
