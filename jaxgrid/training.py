@@ -9,7 +9,7 @@ from typing import Any
 import jax
 import numpy as np
 
-from jaxgrid import config, learners, memory
+from jaxgrid import config, distributed, learners, memory
 from jaxgrid.engine import lanes as L
 from jaxgrid.engine.episode_loop import EpisodeSpec
 from jaxgrid.engine.episode_loop import run_block as run_episodes
@@ -238,6 +238,11 @@ def train(env: Environment | str, **settings: Any) -> Result:
     learners); ``first_seed=k, n_seeds=m`` reproduces seeds ``k .. k+m-1`` of a larger run
     exactly. A hyperparameter the learner does not take is a ``ValueError``.
 
+    Across processes (after :func:`jaxgrid.distributed.initialize`, every process making
+    the same call), each process trains a contiguous share of the lanes on its own
+    ``devices`` (local devices) and every process returns the full result, bitwise equal
+    to one process's; the progress bar shows on process 0 only.
+
     Returns a :class:`~jaxgrid.result.Result`.
     """
     t_start = time.perf_counter()
@@ -260,42 +265,72 @@ def train(env: Environment | str, **settings: Any) -> Result:
                 f"chunk_seeds={chunk} needs about {chunk * per_lane / 2**20:.0f} MiB, over "
                 f"memory_budget={memory_budget} bytes; at least {unit * per_lane} bytes are "
                 f"needed for one block of {unit} lanes")
-    # Equal calls: n lanes over the fewest calls of at most `chunk` lanes, so that the
+    # This process's lanes: all of them, or its share across processes.
+    n_lanes = plan.n_lanes
+    lo, hi, per = distributed.share(n_lanes, unit)
+    multi = distributed.process_count() > 1
+    # Equal calls: its lanes over the fewest calls of at most `chunk` lanes, so that the
     # last call is not mostly padding (every call has one shape: one compilation).
-    n_calls = -(-plan.n_lanes // chunk)
-    chunk = plan.call_size(-(-plan.n_lanes // n_calls))
-    # The results are held at once on the host, and one call's buffers on the device.
+    span = min(per, n_lanes)
+    n_calls = -(-span // chunk)
+    chunk = plan.call_size(-(-span // n_calls))
+    # The results are held at once on the host, and one call's buffers on the device;
+    # across processes, also this process's share before it is gathered.
     memory.require(
-        plan.host_bytes(plan.n_lanes) + chunk * per_lane,
+        plan.host_bytes(plan.n_lanes) + (plan.host_bytes(per) if multi else 0)
+        + chunk * per_lane,
         f"train() of {plural(plan.grid.n_settings, 'setting')} x "
         f"{plural(plan.n_seeds, 'seed')} x {plural(plan.n_episodes, 'episode')}",
         "train fewer seeds or episodes per call, or stream the sweep to disk with "
         "jaxgrid.sweep.run_sweep(..., summary_only=True) (`jaxgrid sweep --summary-only`), "
         "which keeps per-episode aggregates instead of per-seed records")
-    n_lanes = plan.n_lanes
-    # Filled in place, chunk by chunk, straight from the device buffers: the records are
-    # copied once and never held twice on the host.
-    arrays = plan.empty_arrays(n_lanes)
-    starts = list(range(0, n_lanes, chunk))
-    bar = _progress_bar(len(starts), run["progress"], n_lanes)
+    if not multi:
+        arrays = plan.empty_arrays(n_lanes)
+        _run_range(plan, 0, n_lanes, chunk, arrays, run["progress"])
+        return plan.result(arrays, plan.n_seeds, time.perf_counter() - t_start)
+    # Across processes: this process trains lanes lo .. hi into an array of `per` lanes
+    # (the last share may be shorter or empty), then the shares are gathered in order.
+    mine, error = plan.empty_arrays(per), None
     try:
-        # Call k+1 is launched before call k's results are copied: the copy (memory-bound)
-        # overlaps the next call's compute instead of leaving the devices idle.
+        if hi > lo:
+            _run_range(plan, lo, hi, chunk, {k: v[:hi - lo] for k, v in mine.items()},
+                       run["progress"] if distributed.process_index() == 0 else False)
+    except Exception as err:  # noqa: BLE001 - raised on every process by agree()
+        error = err
+    distributed.agree(error, "training its share of the lanes")
+    arrays = plan.empty_arrays(n_lanes)
+    for name, part in mine.items():
+        arrays[name][:] = distributed.allgather(part).reshape(-1, *part.shape[1:])[:n_lanes]
+        del part
+    del mine
+    return plan.result(arrays, plan.n_seeds, time.perf_counter() - t_start)
+
+
+def _run_range(plan: Plan, lo: int, hi: int, chunk: int, arrays: dict[str, np.ndarray],
+               progress: bool | None) -> None:
+    """Train lanes ``lo .. hi`` in calls of ``chunk`` lanes into ``arrays`` (row 0 = lane
+    ``lo``). Call k+1 is launched before call k's results are copied: the copy
+    (memory-bound) overlaps the next call's compute instead of leaving the devices idle.
+    Results are filled in place straight from the device buffers: copied once, never held
+    twice on the host."""
+    starts = list(range(lo, hi, chunk))
+    bar = _progress_bar(len(starts), progress, hi - lo)
+    try:
         pending = None
-        for lo in [*starts, None]:
+        for start in [*starts, None]:
             launched = None
-            if lo is not None:
-                launched = (plan.launch(np.arange(lo, min(lo + chunk, n_lanes)), chunk), lo)
+            if start is not None:
+                launched = (plan.launch(np.arange(start, min(start + chunk, hi)), chunk),
+                            start - lo)
             if pending is not None:
-                done, plo = pending
-                plan.collect(done, {k: v[plo:plo + len(done[0])] for k, v in arrays.items()})
+                done, at = pending
+                plan.collect(done, {k: v[at:at + len(done[0])] for k, v in arrays.items()})
                 if bar is not None:
                     bar.update(1)
             pending = launched
     finally:
         if bar is not None:
             bar.close()
-    return plan.result(arrays, plan.n_seeds, time.perf_counter() - t_start)
 
 
 train.__signature__ = config.signature()  # type: ignore[attr-defined]
