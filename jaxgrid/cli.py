@@ -20,7 +20,7 @@ from typing import Any, NoReturn
 import numpy as np
 
 import jaxgrid
-from jaxgrid import config, learners
+from jaxgrid import config, distributed, learners
 from jaxgrid.envs import REGISTRY
 from jaxgrid.validation import suggest
 
@@ -38,6 +38,9 @@ examples:
   jaxgrid sweep --env frozenlake --env-arg map_name=8x8 --param success_rate=1.0,0.33 \\
       --out runs/lake
   jaxgrid sweep --config sweep.toml --shard 0/4        # one job of a job array
+  jaxgrid sweep --config sweep.toml --distributed      # every task of a SLURM/MPI job
+  jaxgrid sweep --config sweep.toml --coordinator 10.0.0.1:8476 --num-processes 2 \
+      --process-id 0                                   # and --process-id 1 on the other
   jaxgrid sweep --import mylearners --algo my_q ...    # a learner of your own
 
 Rerunning the same command resumes an interrupted sweep. Environment parameters can be
@@ -150,6 +153,26 @@ def _build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", help="output folder (required here or in the config file)")
     s.add_argument("--shard", metavar="i/N", help="run only chunks with index %% N == i")
     s.add_argument("--no-progress", action="store_true", help="no progress bar")
+    d = s.add_argument_group(
+        "across processes and hosts (jax.distributed; every process gets the same command "
+        "and the same --out on a shared folder)")
+    d.add_argument("--distributed", action="store_true",
+                   help="join a multi-process run, detecting the cluster (SLURM, Open MPI, "
+                        "...)")
+    d.add_argument("--coordinator", metavar="HOST:PORT",
+                   help="address of process 0's coordinator (with --num-processes and "
+                        "--process-id; a loopback address binds to loopback only)")
+    d.add_argument("--num-processes", type=int, metavar="N", help="processes in the run")
+    d.add_argument("--process-id", type=int, metavar="I",
+                   help="this process's index, 0 .. N-1")
+    d.add_argument("--initialization-timeout", type=int, metavar="S",
+                   default=distributed.INITIALIZATION_TIMEOUT,
+                   help="seconds to reach the coordinator and for every process to join "
+                        f"(default {distributed.INITIALIZATION_TIMEOUT})")
+    d.add_argument("--heartbeat-timeout", type=int, metavar="S",
+                   default=distributed.HEARTBEAT_TIMEOUT,
+                   help="seconds after which a silent process counts as dead and the run "
+                        f"stops (default {distributed.HEARTBEAT_TIMEOUT})")
 
     r = sub.add_parser("report", help="print statistics tables and write figures",
                        formatter_class=fmt, epilog=REPORT_EXAMPLES,
@@ -348,13 +371,38 @@ def _sweep_options(args: argparse.Namespace, extra: list[str]) -> dict[str, Any]
 
 
 # --- commands -------------------------------------------------------------------------------
+def _join(args: argparse.Namespace) -> distributed.ProcessInfo | None:
+    """Join the multi-process run the flags ask for (before anything starts JAX)."""
+    explicit = {"--coordinator": args.coordinator, "--num-processes": args.num_processes,
+                "--process-id": args.process_id}
+    given = [k for k, v in explicit.items() if v is not None]
+    if not args.distributed and not given:
+        return None
+    if given and len(given) != 3:
+        missing = ", ".join(k for k in explicit if k not in given)
+        raise CLIError(f"give all of --coordinator, --num-processes and --process-id, or "
+                       f"--distributed alone (cluster detection); missing: {missing}")
+    if args.shard is not None:
+        raise CLIError(f"--shard {args.shard} cannot be combined with a run across processes,"
+                       " which split the chunks between them; drop --shard")
+    return distributed.initialize(
+        args.coordinator, args.num_processes, args.process_id,
+        initialization_timeout=args.initialization_timeout,
+        heartbeat_timeout=args.heartbeat_timeout)
+
+
 def _cmd_sweep(args: argparse.Namespace, extra: list[str]) -> int:
     from jaxgrid import sweep
 
+    joined = _join(args)
     kwargs = _sweep_options(args, extra)
     out = kwargs.pop("out_dir")
     shard = kwargs.get("shard")
     result = sweep.run_sweep(out, progress=not args.no_progress, **kwargs)
+    if joined is not None and joined.process_id != 0:
+        print(f"process {joined.process_id} of {joined.num_processes} done; process 0 "
+              f"wrote the results in {out}")
+        return 0
     if shard is not None:
         status = sweep.sweep_status(out)
         print(f"shard {shard} done; {len(status['done'])} of {status['n_chunks']} chunks "

@@ -190,7 +190,8 @@ def initialize(
         connections (else :class:`CoordinatorUnreachableError`) and, after that, within
         which every process must register (else JAX aborts the process).
       heartbeat_timeout: seconds after which a silent process counts as dead and JAX
-        aborts the others.
+        aborts the others; also how long a finishing process waits for the others at
+        exit (JAX's shutdown barrier).
 
     A second call in a process that is already initialized changes nothing and returns
     the current :class:`ProcessInfo`. Raises ``RuntimeError`` if JAX's backend has
@@ -239,7 +240,8 @@ def initialize(
 
     try:
         jax.distributed.initialize(initialization_timeout=initialization_timeout,
-                                   heartbeat_timeout_seconds=heartbeat_timeout, **kwargs)
+                                   heartbeat_timeout_seconds=heartbeat_timeout,
+                                   shutdown_timeout_seconds=heartbeat_timeout, **kwargs)
     except ValueError as err:
         if explicit:
             raise

@@ -11,6 +11,8 @@ chunks keep per-episode aggregates instead (:mod:`jaxgrid.sweep.summary`).
 
 For job arrays, ``run_sweep(..., shard=(i, N))`` runs only the chunks whose index is
 ``i`` modulo ``N``; :func:`merge` assembles ``result.nc`` once every chunk exists.
+Across the processes of a :mod:`jaxgrid.distributed` run, every process makes the same
+call and the processes split the chunks between them (:mod:`jaxgrid.sweep.processes`).
 """
 
 from __future__ import annotations
@@ -24,9 +26,11 @@ from typing import Any
 import numpy as np
 
 from jaxgrid import config as cfg
+from jaxgrid import distributed
 from jaxgrid import io as jio
 from jaxgrid.memory import require
 from jaxgrid.result import Result
+from jaxgrid.sweep import processes, storage
 from jaxgrid.sweep.chunks import ChunkPlan
 from jaxgrid.sweep.storage import (
     MANIFEST,
@@ -98,7 +102,10 @@ def run_sweep(
         compiled call of ``n_settings * chunk_seeds`` lanes (rounded up to a block).
       progress: tqdm progress bar with ETA over chunks.
       shard: ``(i, N)`` or ``"i/N"``: run only chunks with ``index % N == i`` and return
-        ``None``; :func:`merge` assembles the result once every shard has finished.
+        ``None``; :func:`merge` assembles the result once every shard has finished. Not
+        with several processes (:mod:`jaxgrid.distributed`), which split the chunks
+        themselves: there, process 0 writes the manifest, merges and returns the result,
+        the other processes return ``None``.
       summary_only: keep only aggregates: per-episode mean and variance across seeds
         (merged exactly with Chan et al.'s pairwise update) and per-seed final return,
         explore counts and visited states; returns an ``xarray.Dataset`` (see
@@ -129,37 +136,101 @@ def run_sweep(
     jio._require("h5netcdf", "run_sweep")
     plan = ChunkPlan(env, chunk_seeds=chunk_seeds, summary_only=summary_only,
                      final_last=final_last, **train_kwargs)
+    if distributed.process_count() > 1:
+        if shard is not None:
+            raise ValueError(f"shard={shard!r} cannot be combined with a run across "
+                             f"{distributed.process_count()} processes, which split the "
+                             "chunks between them; drop shard (or run the shards as "
+                             "separate jobs without jax.distributed)")
+        return _run_across_processes(out, plan, progress)
     shard_i, shard_n = parse_shard(shard) if shard is not None else (0, 1)
     manifest = prepare(out, plan)
+    if processes.record_entries(out):  # chunks of an interrupted multi-process run
+        manifest = read_manifest(out)
     mine = [c for c in range(plan.n_chunks) if c % shard_n == shard_i]
+    todo = _todo(out, manifest, mine)
+    desc = f"jaxgrid sweep {out.name}" + (f" shard {shard_i}/{shard_n}" if shard else "")
+    bar = progress_bar(len(mine), len(mine) - len(todo), progress, desc)
+    _train_chunks(out, plan, manifest["config_hash"], todo, write_chunk, bar)
+    if shard is not None:
+        return None
+    return merge(out)
+
+
+def _todo(out: Path, manifest: dict[str, Any], chunks: list[int]) -> list[int]:
+    """The chunks of ``chunks`` that are not complete and valid (warning for damaged ones)."""
     todo = []
-    for c in mine:
+    for c in chunks:
         if chunk_ok(out, manifest, c):
             continue
         if str(c) in manifest["chunks"] or chunk_path(out, c).exists():
             warnings.warn(f"chunk {c} in {out} is incomplete or corrupt; recomputing it",
-                          RuntimeWarning, stacklevel=2)
+                          RuntimeWarning, stacklevel=3)
         todo.append(c)
-    desc = f"jaxgrid sweep {out.name}" + (f" shard {shard_i}/{shard_n}" if shard else "")
-    bar = progress_bar(len(mine), len(mine) - len(todo), progress, desc)
+    return todo
+
+
+def _train_chunks(out: Path, plan: ChunkPlan, config_hash: str, chunks: Any,
+                  write: Any, bar: Any) -> None:
+    """Train and ``write(out, c, arrays, meta)`` each chunk ``c`` of ``chunks``."""
     try:
-        for c in todo:
+        for c in chunks:
+            c = int(c)
             t0 = time.perf_counter()
             arrays = plan.train_chunk(c)
             if plan.summary_only:
                 arrays = chunk_summary(arrays, plan.final_last)
             lo, hi = plan.seed_range(c)
-            meta = {"seed_lo": lo, "seed_hi": hi, "config_hash": manifest["config_hash"],
+            meta = {"seed_lo": lo, "seed_hi": hi, "config_hash": config_hash,
                     "wall_time": time.perf_counter() - t0}
-            write_chunk(out, c, arrays, meta)
+            write(out, c, arrays, meta)
             if bar is not None:
                 bar.update(1)
     finally:
         if bar is not None:
             bar.close()
-    if shard is not None:
-        return None
-    return merge(out)
+
+
+def _run_across_processes(out: Path, plan: ChunkPlan, progress: bool):
+    """:func:`run_sweep` on every process of a run (:mod:`jaxgrid.sweep.processes`
+    describes the steps); process 0 returns the merged result, the others ``None``."""
+    rank, n = distributed.process_index(), distributed.process_count()
+    config_hash = storage.config_hash(plan.identity())
+    todo_mask, error = np.zeros(plan.n_chunks, np.uint8), None
+    try:
+        if rank == 0:
+            prepare(out, plan)
+            processes.record_entries(out)
+            todo_mask[_todo(out, read_manifest(out), list(range(plan.n_chunks)))] = 1
+    except Exception as err:  # noqa: BLE001 - agree() raises it on every process
+        error = err
+    distributed.agree(error, f"preparing {out}")
+    try:
+        if rank != 0:
+            processes.check_folder(out, config_hash, rank)
+    except Exception as err:  # noqa: BLE001
+        error = err
+    distributed.agree(error, f"opening {out}")
+    todo = np.flatnonzero(distributed.broadcast(todo_mask))
+    mine = todo[rank::n]
+    bar = None
+    if rank == 0:
+        bar = progress_bar(len(mine), 0, progress,
+                           f"jaxgrid sweep {out.name} process 0 of {n}")
+    try:
+        _train_chunks(out, plan, config_hash, mine, processes.write_chunk_and_entry, bar)
+    except Exception as err:  # noqa: BLE001
+        error = err
+    distributed.agree(error, "training its chunks")
+    result = None
+    try:
+        if rank == 0:
+            processes.record_entries(out)
+            result = merge(out)
+    except Exception as err:  # noqa: BLE001
+        error = err
+    distributed.agree(error, f"merging {out}")
+    return result
 
 
 def sweep_status(out_dir: str | os.PathLike) -> dict[str, Any]:

@@ -182,6 +182,17 @@ def chunk_ok(out_dir: Path, manifest: dict[str, Any], index: int) -> bool:
 def write_chunk(out_dir: Path, index: int, arrays: dict[str, np.ndarray],
                  meta: dict[str, Any]) -> dict[str, Any]:
     """Write one chunk atomically and record it in the manifest; returns its entry."""
+    entry = write_chunk_file(out_dir, index, arrays, meta)
+    with locked(out_dir):
+        manifest = read_manifest(out_dir)
+        manifest["chunks"][str(index)] = entry
+        write_manifest(out_dir, manifest)
+    return entry
+
+
+def write_chunk_file(out_dir: Path, index: int, arrays: dict[str, np.ndarray],
+                     meta: dict[str, Any]) -> dict[str, Any]:
+    """Write one chunk file atomically; returns its manifest entry (not recorded)."""
     path = chunk_path(out_dir, index)
     record: dict[str, Any] = {}
 
@@ -199,12 +210,7 @@ def write_chunk(out_dir: Path, index: int, arrays: dict[str, np.ndarray],
             f"could not write chunk {index} to {path}: {err.strerror or err}; the chunks "
             "finished so far are kept, rerun the same command to resume",
         ) from err
-    entry = {"file": str(path.relative_to(out_dir)), **meta, **record}
-    with locked(out_dir):
-        manifest = read_manifest(out_dir)
-        manifest["chunks"][str(index)] = entry
-        write_manifest(out_dir, manifest)
-    return entry
+    return {"file": str(path.relative_to(out_dir)), **meta, **record}
 
 
 def read_chunk(out_dir: Path, entry: dict[str, Any], index: int) -> dict[str, np.ndarray]:
