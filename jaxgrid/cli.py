@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import ast
 import importlib
+import os
 import sys
 import tomllib
 import warnings
@@ -20,7 +21,7 @@ from typing import Any, NoReturn
 import numpy as np
 
 import jaxgrid
-from jaxgrid import config, distributed, learners
+from jaxgrid import config, distributed, launch, learners
 from jaxgrid.envs import REGISTRY
 from jaxgrid.validation import suggest
 
@@ -371,13 +372,17 @@ def _sweep_options(args: argparse.Namespace, extra: list[str]) -> dict[str, Any]
 
 
 # --- commands -------------------------------------------------------------------------------
-def _join(args: argparse.Namespace) -> distributed.ProcessInfo | None:
-    """Join the multi-process run the flags ask for (before anything starts JAX)."""
+def _joins_run(args: argparse.Namespace) -> bool:
+    """Whether ``sweep``'s flags ask to join a multi-process run."""
+    return bool(args.distributed or args.coordinator is not None
+                or args.num_processes is not None or args.process_id is not None)
+
+
+def _check_join_flags(args: argparse.Namespace) -> None:
+    """Check the multi-process flags of ``sweep`` (before any process is started)."""
     explicit = {"--coordinator": args.coordinator, "--num-processes": args.num_processes,
                 "--process-id": args.process_id}
     given = [k for k, v in explicit.items() if v is not None]
-    if not args.distributed and not given:
-        return None
     if given and len(given) != 3:
         missing = ", ".join(k for k in explicit if k not in given)
         raise CLIError(f"give all of --coordinator, --num-processes and --process-id, or "
@@ -385,6 +390,28 @@ def _join(args: argparse.Namespace) -> distributed.ProcessInfo | None:
     if args.shard is not None:
         raise CLIError(f"--shard {args.shard} cannot be combined with a run across processes,"
                        " which split the chunks between them; drop --shard")
+    if given:
+        try:
+            distributed.parse_address(args.coordinator)
+        except ValueError:
+            raise CLIError("--coordinator must look like HOST:PORT with a port in 1..65535 "
+                           f"(e.g. 10.0.0.1:8476), got {args.coordinator!r}") from None
+        n, i = args.num_processes, args.process_id
+        if n < 1:
+            raise CLIError(f"--num-processes must be a positive integer, got {n}")
+        if not 0 <= i < n:
+            raise CLIError(f"--process-id must be in 0..{n - 1} (--num-processes {n}), "
+                           f"got {i}")
+    for flag, value in (("--initialization-timeout", args.initialization_timeout),
+                        ("--heartbeat-timeout", args.heartbeat_timeout)):
+        if value < 1:
+            raise CLIError(f"{flag} must be a positive number of seconds, got {value}")
+
+
+def _join(args: argparse.Namespace) -> distributed.ProcessInfo | None:
+    """Join the multi-process run the flags ask for (before anything starts JAX)."""
+    if not _joins_run(args):
+        return None
     return distributed.initialize(
         args.coordinator, args.num_processes, args.process_id,
         initialization_timeout=args.initialization_timeout,
@@ -463,6 +490,14 @@ def _cmd_report(args: argparse.Namespace) -> int:
     return 0
 
 
+def _leave_run(status: int) -> NoReturn:
+    """Exit a failed multi-process run now: JAX's exit handler would wait for the other
+    processes at its shutdown barrier and then abort this one with pages of log."""
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(status)
+
+
 def _import_modules(argv: list[str] | None) -> None:
     """Import the ``--import`` modules first: the learners they register add their flags."""
     early = argparse.ArgumentParser(add_help=False, allow_abbrev=False)
@@ -484,6 +519,18 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     if extra and args.command != "sweep":
         parser.error(f"unrecognized arguments: {' '.join(extra)}")
+    if args.command == "sweep" and _joins_run(args):
+        try:
+            _check_join_flags(args)
+        except CLIError as err:
+            print(f"jaxgrid sweep: error: {err}", file=sys.stderr)
+            return 2
+        if not launch.is_child():  # the run goes on in a watched child (jaxgrid.launch)
+            who = ("this process" if args.process_id is None
+                   else f"process {args.process_id} of {args.num_processes}")
+            return launch.supervise(sys.argv[1:] if argv is None else list(argv), who,
+                                    {"initialization": args.initialization_timeout,
+                                     "heartbeat": args.heartbeat_timeout})
     if args.command == "sweep":
         jaxgrid.enable_compilation_cache()  # JAXGRID_CACHE_DIR=0 turns it off
     old_show = warnings.showwarning
@@ -500,11 +547,17 @@ def main(argv: list[str] | None = None) -> int:
         return _cmd_report(args)
     except KeyboardInterrupt:
         print("jaxgrid: interrupted; rerun the same command to resume", file=sys.stderr)
+        if distributed.is_initialized():
+            _leave_run(130)
         return 130
     except (CLIError, ValueError, TypeError, OSError, ImportError, FloatingPointError,
-            KeyError, MemoryError) as err:
+            KeyError, MemoryError, distributed.DistributedError) as err:
         message = " ".join(str(err).split()) or type(err).__name__
+        if args.command == "sweep" and distributed.is_initialized():
+            message += "; finished chunks are kept: rerun the same command on every process"
         print(f"jaxgrid {args.command}: error: {message}", file=sys.stderr)
+        if distributed.is_initialized():
+            _leave_run(2)
         return 2
     finally:
         warnings.showwarning = old_show

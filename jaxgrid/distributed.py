@@ -293,8 +293,14 @@ def allgather(x: np.ndarray) -> np.ndarray:
     local = jax.device_put(x[None], mine)
     arr = jax.make_array_from_single_device_arrays(
         (n, *x.shape), NamedSharding(mesh, P("processes")), [local])
-    out = jax.jit(_identity, out_shardings=NamedSharding(mesh, P()))(arr)
-    return np.asarray(out.addressable_data(0))
+    try:
+        out = jax.jit(_identity, out_shardings=NamedSharding(mesh, P()))(arr)
+        return np.asarray(out.addressable_data(0))
+    except Exception as err:  # noqa: BLE001 - XLA's runtime errors have no public type
+        first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+        raise DistributedError(
+            f"process {jax.process_index()} of {n} lost contact with the other processes "
+            f"({first}); another process probably stopped: see its output") from err
 
 
 def broadcast(x: np.ndarray) -> np.ndarray:
@@ -318,7 +324,12 @@ def agree(error: BaseException | None, what: str) -> None:
     mine = np.zeros(_MESSAGE_BYTES + 1, np.uint8)
     mine[0] = 0 if error is None else 1
     mine[1:1 + len(text)] = np.frombuffer(text, np.uint8)
-    everyone = allgather(mine)
+    try:
+        everyone = allgather(mine)
+    except DistributedError:
+        if error is not None:
+            raise error from None
+        raise
     if error is not None:
         raise error
     failed = np.flatnonzero(everyone[:, 0])
