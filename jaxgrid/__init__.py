@@ -17,7 +17,15 @@ from jaxgrid.host import configure_host, enable_compilation_cache
 # creates its CPU backend. JAXGRID_CPU_DEVICES=0 leaves XLA_FLAGS alone.
 configure_host()
 
-from jaxgrid import bridges, envs, learners, schedules, solvers, stats  # noqa: E402
+from jaxgrid import (  # noqa: E402
+    bridges,
+    distributed,
+    envs,
+    learners,
+    schedules,
+    solvers,
+    stats,
+)
 from jaxgrid.envs import (  # noqa: E402
     CliffWalking,
     Environment,
@@ -54,6 +62,7 @@ __all__ = [
     "WindyGridWorld",
     "bridges",
     "devices",
+    "distributed",
     "enable_compilation_cache",
     "envs",
     "learners",

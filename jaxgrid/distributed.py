@@ -246,7 +246,10 @@ def initialize(
         if explicit:
             raise
         raise ValueError(f"no cluster detected to run across processes ({err}); give "
-                         "coordinator_address, num_processes and process_id") from None
+                         "the coordinator's address, the process count and this process's "
+                         "id (coordinator_address, num_processes, process_id; on the "
+                         "command line --coordinator, --num-processes, --process-id)"
+                         ) from None
     return _info()
 
 

@@ -35,13 +35,17 @@ def is_child() -> bool:
     return os.environ.get(CHILD_ENV) == "1"
 
 
-def _die_with_parent() -> None:  # pragma: no cover - runs in the child before exec
+def _death_signal() -> Any:
+    """A function for the child to call between fork and exec so that it gets SIGKILL
+    when the watcher dies (Linux's ``prctl(PR_SET_PDEATHSIG)``); ``None`` elsewhere. The
+    C function is looked up here, in the parent: the child only calls it."""
     try:
         import ctypes
 
-        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+        prctl = ctypes.CDLL(None, use_errno=True).prctl
     except (OSError, AttributeError):
-        pass
+        return None
+    return lambda: prctl(1, int(signal.SIGKILL))  # 1 = PR_SET_PDEATHSIG
 
 
 def reason(fatal: str, timeouts: dict[str, Any]) -> str:
@@ -72,7 +76,7 @@ def supervise(argv: list[str], who: str, timeouts: dict[str, Any]) -> int:
     env = {**os.environ, CHILD_ENV: "1"}
     env.setdefault("TF_CPP_MIN_LOG_LEVEL", "3")
     child = subprocess.Popen([sys.executable, "-m", "jaxgrid.cli", *argv], env=env,
-                             stderr=subprocess.PIPE, preexec_fn=_die_with_parent)
+                             stderr=subprocess.PIPE, preexec_fn=_death_signal())
     previous = signal.signal(signal.SIGTERM, lambda *_: child.send_signal(signal.SIGTERM))
     old_int = signal.signal(signal.SIGINT, signal.SIG_IGN)  # the child handles Ctrl-C
     held, fatal, err = b"", b"", sys.stderr.buffer
