@@ -40,7 +40,7 @@ examples:
       --out runs/lake
   jaxgrid sweep --config sweep.toml --shard 0/4        # one job of a job array
   jaxgrid sweep --config sweep.toml --distributed      # every task of a SLURM/MPI job
-  jaxgrid sweep --config sweep.toml --coordinator 10.0.0.1:8476 --num-processes 2 \
+  jaxgrid sweep --config sweep.toml --coordinator 10.0.0.1:8476 --num-processes 2 \\
       --process-id 0                                   # and --process-id 1 on the other
   jaxgrid sweep --import mylearners --algo my_q ...    # a learner of your own
 
