@@ -58,6 +58,10 @@ INITIALIZATION_TIMEOUT = 120
 HEARTBEAT_TIMEOUT = 60
 #: Bytes of an error message carried to the other processes by :func:`agree`.
 _MESSAGE_BYTES = 1024
+#: Bytes one collective of :func:`gather_rows` brings to each process (its pieces are
+#: this divided by the process count), which bounds the memory a gather holds besides
+#: its result.
+GATHER_BYTES = 256 * 2**20
 
 
 class DistributedError(RuntimeError):
@@ -343,9 +347,40 @@ def agree(error: BaseException | None, what: str) -> None:
                                f"{message}")
 
 
+def gather_rows(part: np.ndarray, out: np.ndarray) -> None:
+    """Fill ``out`` (``[n, ...]``) with every process's ``part`` (``[per, ...]``, the same
+    shape and dtype on all) in process order: rows ``p * per ..`` are process ``p``'s,
+    up to row ``n``. Gathered in equal pieces (one compilation), each collective bringing
+    at most about :data:`GATHER_BYTES` to each process."""
+    per, n, procs = part.shape[0], out.shape[0], process_count()
+    row_bytes = max(1, part[:1].nbytes)
+    rows = max(1, min(per, GATHER_BYTES // procs // row_bytes))
+    piece = np.zeros((rows, *part.shape[1:]), part.dtype)
+    for r0 in range(0, per, rows):
+        m = min(rows, per - r0)
+        piece[:m] = part[r0:r0 + m]
+        got = allgather(piece)
+        for p in range(procs):
+            lo = p * per + r0
+            hi = min(lo + m, n)
+            if hi > lo:
+                out[lo:hi] = got[p, :hi - lo]
+
+
+def max_local_devices() -> int:
+    """The largest local device count of any process of the run (no communication)."""
+    import jax
+
+    counts: dict[int, int] = {}
+    for d in jax.devices():
+        counts[d.process_index] = counts.get(d.process_index, 0) + 1
+    return max(counts.values())
+
+
 def share(n_items: int, unit: int) -> tuple[int, int, int]:
     """``(lo, hi, per)``: this process's contiguous share ``lo .. hi`` of ``n_items``
-    items, shares of ``per`` items (a multiple of ``unit``) in process order."""
+    items, shares of ``per`` items (a multiple of ``unit``) in process order. Every
+    process must pass the same ``unit``, so that all agree on ``per``."""
     n, p = process_count(), process_index()
     per = -(-n_items // n)
     per = -(-per // unit) * unit

@@ -265,20 +265,24 @@ def train(env: Environment | str, **settings: Any) -> Result:
                 f"chunk_seeds={chunk} needs about {chunk * per_lane / 2**20:.0f} MiB, over "
                 f"memory_budget={memory_budget} bytes; at least {unit * per_lane} bytes are "
                 f"needed for one block of {unit} lanes")
-    # This process's lanes: all of them, or its share across processes.
+    # This process's lanes: all of them, or its share across processes (in blocks of the
+    # largest process's lane unit, whatever this one's `devices`: every process must
+    # compute the same shares).
     n_lanes = plan.n_lanes
-    lo, hi, per = distributed.share(n_lanes, unit)
     multi = distributed.process_count() > 1
+    share_unit = L.LANES_PER_BLOCK * distributed.max_local_devices() if multi else unit
+    lo, hi, per = distributed.share(n_lanes, share_unit)
     # Equal calls: its lanes over the fewest calls of at most `chunk` lanes, so that the
     # last call is not mostly padding (every call has one shape: one compilation).
     span = min(per, n_lanes)
     n_calls = -(-span // chunk)
     chunk = plan.call_size(-(-span // n_calls))
     # The results are held at once on the host, and one call's buffers on the device;
-    # across processes, also this process's share before it is gathered.
+    # across processes, also this process's share and the pieces of the gather (twice:
+    # on the device and on the host).
+    gathering = plan.host_bytes(per) + 2 * distributed.GATHER_BYTES if multi else 0
     memory.require(
-        plan.host_bytes(plan.n_lanes) + (plan.host_bytes(per) if multi else 0)
-        + chunk * per_lane,
+        plan.host_bytes(plan.n_lanes) + gathering + chunk * per_lane,
         f"train() of {plural(plan.grid.n_settings, 'setting')} x "
         f"{plural(plan.n_seeds, 'seed')} x {plural(plan.n_episodes, 'episode')}",
         "train fewer seeds or episodes per call, or stream the sweep to disk with "
@@ -300,8 +304,7 @@ def train(env: Environment | str, **settings: Any) -> Result:
     distributed.agree(error, "training its share of the lanes")
     arrays = plan.empty_arrays(n_lanes)
     for name, part in mine.items():
-        arrays[name][:] = distributed.allgather(part).reshape(-1, *part.shape[1:])[:n_lanes]
-        del part
+        distributed.gather_rows(part, arrays[name])
     del mine
     return plan.result(arrays, plan.n_seeds, time.perf_counter() - t_start)
 

@@ -103,6 +103,7 @@ TRAIN_SCRIPT = textwrap.dedent("""
     import numpy as np
     import jaxgrid
     jaxgrid.enable_compilation_cache()  # the test session's ($JAXGRID_CACHE_DIR)
+    jaxgrid.distributed.GATHER_BYTES = 2 * 16384  # several pieces per array, a short last one
     port, pid, out = int(sys.argv[1]), int(sys.argv[2]), sys.argv[3]
     info = jaxgrid.distributed.initialize(f"127.0.0.1:{port}", 2, pid,
                                           initialization_timeout=120, heartbeat_timeout=20)
@@ -115,21 +116,22 @@ TRAIN_SCRIPT = textwrap.dedent("""
 """)
 
 
-@pytest.mark.parametrize("devices", [1, 2])
+@pytest.mark.parametrize("devices", [(1, 1), (2, 2), (1, 2)])
 def test_train_two_processes_equals_one(tmp_path, reference, devices):
     """Each process returns the full result, bitwise that of one process: with shares of
-    320 + 280 lanes (1 device) or 384 + 216 (2 devices), and with 50 lanes, which leave
-    process 1 nothing to train."""
+    320 + 280 lanes (1 device each) or 384 + 216 (2 devices, or 1 and 2), and with 50
+    lanes, which leave process 1 nothing to train; gathered in pieces of 16 KiB."""
     script = f"KW = {KW!r}\nARRAYS = {ARRAYS!r}\n{TRAIN_SCRIPT}"
     port = free_port()
     outs = [tmp_path / f"p{i}.npz" for i in range(2)]
-    procs = [start(["-c", script, str(port), str(i), str(outs[i])], devices) for i in range(2)]
+    procs = [start(["-c", script, str(port), str(i), str(outs[i])], devices[i])
+             for i in range(2)]
     for rc, _, err in finish(procs):
         assert rc == 0, err
     small = jaxgrid.train(**dict(KW, alpha=0.3, n_seeds=50), progress=False)
     for i, path in enumerate(outs):
         with np.load(path) as z:
-            assert tuple(z["info"]) == (i, 2, devices, 2 * devices)
+            assert tuple(z["info"]) == (i, 2, devices[i], sum(devices))
             for tag, ref in (("big", reference), ("small", small)):
                 for k in ARRAYS:
                     assert z[f"{tag}_{k}"].tobytes() == getattr(ref, k).tobytes(), (tag, k)
