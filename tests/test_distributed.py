@@ -116,7 +116,7 @@ TRAIN_SCRIPT = textwrap.dedent("""
 """)
 
 
-@pytest.mark.parametrize("devices", [(1, 1), (2, 2), (1, 2)])
+@pytest.mark.parametrize("devices", [(1, 1), (2, 2), (1, 2)], ids=["1+1", "2+2", "1+2"])
 def test_train_two_processes_equals_one(tmp_path, reference, devices):
     """Each process returns the full result, bitwise that of one process: with shares of
     320 + 280 lanes (1 device each) or 384 + 216 (2 devices, or 1 and 2), and with 50
