@@ -18,11 +18,11 @@ from jaxgrid.host import configure_host, enable_compilation_cache
 configure_host()
 
 from jaxgrid import (  # noqa: E402
-    bridges,
     distributed,
     envs,
     learners,
     schedules,
+    scores,
     solvers,
     stats,
 )
@@ -38,6 +38,7 @@ from jaxgrid.envs import (  # noqa: E402
     make,
 )
 from jaxgrid.io import load, save  # noqa: E402
+from jaxgrid.lazy import LazyResult  # noqa: E402
 from jaxgrid.result import Result  # noqa: E402
 from jaxgrid.training import train  # noqa: E402
 
@@ -55,12 +56,12 @@ __all__ = [
     "Environment",
     "ExplicitMDP",
     "FrozenLake",
+    "LazyResult",
     "Result",
     "SimpleGridWorld",
     "StochasticGridWorld",
     "TabularMDP",
     "WindyGridWorld",
-    "bridges",
     "devices",
     "distributed",
     "enable_compilation_cache",
@@ -70,6 +71,7 @@ __all__ = [
     "make",
     "save",
     "schedules",
+    "scores",
     "solvers",
     "stats",
     "train",
