@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import ast
 import importlib
+import os
 import sys
 import tomllib
 import warnings
@@ -21,7 +22,7 @@ from typing import Any, NoReturn
 import numpy as np
 
 import jaxgrid
-from jaxgrid import config, learners
+from jaxgrid import config, distributed, launch, learners
 from jaxgrid.envs import REGISTRY
 from jaxgrid.validation import suggest
 
@@ -39,6 +40,9 @@ examples:
   jaxgrid sweep --env frozenlake --env-arg map_name=8x8 --param success_rate=1.0,0.33 \\
       --out runs/lake
   jaxgrid sweep --config sweep.toml --shard 0/4        # one job of a job array
+  jaxgrid sweep --config sweep.toml --distributed      # every task of a SLURM/MPI job
+  jaxgrid sweep --config sweep.toml --coordinator 10.0.0.1:8476 --num-processes 2 \\
+      --process-id 0                                   # and --process-id 1 on the other
   jaxgrid sweep --import mylearners --algo my_q ...    # a learner of your own
 
 Rerunning the same command resumes an interrupted sweep. Environment parameters can be
@@ -162,6 +166,26 @@ def _build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", help="output folder (required here or in the config file)")
     s.add_argument("--shard", metavar="i/N", help="run only chunks with index %% N == i")
     s.add_argument("--no-progress", action="store_true", help="no progress bar")
+    d = s.add_argument_group(
+        "across processes and hosts (jax.distributed; every process gets the same command "
+        "and the same --out on a shared folder)")
+    d.add_argument("--distributed", action="store_true",
+                   help="join a multi-process run, detecting the cluster (SLURM, Open MPI, "
+                        "...)")
+    d.add_argument("--coordinator", metavar="HOST:PORT",
+                   help="address of process 0's coordinator (with --num-processes and "
+                        "--process-id; a loopback address binds to loopback only)")
+    d.add_argument("--num-processes", type=int, metavar="N", help="processes in the run")
+    d.add_argument("--process-id", type=int, metavar="I",
+                   help="this process's index, 0 .. N-1")
+    d.add_argument("--initialization-timeout", type=int, metavar="S",
+                   default=distributed.INITIALIZATION_TIMEOUT,
+                   help="seconds to reach the coordinator and for every process to join "
+                        f"(default {distributed.INITIALIZATION_TIMEOUT})")
+    d.add_argument("--heartbeat-timeout", type=int, metavar="S",
+                   default=distributed.HEARTBEAT_TIMEOUT,
+                   help="seconds after which a silent process counts as dead and the run "
+                        f"stops (default {distributed.HEARTBEAT_TIMEOUT})")
 
     r = sub.add_parser("report", help="print statistics tables and write figures",
                        formatter_class=fmt, epilog=REPORT_EXAMPLES,
@@ -362,13 +386,64 @@ def _sweep_options(args: argparse.Namespace, extra: list[str]) -> dict[str, Any]
 
 
 # --- commands -------------------------------------------------------------------------------
+def _joins_run(args: argparse.Namespace) -> bool:
+    """Whether ``sweep``'s flags ask to join a multi-process run."""
+    return bool(args.distributed or args.coordinator is not None
+                or args.num_processes is not None or args.process_id is not None)
+
+
+def _check_join_flags(args: argparse.Namespace) -> None:
+    """Check the multi-process flags of ``sweep`` (before any process is started)."""
+    explicit = {"--coordinator": args.coordinator, "--num-processes": args.num_processes,
+                "--process-id": args.process_id}
+    given = [k for k, v in explicit.items() if v is not None]
+    if given and len(given) != 3:
+        missing = ", ".join(k for k in explicit if k not in given)
+        raise CLIError(f"give all of --coordinator, --num-processes and --process-id, or "
+                       f"--distributed alone (cluster detection); missing: {missing}")
+    if args.shard is not None:
+        raise CLIError(f"--shard {args.shard} cannot be combined with a run across processes,"
+                       " which split the chunks between them; drop --shard")
+    if given:
+        try:
+            distributed.parse_address(args.coordinator)
+        except ValueError:
+            raise CLIError("--coordinator must look like HOST:PORT with a port in 1..65535 "
+                           f"(e.g. 10.0.0.1:8476), got {args.coordinator!r}") from None
+        n, i = args.num_processes, args.process_id
+        if n < 1:
+            raise CLIError(f"--num-processes must be a positive integer, got {n}")
+        if not 0 <= i < n:
+            raise CLIError(f"--process-id must be in 0..{n - 1} (--num-processes {n}), "
+                           f"got {i}")
+    for flag, value in (("--initialization-timeout", args.initialization_timeout),
+                        ("--heartbeat-timeout", args.heartbeat_timeout)):
+        if value < 1:
+            raise CLIError(f"{flag} must be a positive number of seconds, got {value}")
+
+
+def _join(args: argparse.Namespace) -> distributed.ProcessInfo | None:
+    """Join the multi-process run the flags ask for (before anything starts JAX)."""
+    if not _joins_run(args):
+        return None
+    return distributed.initialize(
+        args.coordinator, args.num_processes, args.process_id,
+        initialization_timeout=args.initialization_timeout,
+        heartbeat_timeout=args.heartbeat_timeout)
+
+
 def _cmd_sweep(args: argparse.Namespace, extra: list[str]) -> int:
     from jaxgrid import sweep
 
+    joined = _join(args)
     kwargs = _sweep_options(args, extra)
     out = kwargs.pop("out_dir")
     shard = kwargs.get("shard")
     result = sweep.run_sweep(out, progress=not args.no_progress, lazy=True, **kwargs)
+    if joined is not None and joined.process_id != 0:
+        print(f"process {joined.process_id} of {joined.num_processes} done; process 0 "
+              f"wrote the results in {out}")
+        return 0
     if shard is not None:
         status = sweep.sweep_status(out)
         print(f"shard {shard} done; {len(status['done'])} of {status['n_chunks']} chunks "
@@ -446,6 +521,14 @@ def _cmd_report(args: argparse.Namespace) -> int:
     return 0
 
 
+def _leave_run(status: int) -> NoReturn:
+    """Exit a failed multi-process run now: JAX's exit handler would wait for the other
+    processes at its shutdown barrier and then abort this one with pages of log."""
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(status)
+
+
 def _import_modules(argv: list[str] | None) -> None:
     """Import the ``--import`` modules first: the learners they register add their flags."""
     early = argparse.ArgumentParser(add_help=False, allow_abbrev=False)
@@ -467,6 +550,18 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     if extra and args.command != "sweep":
         parser.error(f"unrecognized arguments: {' '.join(extra)}")
+    if args.command == "sweep" and _joins_run(args):
+        try:
+            _check_join_flags(args)
+        except CLIError as err:
+            print(f"jaxgrid sweep: error: {err}", file=sys.stderr)
+            return 2
+        if not launch.is_child():  # the run goes on in a watched child (jaxgrid.launch)
+            who = ("this process" if args.process_id is None
+                   else f"process {args.process_id} of {args.num_processes}")
+            return launch.supervise(sys.argv[1:] if argv is None else list(argv), who,
+                                    {"initialization": args.initialization_timeout,
+                                     "heartbeat": args.heartbeat_timeout})
     if args.command == "sweep":
         jaxgrid.enable_compilation_cache()  # JAXGRID_CACHE_DIR=0 turns it off
     old_show = warnings.showwarning
@@ -483,11 +578,17 @@ def main(argv: list[str] | None = None) -> int:
         return _cmd_report(args)
     except KeyboardInterrupt:
         print("jaxgrid: interrupted; rerun the same command to resume", file=sys.stderr)
+        if distributed.is_initialized():
+            _leave_run(130)
         return 130
     except (CLIError, ValueError, TypeError, OSError, ImportError, FloatingPointError,
-            KeyError, MemoryError) as err:
+            KeyError, MemoryError, distributed.DistributedError) as err:
         message = " ".join(str(err).split()) or type(err).__name__
+        if args.command == "sweep" and distributed.is_initialized():
+            message += "; finished chunks are kept: rerun the same command on every process"
         print(f"jaxgrid {args.command}: error: {message}", file=sys.stderr)
+        if distributed.is_initialized():
+            _leave_run(2)
         return 2
     finally:
         warnings.showwarning = old_show
