@@ -86,7 +86,7 @@ class SweepGrid:
                 raise type(err)(f"{err}{where}") from None
             checked.append(np.asarray(getattr(params, key)))
         self.param_settings[key] = checked
-        self._add(key, checked, swept, None, labels=[_coord(v) for v in checked])
+        self._add(key, checked, swept, None, labels=[coordinate(v) for v in checked])
 
     # --- reading ----------------------------------------------------------------------
     @property
@@ -143,14 +143,14 @@ def _schedule_coord(s: Schedule) -> Any:
         return s.label
 
 
-def _coord(v: np.ndarray) -> Any:
+def coordinate(v: np.ndarray) -> Any:
     """A label for one setting: float32 values print as the shortest decimal (0.8, not
     0.800000011920929)."""
     if v.ndim == 0:
         if np.issubdtype(v.dtype, np.floating):
             return float(np.format_float_positional(v[()], unique=True, trim="-"))
         return v.item()
-    return tuple(_coord(x) for x in v)
+    return tuple(coordinate(x) for x in v)
 
 
 def _param_options(key: str, raw: Any, shape: tuple[int, ...]) -> tuple[list[Any], bool]:

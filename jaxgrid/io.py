@@ -78,7 +78,9 @@ os.umask(_UMASK)
 _EPISODE_VARS = ("returns", "lengths", "discounted_returns")
 
 
-def _require(module: str, what: str) -> Any:
+def require_extra(module: str, what: str) -> Any:
+    """Import the optional ``module`` that ``what`` needs, or raise an ``ImportError``
+    naming both and the extra to install."""
     try:
         return importlib.import_module(module)
     except ImportError as err:
@@ -89,55 +91,57 @@ def _require(module: str, what: str) -> Any:
 
 
 # --- exact JSON for configs and coordinates -------------------------------------------
-def _encode(obj: Any) -> Any:
+def to_json_data(obj: Any) -> Any:
     """Plain JSON data from configs/coords; tuples and arrays are tagged to round-trip."""
     if isinstance(obj, tuple):
-        return {"__tuple__": [_encode(v) for v in obj]}
+        return {"__tuple__": [to_json_data(v) for v in obj]}
     if isinstance(obj, list):
-        return [_encode(v) for v in obj]
+        return [to_json_data(v) for v in obj]
     if isinstance(obj, dict):
-        return {str(k): _encode(v) for k, v in obj.items()}
+        return {str(k): to_json_data(v) for k, v in obj.items()}
     if isinstance(obj, np.ndarray):
-        return {"__ndarray__": _encode(obj.tolist()), "dtype": obj.dtype.str}
+        return {"__ndarray__": to_json_data(obj.tolist()), "dtype": obj.dtype.str}
     if isinstance(obj, np.generic):
         return obj.item()
     return obj
 
 
-def _decode(obj: Any) -> Any:
+def from_json_data(obj: Any) -> Any:
+    """The inverse of :func:`to_json_data`: tagged tuples and arrays restored."""
     if isinstance(obj, list):
-        return [_decode(v) for v in obj]
+        return [from_json_data(v) for v in obj]
     if isinstance(obj, dict):
         if set(obj) == {"__tuple__"}:
-            return tuple(_decode(v) for v in obj["__tuple__"])
+            return tuple(from_json_data(v) for v in obj["__tuple__"])
         if set(obj) == {"__ndarray__", "dtype"}:
-            return np.asarray(_decode(obj["__ndarray__"]), dtype=np.dtype(obj["dtype"]))
-        return {k: _decode(v) for k, v in obj.items()}
+            return np.asarray(from_json_data(obj["__ndarray__"]), dtype=np.dtype(obj["dtype"]))
+        return {k: from_json_data(v) for k, v in obj.items()}
     return obj
 
 
 def dumps(obj: Any) -> str:
     """JSON text of a config/coords structure (tuples and arrays preserved by :func:`loads`)."""
-    return json.dumps(_encode(obj), sort_keys=False)
+    return json.dumps(to_json_data(obj), sort_keys=False)
 
 
 def loads(text: str) -> Any:
-    return _decode(json.loads(text))
+    return from_json_data(json.loads(text))
 
 
 # --- coordinates ------------------------------------------------------------------------
-def _label(v: Any) -> str:
+def coord_label(v: Any) -> str:
+    """A coordinate value as text: vectors as ``a,b,c``."""
     if isinstance(v, tuple | list):
-        return ",".join(_label(x) for x in v)
+        return ",".join(coord_label(x) for x in v)
     return str(v)
 
 
-def _coord_array(values: list[Any]) -> np.ndarray:
+def coord_array(values: list[Any]) -> np.ndarray:
     """Index values of a sweep axis: numbers stay numbers, anything else becomes a label."""
     if all(isinstance(v, bool | int | float | np.number) and not isinstance(v, bool)
            for v in values):
         return np.asarray(values)
-    return np.asarray([_label(v) for v in values], dtype=object)
+    return np.asarray([coord_label(v) for v in values], dtype=object)
 
 
 def to_xarray(result: Result):
@@ -151,7 +155,7 @@ def to_xarray(result: Result):
     ``attrs`` hold the config as JSON, the jaxgrid and JAX versions, the root seed and
     the creation time.
     """
-    xr = _require("xarray", "to_xarray")
+    xr = require_extra("xarray", "to_xarray")
     S, A = result.q.shape[-2:]
     coords, attrs = dataset_layout(
         tuple(result.axes), result.coords, result.config, result.n_seeds, result.n_episodes,
@@ -201,7 +205,7 @@ def dataset_layout(axes: tuple[str, ...], coords: dict[str, list[Any]], config: 
     }
     for name in axes:
         values = list(coords[name])
-        out[name] = _coord_array(values)
+        out[name] = coord_array(values)
         if values and isinstance(values[0], tuple | list):
             try:
                 vec = np.asarray(values)
@@ -230,7 +234,7 @@ def from_xarray(ds, path: str | os.PathLike = "<dataset>") -> Result:
 
     ``path`` names the dataset's file in error messages.
     """
-    _check_result_attrs(ds, Path(path))
+    check_result_attrs(ds, Path(path))
     try:
         axes = tuple(loads(ds.attrs["axes"]))
         coords = loads(ds.attrs["coords"])
@@ -266,7 +270,7 @@ def from_xarray(ds, path: str | os.PathLike = "<dataset>") -> Result:
     )
 
 
-def _check_result_attrs(ds, path: Path) -> None:
+def check_result_attrs(ds, path: Path) -> None:
     kind = ds.attrs.get("format")
     if kind == SUMMARY_FORMAT:
         raise NotAResultError(path, "this is the summary of a summary_only sweep (per-episode "
@@ -306,7 +310,7 @@ def save(result: Result, path: str | os.PathLike, *, compress: bool = True) -> P
     The file is written to a temporary file in the same folder and renamed into place,
     so an interrupted save never leaves a partial ``path``.
     """
-    _require("h5netcdf", "save")
+    require_extra("h5netcdf", "save")
     ds = to_xarray(result)
     encoding = {}
     for name in ds.data_vars:
@@ -377,8 +381,8 @@ def save_blocks(path: str | os.PathLike, header: ResultHeader, blocks: Iterable[
     A block may carry ``steps`` (per-seed step counts), summed into ``total_steps``.
     Returns the path and the total number of steps.
     """
-    xr = _require("xarray", "save_blocks")
-    h5netcdf = _require("h5netcdf", "save_blocks")
+    xr = require_extra("xarray", "save_blocks")
+    h5netcdf = require_extra("h5netcdf", "save_blocks")
     path = Path(path)
     coords, attrs = dataset_layout(header.axes, header.coords, header.config, header.n_seeds,
                                    header.n_episodes, header.n_states, header.n_actions,
@@ -446,8 +450,8 @@ def open_netcdf(path: str | os.PathLike, what: str = "a jaxgrid result"):
     at all (:class:`NotAResultError`) and one that starts like HDF5 but cannot be opened
     (:class:`DamagedFileError`: truncated or corrupt).
     """
-    xr = _require("xarray", "reading results")
-    _require("h5netcdf", "reading results")
+    xr = require_extra("xarray", "reading results")
+    require_extra("h5netcdf", "reading results")
     path = Path(path)
     if not path.exists():
         raise FileNotFoundError(f"{path}: no such file (expected {what})")
@@ -517,7 +521,7 @@ def load(path: str | os.PathLike, *, lazy: bool = False) -> Result:
 
         return LazyResult(path)
     with open_netcdf(path) as ds:
-        _check_result_attrs(ds, path)
+        check_result_attrs(ds, path)
         need = result_bytes(ds)
         # The arrays, plus one variable's worth for a transpose to jaxgrid's axis order.
         largest = max((v.nbytes for v in ds.data_vars.values()), default=0)
@@ -543,7 +547,7 @@ def to_dataframe(result: Result, what: str = "returns", last: int = 100,
     per sweep axis (schedule and vector labels as strings), ``seed``, ``episode`` (per
     episode quantities only) and ``value_name``.
     """
-    pd = _require("pandas", "to_dataframe")
+    pd = require_extra("pandas", "to_dataframe")
     per_episode = {"returns", "lengths", "discounted_returns"}
     per_seed = {"final", "explore_counts", "states_visited"}
     if what not in per_episode | per_seed:
@@ -562,7 +566,7 @@ def to_dataframe(result: Result, what: str = "returns", last: int = 100,
     grids = np.indices(shape, sparse=False).reshape(len(shape), -1) if values.size else None
     cols: dict[str, Any] = {}
     for i, name in enumerate(result.axes):
-        labels = _coord_array(list(result.coords[name]))
+        labels = coord_array(list(result.coords[name]))
         cols[name] = labels[grids[i]] if grids is not None else labels[:0]
     k = len(result.axes)
     first = int(result.config.get("first_seed", 0))

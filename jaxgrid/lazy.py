@@ -48,7 +48,7 @@ class LazyResult:
         self.block_bytes = check_int("block_bytes", BLOCK_BYTES if block_bytes is None
                                      else block_bytes, minimum=1)
         with jio.open_netcdf(self.path) as ds:
-            jio._check_result_attrs(ds, self.path)
+            jio.check_result_attrs(ds, self.path)
             try:
                 axes = tuple(jio.loads(ds.attrs["axes"]))
                 coords = jio.loads(ds.attrs["coords"])

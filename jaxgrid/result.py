@@ -212,9 +212,9 @@ class Result:
         return; ``greedy_gap_mean``/``_lo``/``_hi``, the optimum minus the exact return of
         each seed's greedy policy (means across seeds with 95% t-intervals).
         """
-        from jaxgrid.io import _require
+        from jaxgrid.io import require_extra
 
-        pd = _require("pandas", "summary_frame")
+        pd = require_extra("pandas", "summary_frame")
         from jaxgrid.report.reference import exact_reference
         from jaxgrid.report.tables import summary_columns
 
@@ -372,17 +372,17 @@ def _schedule_label(label: Any) -> Any:
 def _xarray_positions(name: str, value: Any, options: list[Any], method: str | None,
                       tolerance: Any, vector: bool) -> int | np.ndarray:
     """Positions picked by xarray's own ``sel`` on an index of the axis's labels."""
-    from jaxgrid.io import _coord_array, _label, _require
+    from jaxgrid.io import coord_array, coord_label, require_extra
 
     form = "a slice" if isinstance(value, slice) else f"method={method!r}"
-    xr = _require("xarray", f"Result.sel with {form}")
-    labels = _coord_array(list(options))
+    xr = require_extra("xarray", f"Result.sel with {form}")
+    labels = coord_array(list(options))
     as_text = labels.dtype == object  # schedules, vectors: match their string labels
 
     def key(v: Any) -> Any:
         if v is None or not as_text:
             return v
-        return _label(tuple(v) if isinstance(v, list | np.ndarray) else v)
+        return coord_label(tuple(v) if isinstance(v, list | np.ndarray) else v)
 
     if isinstance(value, slice):
         k: Any = slice(key(value.start), key(value.stop), value.step)

@@ -16,7 +16,7 @@ from jaxgrid.engine.episode_loop import run_block as run_episodes
 from jaxgrid.engine.step_loop import StepSpec
 from jaxgrid.engine.step_loop import run_block as run_steps
 from jaxgrid.envs import REGISTRY, Environment, make
-from jaxgrid.grid import SweepGrid, _coord
+from jaxgrid.grid import SweepGrid, coordinate
 from jaxgrid.result import Result
 from jaxgrid.validation import plural
 
@@ -201,7 +201,7 @@ class Plan:
                 record["epsilon"] = labels if "epsilon" in grid.axes else labels[0]
             elif s.name == "env_params":
                 record["env_params"] = {
-                    k: ([_coord(v) for v in vals] if k in grid.axes else _coord(vals[0]))
+                    k: ([coordinate(v) for v in vals] if k in grid.axes else coordinate(vals[0]))
                     for k, vals in grid.param_settings.items()}
             elif s.name == "q_init":
                 record["q_init"] = q_init if np.ndim(q_init) == 0 else "array"

@@ -179,10 +179,10 @@ def test_slices_and_methods_follow_xarray(res, ds, labels, kwargs):
     assert sub.axes == tuple(d for d in res.axes if d in want.dims)
     for name in ARRAYS:
         np.testing.assert_array_equal(getattr(sub, name), want[name].values, err_msg=name)
-    from jaxgrid.io import _coord_array
+    from jaxgrid.io import coord_array
 
     for name in sub.axes:
-        assert _coord_array(sub.coords[name]).tolist() == want[name].values.tolist()
+        assert coord_array(sub.coords[name]).tolist() == want[name].values.tolist()
 
 
 def test_schedule_and_vector_labels_slice_by_label(res, windy):

@@ -90,10 +90,10 @@ class ReportData:
 
     def summary_frame(self):
         """:meth:`jaxgrid.Result.summary_frame`'s rows (needs pandas)."""
-        from jaxgrid.io import _require
+        from jaxgrid.io import require_extra
         from jaxgrid.report.tables import summary_columns
 
-        pd = _require("pandas", "summary_frame")
+        pd = require_extra("pandas", "summary_frame")
         table = summary_columns(self)
         frame = pd.DataFrame(table.pop("columns"))
         frame.attrs.update(table)

@@ -69,7 +69,7 @@ def summary_columns(result: Any, last: int = 100, reference: Any = None) -> dict
     with the same 95% t-interval as the return.
     """
     from jaxgrid import stats
-    from jaxgrid.io import _coord_array
+    from jaxgrid.io import coord_array
     from jaxgrid.report.data import LEVEL, collect
 
     data = collect(result, last, curves=False, policy=False)
@@ -83,7 +83,7 @@ def summary_columns(result: Any, last: int = 100, reference: Any = None) -> dict
     columns: dict[str, Any] = {}
     shape = data.sweep_shape
     for i, name in enumerate(data.axes):
-        labels = _coord_array(list(data.coords[name]))
+        labels = coord_array(list(data.coords[name]))
         columns[name] = labels[np.indices(shape).reshape(len(data.axes), -1)[i]]
     columns.update(
         seeds=np.full(len(mean), data.n_seeds, np.int64), return_mean=mean, return_lo=lo,

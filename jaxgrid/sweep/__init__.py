@@ -141,8 +141,8 @@ def run_sweep(
     if isinstance(algo, str):
         cfg.check_keywords(algo, train_kwargs)
     out = Path(out_dir)
-    jio._require("xarray", "run_sweep")  # fail before training, not at the merge
-    jio._require("h5netcdf", "run_sweep")
+    jio.require_extra("xarray", "run_sweep")  # fail before training, not at the merge
+    jio.require_extra("h5netcdf", "run_sweep")
     plan = ChunkPlan(env, chunk_seeds=chunk_seeds, summary_only=summary_only,
                      final_last=final_last, in_memory=not lazy and shard is None,
                      **train_kwargs)
@@ -278,9 +278,9 @@ def merge(out_dir: str | os.PathLike, *, lazy: bool = False, progress: bool = Fa
     if manifest is None:
         raise FileNotFoundError(f"{str(out)!r} holds no jaxgrid sweep ({MANIFEST} not found)")
     entries = _complete_entries(out, manifest)
-    config = jio._decode(manifest["config"])
+    config = jio.from_json_data(manifest["config"])
     axes = tuple(manifest["axes"])
-    coords = jio._decode(manifest["coords"])
+    coords = jio.from_json_data(manifest["coords"])
     shape = tuple(len(coords[a]) for a in axes)
     n_seeds = int(config["n_seeds"])
     sizes = [int(e.get("bytes", 0)) for e in entries]

@@ -55,7 +55,7 @@ def env_digest(env: Any) -> str:
 
 def config_hash(identity: dict[str, Any]) -> str:
     return hashlib.sha256(
-        json.dumps(jio._encode(identity), sort_keys=True).encode()).hexdigest()
+        json.dumps(jio.to_json_data(identity), sort_keys=True).encode()).hexdigest()
 
 
 def file_sha256(path: Path) -> str:
@@ -135,7 +135,7 @@ def prepare(out_dir: Path, plan: Any) -> dict[str, Any]:
         raise OSError(
             f"output folder {str(out_dir)!r} is not writable: {err.strerror or err}"
         ) from None
-    ident = jio._encode(plan.identity())
+    ident = jio.to_json_data(plan.identity())
     digest = config_hash(plan.identity())
     with locked(out_dir):
         manifest = read_manifest(out_dir)
@@ -145,9 +145,9 @@ def prepare(out_dir: Path, plan: Any) -> dict[str, Any]:
                 "format_version": FORMAT_VERSION,
                 "config_hash": digest,
                 "identity": ident,
-                "config": jio._encode(plan.config),
+                "config": jio.to_json_data(plan.config),
                 "axes": list(plan.grid.axes),
-                "coords": jio._encode({a: list(plan.grid.coords[a]) for a in plan.grid.axes}),
+                "coords": jio.to_json_data({a: list(plan.grid.coords[a]) for a in plan.grid.axes}),
                 "n_chunks": plan.n_chunks,
                 "chunks": {},
             }

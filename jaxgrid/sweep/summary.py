@@ -46,7 +46,7 @@ def chan_merge(n_a: int, mean_a, m2_a, n_b: int, mean_b, m2_b):
 
 
 def merge_summary(out: Path, entries, config, axes, coords, shape, n_seeds, wall):
-    xr = jio._require("xarray", "merge")
+    xr = jio.require_extra("xarray", "merge")
     acc: dict[str, Any] = {}
     per_seed: dict[str, np.ndarray] = {}
     count = 0
@@ -83,7 +83,7 @@ def merge_summary(out: Path, entries, config, axes, coords, shape, n_seeds, wall
     data["final_return_quantile"] = (
         ("quantile", *axes), np.quantile(final, qs, axis=-1))
     ds_coords: dict[str, Any] = {
-        a: jio._coord_array(list(coords[a])) for a in axes
+        a: jio.coord_array(list(coords[a])) for a in axes
     }
     ds_coords.update(seed=int(config.get("first_seed", 0)) + np.arange(n_seeds), quantile=qs)
     import jax
