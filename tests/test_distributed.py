@@ -27,6 +27,7 @@ pytest.importorskip("h5py")
 import jaxgrid  # noqa: E402
 from jaxgrid import distributed, io, sweep  # noqa: E402
 from jaxgrid.cli import main  # noqa: E402
+from tests.bitwise import ARRAYS, assert_bitwise  # noqa: E402
 
 KW = dict(env="simple", alpha=[0.1, 0.5], n_episodes=20, max_steps=30, n_seeds=600)
 SWEEP = ["sweep", "--env", "simple", "--alpha", "0.1,0.5", "--episodes", "20",
@@ -34,16 +35,6 @@ SWEEP = ["sweep", "--env", "simple", "--alpha", "0.1,0.5", "--episodes", "20",
 ROOT = Path(__file__).resolve().parents[1]
 #: Seconds after which a process is taken to hang: a guard, not a speed requirement.
 HANG_GUARD_S = 600
-ARRAYS = ("returns", "lengths", "q", "explore_counts", "states_visited")
-
-
-def assert_bitwise(a, b) -> None:
-    for name in ARRAYS:
-        x, y = getattr(a, name), getattr(b, name)
-        assert x.dtype == y.dtype and x.shape == y.shape, name
-        assert x.tobytes() == y.tobytes(), name
-    assert a.axes == b.axes and a.coords == b.coords
-    assert a.total_steps == b.total_steps
 
 
 @pytest.fixture(scope="module")

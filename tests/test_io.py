@@ -14,22 +14,7 @@ pytest.importorskip("h5py")
 import jaxgrid  # noqa: E402
 from jaxgrid import io  # noqa: E402
 from jaxgrid.result import Result  # noqa: E402
-
-ARRAYS = ("returns", "lengths", "q", "explore_counts", "states_visited", "discounted_returns")
-
-
-def assert_same(a: Result, b: Result) -> None:
-    for name in ARRAYS:
-        x, y = getattr(a, name), getattr(b, name)
-        if x is None or y is None:
-            assert x is None and y is None, name
-            continue
-        assert x.dtype == y.dtype and x.shape == y.shape, name
-        assert x.tobytes() == y.tobytes(), name
-    assert a.axes == b.axes
-    assert a.coords == b.coords
-    assert a.config == b.config
-    assert a.total_steps == b.total_steps
+from tests.bitwise import assert_bitwise  # noqa: E402
 
 
 @pytest.fixture
@@ -73,7 +58,7 @@ def test_save_load_bitwise(synthetic, tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["r.nc"]  # no temporary left
     back = io.load(path)
     assert isinstance(back, Result)
-    assert_same(synthetic, back)
+    assert_bitwise(synthetic, back, config=True)
     assert back.wall_time == synthetic.wall_time
     assert isinstance(back.coords["wind"][0], tuple)
 
@@ -82,13 +67,13 @@ def test_round_trip_of_a_trained_result(tmp_path):
     res = jaxgrid.train("simple", alpha=[0.1, 0.5], n_episodes=20, max_steps=30, n_seeds=256,
                         chunk_seeds=512, progress=False)
     back = io.load(io.save(res, tmp_path / "t.nc"))
-    assert_same(res, back)
+    assert_bitwise(res, back, config=True)
     assert np.array_equal(back.sel(alpha=0.5).returns, res.sel(alpha=0.5).returns)
 
 
 def test_save_creates_missing_folders(synthetic, tmp_path):
     path = io.save(synthetic, tmp_path / "runs" / "new" / "r.nc")
-    assert_same(synthetic, io.load(path))
+    assert_bitwise(synthetic, io.load(path), config=True)
 
 
 def test_save_into_a_file_path_fails_clearly(synthetic, tmp_path):

@@ -24,10 +24,10 @@ import jaxgrid  # noqa: E402
 from jaxgrid import io, lazy, memory, sweep  # noqa: E402
 from jaxgrid.cli import main  # noqa: E402
 from jaxgrid.report import data, exact_reference, figures, tables  # noqa: E402
+from tests.bitwise import ARRAYS, assert_bitwise  # noqa: E402
 
 KW = dict(env="simple", alpha=[0.1, 0.5], n_episodes=20, max_steps=30, n_seeds=600)
 CHUNK = 256  # -> chunks of 256, 256 and 88 seeds, and HDF5 chunks of 256 seeds
-ARRAYS = ("returns", "lengths", "q", "explore_counts", "states_visited")
 SEED_FIELDS = ("final", "length_last", "length_first", "explore")
 
 
@@ -74,13 +74,6 @@ def copy_of(folder: Path, tmp_path: Path) -> Path:
     return dst
 
 
-def assert_same_result(a, b) -> None:
-    for name in ARRAYS:
-        x, y = getattr(a, name), getattr(b, name)
-        assert x.dtype == y.dtype and x.shape == y.shape and x.tobytes() == y.tobytes(), name
-    assert a.axes == b.axes and a.coords == b.coords and a.total_steps == b.total_steps
-
-
 def assert_same_report(mem: data.ReportData, streamed: data.ReportData) -> None:
     """Per-seed summaries and counts bitwise; the curve to float64 rounding."""
     for name in SEED_FIELDS:
@@ -96,14 +89,14 @@ def assert_same_report(mem: data.ReportData, streamed: data.ReportData) -> None:
 
 # --- the same numbers --------------------------------------------------------------------
 def test_streamed_merge_writes_the_result_of_one_train_call(done, reference):
-    assert_same_result(io.load(done), reference)
+    assert_bitwise(io.load(done), reference)
     lz = io.load(done, lazy=True)
     assert isinstance(lz, lazy.LazyResult)
     assert (lz.axes, lz.coords, lz.sweep_shape, lz.n_seeds, lz.n_episodes, lz.total_steps) == (
         reference.axes, reference.coords, reference.sweep_shape, reference.n_seeds,
         reference.n_episodes, reference.total_steps)
     assert lz.config == reference.config and lz.settings() == reference.settings()
-    assert_same_result(lz.load(), reference)
+    assert_bitwise(lz.load(), reference)
 
 
 @pytest.mark.parametrize("last, window", [(10, 3), (100, None), (1, 20)])
@@ -152,7 +145,7 @@ def test_merge_holds_one_chunk_at_a_time(done, reference, tmp_path, monkeypatch)
     assert isinstance(lz, lazy.LazyResult)
     assert counter.reads == 3 and counter.peak == 1
     monkeypatch.undo()
-    assert_same_result(io.load(out), reference)
+    assert_bitwise(io.load(out), reference)
 
 
 def test_report_holds_one_block_at_a_time(done, reference, monkeypatch, capsys):

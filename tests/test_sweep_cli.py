@@ -26,6 +26,7 @@ pytest.importorskip("h5py")
 import jaxgrid  # noqa: E402
 from jaxgrid import io, sweep  # noqa: E402
 from jaxgrid.cli import _build_parser, _sweep_options, main  # noqa: E402
+from tests.bitwise import assert_bitwise  # noqa: E402
 
 KW = dict(env="simple", alpha=[0.1, 0.5], n_episodes=20, max_steps=30, n_seeds=600)
 CHUNK = 256  # -> chunks of 256, 256 and 88 seeds
@@ -33,16 +34,6 @@ ROOT = Path(__file__).resolve().parents[1]
 #: Seconds after which a subprocess is taken to hang: a guard, not a speed requirement
 #: (the processes need seconds; a slow or busy machine must not fail the test).
 HANG_GUARD_S = 900
-ARRAYS = ("returns", "lengths", "q", "explore_counts", "states_visited")
-
-
-def assert_bitwise(a, b) -> None:
-    for name in ARRAYS:
-        x, y = getattr(a, name), getattr(b, name)
-        assert x.dtype == y.dtype and x.shape == y.shape, name
-        assert x.tobytes() == y.tobytes(), name
-    assert a.axes == b.axes and a.coords == b.coords
-    assert a.total_steps == b.total_steps
 
 
 @pytest.fixture(scope="module")
