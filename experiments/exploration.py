@@ -39,7 +39,7 @@ import _common as C  # noqa: E402
 
 import jaxgrid  # noqa: E402
 from jaxgrid import solvers, stats  # noqa: E402
-from jaxgrid.report import format_ci, format_rate  # noqa: E402
+from jaxgrid.report import format_ci, format_rate, reference  # noqa: E402
 from jaxgrid.report.figures import optimum_line  # noqa: E402
 
 C.set_plot_style()
@@ -68,11 +68,12 @@ last = min(100, args.episodes)
 
 # %%
 def greedy_start_return(q: np.ndarray, horizon: int = MAX_STEPS) -> np.ndarray:
-    """Exact undiscounted ``horizon``-step return from the start of each greedy policy."""
-    model = ENV.model()
-    policy = np.eye(ENV.n_actions)[np.argmax(q, axis=-1)]  # first-max ties, like np.argmax
-    V = solvers.finite_horizon_evaluation(model.P, model.R, model.terminal, policy, 1.0, horizon)
-    return model.start_value(np.asarray(V))
+    """Exact undiscounted ``horizon``-step return from the start of each greedy policy
+    (first-max ties, like np.argmax), each distinct policy evaluated once."""
+    policies = np.argmax(q, axis=-1)
+    unique, inverse = np.unique(policies.reshape(-1, ENV.n_states), axis=0, return_inverse=True)
+    values = reference.policy_returns(ENV.model(), unique, 1.0, horizon)
+    return values[inverse.reshape(-1)].reshape(policies.shape[:-1])
 
 
 def optimal_start_return() -> float:

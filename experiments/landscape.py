@@ -66,8 +66,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent if "__file__" in globals(
 import _common as C  # noqa: E402
 
 import jaxgrid  # noqa: E402
-from jaxgrid import solvers, stats  # noqa: E402
-from jaxgrid.report import format_ci, format_rate  # noqa: E402
+from jaxgrid import scores, stats  # noqa: E402
+from jaxgrid.report import format_ci, format_rate, reference  # noqa: E402
 from jaxgrid.report.figures import band  # noqa: E402
 
 GAMMA, EPSILON = 0.99, 0.1
@@ -123,26 +123,17 @@ args = C.setup("landscape", "eight tabular learners on three grid worlds", seeds
 # %%
 def references(env: Any, params: Any, max_steps: int) -> tuple[float, float, Any]:
     """``(G*, G_random, model)`` from the start state over a ``max_steps`` horizon."""
-    m = env.model(params)
-    V, _, _ = solvers.finite_horizon_value(m.P, m.R, m.terminal, 1.0, max_steps)
-    uniform = np.full((env.n_states, env.n_actions), 1.0 / env.n_actions)
-    Vr = solvers.finite_horizon_evaluation(m.P, m.R, m.terminal, uniform, 1.0, max_steps)
-    return float(m.start_value(V)), float(m.start_value(Vr)), m
+    g_opt, g_rand = scores.reference_returns(env, params, max_steps=max_steps)
+    return float(g_opt), float(g_rand), env.model(params)
 
 
 def greedy_scores(model: Any, policies: np.ndarray, max_steps: int, g_opt: float,
                   g_rand: float) -> np.ndarray:
-    """Normalized exact return of each greedy policy in ``policies [n, S]``.
-
-    Each distinct policy is evaluated once (most seeds end with the same few), in one
-    batched call, so the solver compiles once per environment.
-    """
+    """Normalized exact return of each greedy policy in ``policies [n, S]``; each distinct
+    policy is evaluated once (most seeds end with the same few)."""
     unique, inverse = np.unique(policies, axis=0, return_inverse=True)
-    onehot = np.eye(model.P.shape[1])[unique]
-    V = solvers.finite_horizon_evaluation(model.P, model.R, model.terminal, onehot, 1.0,
-                                          max_steps)
-    score = (model.start_value(np.asarray(V)) - g_rand) / (g_opt - g_rand)
-    return score[inverse.reshape(-1)]
+    values = reference.policy_returns(model, unique, 1.0, max_steps)
+    return ((values - g_rand) / (g_opt - g_rand))[inverse.reshape(-1)]
 
 
 # %% [markdown]
@@ -250,8 +241,8 @@ def metrics(runs, args) -> dict[str, dict[str, dict[str, Any]]]:
         algos = [a for a, _, _ in learners(args)]
         # All learners' greedy policies of this environment in one exact evaluation.
         pols = [runs[name][a][1] for a in algos]
-        scores = greedy_scores(model, np.concatenate(pols), MAX_STEPS[name], g_opt, g_rand)
-        ggaps = np.split(1.0 - scores, np.cumsum([len(p) for p in pols])[:-1])
+        normalized = greedy_scores(model, np.concatenate(pols), MAX_STEPS[name], g_opt, g_rand)
+        ggaps = np.split(1.0 - normalized, np.cumsum([len(p) for p in pols])[:-1])
         for algo, ggap in zip(algos, ggaps, strict=True):
             returns, _ = runs[name][algo]
             score = (np.asarray(returns, float) - g_rand) / (g_opt - g_rand)

@@ -48,7 +48,7 @@ import _common as C  # noqa: E402
 
 import jaxgrid  # noqa: E402
 from jaxgrid import solvers, stats  # noqa: E402
-from jaxgrid.report import format_ci, grids  # noqa: E402
+from jaxgrid.report import format_ci, grids, reference  # noqa: E402
 from jaxgrid.report.figures import band, majority_policy, optimum_line  # noqa: E402
 
 ALPHA, GAMMA, EPSILON, MAX_STEPS = 0.1, 0.99, 0.1, 100
@@ -99,9 +99,9 @@ def exact(env, p_values) -> dict[str, np.ndarray]:
     R = np.stack([m.R for m in models])
     T = np.stack([m.terminal for m in models])
     V, Q, _ = solvers.value_iteration(P, R, T, GAMMA)
-    best = np.asarray(solvers.finite_horizon_value(P, R, T, 1.0, MAX_STEPS)[0])
-    return {"P": P, "R": R, "T": T, "V": np.asarray(V), "Q": np.asarray(Q),
-            "best": best[:, env.start_state]}
+    best = reference.optimal_returns(env, [env.make_params(p_success=p) for p in p_values],
+                                     max_steps=MAX_STEPS)
+    return {"P": P, "R": R, "T": T, "V": np.asarray(V), "Q": np.asarray(Q), "best": best}
 
 
 def q_spread(q: np.ndarray, terminal: np.ndarray) -> np.ndarray:
