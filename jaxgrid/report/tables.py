@@ -74,12 +74,7 @@ def summary_columns(result: Any, last: int = 100, reference: Any = None) -> dict
 
     data = collect(result, last, curves=False, policy=False)
     final = data.final
-    if data.n_seeds >= 2:
-        mean, lo, hi = (np.atleast_1d(np.asarray(x, np.float64))
-                        for x in stats.mean_ci(final, axis=-1, level=LEVEL))
-    else:
-        mean = final.astype(np.float64).mean(-1)
-        lo = hi = np.full_like(mean, np.nan)
+    mean, lo, hi = _mean_ci(final)
     columns: dict[str, Any] = {}
     shape = data.sweep_shape
     for i, name in enumerate(data.axes):
