@@ -24,9 +24,11 @@ FLOORS: list[tuple[str, tuple[str, ...]]] = [
     # backends, _numpy and _jax (see SOLVER_BACKENDS)
     ("maths", ("jaxgrid.stats", "jaxgrid.solvers", "jaxgrid.schedules",
                "jaxgrid.learners.td")),
-    # engine.tables is the table type a learner writes to (it imports nothing of jaxgrid)
+    # engine.tables is the table type a learner writes to, engine.fusion the barrier its
+    # context places (neither imports anything of jaxgrid)
     ("definitions", ("jaxgrid.envs", "jaxgrid.learners", "jaxgrid.engine.tables",
-                     "jaxgrid.config", "jaxgrid.grid", "jaxgrid.record")),
+                     "jaxgrid.engine.fusion", "jaxgrid.config", "jaxgrid.grid",
+                     "jaxgrid.record")),
     # the numbers, tables and figures of a result, from anything with a result's fields
     # (a Result, a LazyResult's seed blocks, a ReportData): below the store, whose
     # Result.summary() and LazyResult.summary() are their convenient face
@@ -50,34 +52,24 @@ ALLOWED_FUNCTION_IMPORTS: dict[tuple[str, str], str] = {
     ("jaxgrid.cli", "jaxgrid.report.tables"): "lazy subcommand load (report)",
     ("jaxgrid.cli", "jaxgrid.cli_adaptive"):
         "lazy subcommand load (the adaptive flags of sweep / report, plan-seeds)",
-    # Known remaining exceptions, in files of the engine and environments: to be removed.
-    ("jaxgrid.learners.protocol", "jaxgrid.engine.lanes"):
-        "to be removed (Context.barrier: the protocol <-> engine.lanes loop)",
-    ("jaxgrid.engine.lanes", "jaxgrid.learners.protocol"):
-        "to be removed (builds Context: the protocol <-> engine.lanes loop)",
 }
 
-#: Import cycles that remain, each as its sorted module list, with its reason.
-KNOWN_CYCLES: dict[tuple[str, ...], str] = {
-    ("jaxgrid.engine.lanes", "jaxgrid.learners.protocol"):
-        "to be removed: Context (protocol) uses engine.lanes.barrier, lanes builds Context",
-}
+#: Import cycles that remain, each as its sorted module list, with its reason (none: the
+#: last one, learners.protocol <-> engine.lanes, went with the barrier's move to
+#: engine.fusion).
+KNOWN_CYCLES: dict[tuple[str, ...], str] = {}
 
 #: Imports that go up a floor, (importer, imported) -> reason. Each is a known exception.
-KNOWN_UPWARD: dict[tuple[str, str], str] = {
-    ("jaxgrid.learners.protocol", "jaxgrid.engine.lanes"):
-        "to be removed: Context.barrier comes from the engine",
-}
+KNOWN_UPWARD: dict[tuple[str, str], str] = {}
 
 #: Function-level import statements of jaxgrid modules when the floors were first
 #: declared (result.py 11, report/data.py 9, report/reference.py 6, lazy.py 5, scores.py 5,
 #: report/tables.py 5, config.py 4, io.py 4, cli.py 4, ...), and now (cli.py 8: 4 of
-#: them load cli_adaptive, the adaptive sweeps' subcommands; engine/lanes.py 1,
-#: learners/protocol.py 1). The adaptive sweeps had brought the count from 6 to 31
-#: (cli_adaptive.py 11, report/adaptive.py 5, sweep/adaptive.py 5, cli.py 4); all but
-#: cli.py's 4 are now at the top of their modules.
+#: them load cli_adaptive, the adaptive sweeps' subcommands). The adaptive sweeps had
+#: brought the count from 6 to 31 (cli_adaptive.py 11, report/adaptive.py 5,
+#: sweep/adaptive.py 5, cli.py 4); all but cli.py's 4 are now at the top of their modules.
 FUNCTION_IMPORTS_BEFORE = 61
-FUNCTION_IMPORTS_NOW = 10
+FUNCTION_IMPORTS_NOW = 8
 
 #: The solvers' modules, each with the solvers' modules it may import: the backends never
 #: import each other and the NumPy backend imports no JAX.

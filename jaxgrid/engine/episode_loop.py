@@ -26,10 +26,10 @@ import jax.numpy as jnp
 from jax import lax
 
 from jaxgrid import rng
+from jaxgrid.engine.fusion import barrier
 from jaxgrid.engine.lanes import (
     LaneInputs,
     LaneOutputs,
-    barrier,
     component_major,
     context,
     count_visited,

@@ -5,13 +5,8 @@ A *lane* is one seed of one setting. A compiled call trains a multiple of
 (``lax.map``) and inside a block every array is lane-major. This module holds what the
 step loop and the episode loop have in common: the per-lane inputs and outputs, the block
 layout and padding, the lanes' keys, the sharding over devices, the cache of compiled
-loops, the fusion barrier, and the copy of results to the host.
-
-Why :func:`barrier`: XLA's CPU fusion happily duplicates cheap elementwise producers into
-every consumer. Without a boundary, the random-number and environment chain of a step is
-recomputed once per Q-table entry (64 times on the 4x4 grid, 10x slower). A conditional
-with a runtime predicate is a boundary fusion cannot cross (``optimization_barrier`` is
-no substitute: measured 0.07x).
+loops, and the copy of results to the host. The fusion barrier is in
+:mod:`jaxgrid.engine.fusion`.
 """
 
 from __future__ import annotations
@@ -26,6 +21,7 @@ import numpy as np
 from jax import lax
 
 from jaxgrid import rng
+from jaxgrid.learners.protocol import Context
 from jaxgrid.rng import lane_keys
 
 try:  # NumPy >= 2
@@ -139,14 +135,6 @@ def lane_inputs(
     )
 
 
-def barrier(x: Any, one: jax.Array) -> Any:
-    """Identity that XLA cannot fuse across (see the module docstring); on backends other
-    than the CPU a plain identity."""
-    if jax.default_backend() != "cpu":
-        return x
-    return lax.cond(one > 0, lambda v: v, lambda v: jax.tree.map(jnp.zeros_like, v), x)
-
-
 def start_states(env: Any, x: LaneInputs, e: jax.Array, params: Any) -> jax.Array:
     """int32 ``[..., B]``: the start states of the lanes' episodes ``e`` (uint32, ``[]`` or
     ``[..., B]``): the fixed start, or drawn from the streams ``rng.START + j`` at counter
@@ -162,8 +150,6 @@ def start_states(env: Any, x: LaneInputs, e: jax.Array, params: Any) -> jax.Arra
 
 def context(spec: Any, x: LaneInputs, eps0: jax.Array, one: jax.Array) -> Any:
     """The :class:`~jaxgrid.learners.Context` of a block (both loops build it here)."""
-    from jaxgrid.learners.protocol import Context
-
     env = spec.env
     return Context(
         n_states=env.n_states, n_actions=env.n_actions, n_lanes=x.k0.shape[0],

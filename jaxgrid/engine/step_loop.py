@@ -5,7 +5,7 @@ next one on the following step, and the block ends when every lane has played
 ``n_episodes`` episodes. A lane therefore never waits for the slowest episode of the
 block, only for the block's total work. The learner (a
 :class:`jaxgrid.learners.Learner` with ``evaluate`` and ``apply``) is called in three
-phases per step, separated by fusion barriers (:func:`jaxgrid.engine.lanes.barrier`):
+phases per step, separated by fusion barriers (:func:`jaxgrid.engine.fusion.barrier`):
 act (policy, then the environment), evaluate (TD errors), apply (updates), then this
 loop's own bookkeeping.
 
@@ -53,10 +53,10 @@ import jax.numpy as jnp
 from jax import lax
 
 from jaxgrid import rng
+from jaxgrid.engine.fusion import barrier
 from jaxgrid.engine.lanes import (
     LaneInputs,
     LaneOutputs,
-    barrier,
     component_major,
     context,
     count_visited,

@@ -26,10 +26,12 @@ An :class:`EpisodeLearner` (Monte Carlo control, REINFORCE) defines ``act`` and
 ``end_episode(ctx, state, episode) -> state``, which learns from a whole
 :class:`Episode`; lanes then play their episodes in lockstep.
 
-When to call ``ctx.barrier`` yourself: a value computed from a table read inside a phase
-and used there by more than one computation (the next state's row, read in ``evaluate``
-for the TD target and returned to ``apply``) must be materialised with ``ctx.barrier``,
-or XLA recomputes the read once per consumer (``tabular.next_row`` does it).
+The engine places a barrier after ``act`` and the environment, and one around what
+``evaluate`` returns (without the first, XLA recomputes the step's random numbers in the
+update of every table entry: ``tests/engine/test_fusion.py`` counts them in the compiled
+program). The rule for a learner: a value read from a table and used by more than one
+computation of a phase (the next state's row, read in ``evaluate`` for the TD target and
+returned to ``apply``) goes through ``ctx.barrier`` (``tabular.next_row`` does it).
 
 ``init(ctx) -> state`` builds the learner's state for a block, ``values(ctx, state)`` the
 table reported as ``Result.q`` (lane-first ``[B, S * A]``, ``ctx.q_table.to_lanes``).
@@ -51,6 +53,7 @@ import numpy as np
 from jax import lax
 
 from jaxgrid import rng
+from jaxgrid.engine.fusion import barrier
 from jaxgrid.engine.tables import Table
 from jaxgrid.learners import td
 from jaxgrid.validation import check_choice, check_in_range, check_int
@@ -285,10 +288,8 @@ class Context:
     def barrier(self, x: Any) -> Any:
         """``x`` (any pytree), materialised: an identity XLA cannot fuse across.
 
-        See :func:`jaxgrid.engine.lanes.barrier`, and the module docstring for when a
+        See :func:`jaxgrid.engine.fusion.barrier`, and the module docstring for when a
         learner needs one."""
-        from jaxgrid.engine.lanes import barrier
-
         return barrier(x, self.one)
 
 

@@ -1,0 +1,57 @@
+"""The fusion barrier (:mod:`jaxgrid.engine.fusion`).
+
+The barrier test reads the optimized program XLA compiles for one block of the step loop
+(no timing): with the engine's barrier between acting and learning, the Threefry rounds
+of a step appear once; with an identity in its place XLA duplicates the random-number
+and environment chain into the consumers of every table entry.
+"""
+
+from __future__ import annotations
+
+import re
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxgrid import training
+from jaxgrid.engine import fusion, step_loop
+from jaxgrid.engine import lanes as L
+
+
+def _compiled_block(env: str, algo: str) -> str:
+    """The optimized HLO of one block of the step loop (64 lanes, 10 episodes)."""
+    plan = training.Plan(env, algo=algo, n_seeds=L.LANES_PER_BLOCK, n_episodes=10, devices=1)
+    lanes = np.arange(L.LANES_PER_BLOCK)
+    hp = ("alpha", "gamma", *(h.name for h in plan.learner.hyperparams))
+    x = L.lane_inputs(plan.env, plan._settings, hp, lanes // plan.n_seeds,
+                      plan.first_seed + lanes % plan.n_seeds, plan.seed, plan.q0_all,
+                      np.ones(len(lanes), bool))
+    shared = (jnp.asarray(plan.grid.eps_table), np.int32(plan.max_steps), np.int32(1))
+    run = jax.jit(lambda x, *s: step_loop.run_block(plan.spec, x, *s))
+    return run.lower(x, *shared).compile().as_text()
+
+
+def _count(hlo: str, op: str) -> int:
+    return len(re.findall(rf"\s{op}\(", hlo))
+
+
+@pytest.mark.skipif(jax.default_backend() != "cpu", reason="the barrier is XLA:CPU's")
+def test_the_engine_barrier_keeps_the_random_numbers_from_being_recomputed(monkeypatch):
+    """Without the barrier after ``act``, XLA recomputes the step's Threefry words (its
+    ``xor`` rounds) in the fusion of every Q-table entry: more than 4x the ``xor``
+    instructions in the compiled 4x4 grid (measured 21 with, 249 without)."""
+    monkeypatch.setenv("JAXGRID_AUTOTUNE", "0")
+    with_barrier = _count(_compiled_block("simple", "q_learning"), "xor")
+    monkeypatch.setattr(step_loop, "barrier", lambda x, one: x)
+    without = _count(_compiled_block("simple", "q_learning"), "xor")
+    assert with_barrier > 0
+    assert without > 4 * with_barrier, (with_barrier, without)
+
+
+def test_barrier_is_an_identity():
+    tree = {"a": jnp.arange(6.0).reshape(2, 3), "b": (jnp.int32(3), jnp.ones(4, bool))}
+    out = jax.jit(fusion.barrier)(tree, jnp.int32(1))
+    jax.tree.map(np.testing.assert_array_equal, out, tree)
+
