@@ -33,6 +33,7 @@ from jaxgrid.engine.lanes import (
     component_major,
     context,
     count_visited,
+    env_reads_tables,
     from_component_major,
     start_states,
     visit_bits,
@@ -96,6 +97,7 @@ def run_block(spec: EpisodeSpec, x: LaneInputs, eps_table: Array, one) -> LaneOu
     pT = component_major(x.env_params)
     gamma = x.hp["gamma"]
     ctx = context(spec, x, eps_table[x.eps_row, 0], one)
+    env_gathers = env_reads_tables(env, x)
     disc_shape = (B,) if spec.discounted else (0,)
 
     def step(c: Play, state: Any, eps: Array) -> Play:
@@ -103,6 +105,8 @@ def run_block(spec: EpisodeSpec, x: LaneInputs, eps_table: Array, one) -> LaneOu
         active = ~c.done
         act = learner.act(ctx, state, c.s, c.t, eps)
         u = tuple(ctx.uniform(c.t, rng.ENV + j) for j in range(env.n_uniforms))
+        if env_gathers:  # keep the policy vectorised (see env_reads_tables)
+            act, u = barrier((act, u), one)
         s2, event = env.transition(c.s, act.a, u, p)
         a, explore, event, s2 = packing.unpack(
             barrier(packing.pack(act.a, act.explore, event, s2), one))

@@ -21,6 +21,7 @@ import numpy as np
 from jax import lax
 
 from jaxgrid import rng
+from jaxgrid.engine.fusion import reads_tables
 from jaxgrid.learners.protocol import Context
 from jaxgrid.rng import lane_keys
 
@@ -146,6 +147,14 @@ def start_states(env: Any, x: LaneInputs, e: jax.Array, params: Any) -> jax.Arra
     u = tuple(rng.uniform24(rng.random_word(k0, k1, e, rng.START + j))
               for j in range(env.n_start_uniforms))
     return jnp.asarray(env.initial_state(u, params), jnp.int32)
+
+
+def env_reads_tables(env: Any, x: LaneInputs) -> bool:
+    """Whether ``env``'s step reads tables (:func:`jaxgrid.engine.fusion.reads_tables`):
+    the loops then put a barrier between the policy and the environment's step."""
+    lane_int = jax.ShapeDtypeStruct(x.k0.shape, jnp.int32)
+    u = tuple(jax.ShapeDtypeStruct(x.k0.shape, jnp.float32) for _ in range(env.n_uniforms))
+    return reads_tables(env.transition, lane_int, lane_int, u, x.env_params)
 
 
 def context(spec: Any, x: LaneInputs, eps0: jax.Array, one: jax.Array) -> Any:

@@ -60,6 +60,7 @@ from jaxgrid.engine.lanes import (
     component_major,
     context,
     count_visited,
+    env_reads_tables,
     from_component_major,
     start_states,
     visit_bits,
@@ -175,6 +176,7 @@ def run_block(spec: StepSpec, x: LaneInputs, eps_table: Array, max_steps, one) -
     ep0 = jnp.where(x.live, 0, E).astype(jnp.int32)
     eps0 = eps_table[x.eps_row, jnp.minimum(ep0, E - 1)]
     ctx = context(spec, x, eps0, one)
+    env_gathers = env_reads_tables(env, x)
 
     def visited(c: Carry, active: Array, s2: Array, s0: Array, end: Array) -> Array:
         """The states seen: every ``s'`` and, when drawn, the start of a next episode."""
@@ -192,6 +194,8 @@ def run_block(spec: StepSpec, x: LaneInputs, eps_table: Array, max_steps, one) -
         eps = kt1.get(rec.eps, rec.n)
         act = learner.act(ctx, c.learner, s, t, eps)
         u = tuple(ctx.uniform(t, rng.ENV + j) for j in range(env.n_uniforms))
+        if env_gathers:  # keep the policy vectorised (see env_reads_tables)
+            act, u = barrier((act, u), one)
         s2, event = env.transition(s, act.a, u, p)
         packed, extra = barrier((packing.pack(act.a, act.explore, event, s2), act.extra), one)
         a, explore, event, s2 = packing.unpack(packed)

@@ -23,6 +23,11 @@ from jax import lax
 #: 1.26x Numba lane-first vs 1.09x lane-minor, Intel AVX-512). Which of the two a run
 #: uses for its small tables is its :class:`jaxgrid.engine.strategy.Strategy`.
 SELECT_MAX_ENTRIES = 64
+#: Lane-first updates are loops over the block's lanes of ``dynamic_update_slice`` s,
+#: unrolled by this much, rather than XLA's scatter (which XLA:CPU expands into a loop that
+#: keeps its counter and indices in memory): Q-learning, 10^4 seeds, AMD EPYC (Zen 3),
+#: same run, 1.16x on Taxi and CliffWalking, 1.23x on the 4x4 grid stored lane-first.
+UPDATE_UNROLL = 8
 #: Single entries of lane-minor tables larger than this are gathered (one load per lane)
 #: rather than selected (one select per entry): Dyna-Q's model look-ups, 1.0x vs 0.24x.
 TAKE_SELECT_MAX_ENTRIES = 16
@@ -68,6 +73,17 @@ class Table:
 
     def _lanes(self) -> jax.Array:
         return jnp.arange(self.B, dtype=jnp.uint32)
+
+    def _update_lanes(self, T: jax.Array, start: jax.Array, width: int, new: Any) -> jax.Array:
+        """Lane-first ``T`` with ``T[l, start[l]:start[l] + width] = new(l, old)`` for every
+        lane ``l`` (``old``: those entries, ``[1, width]``), lane after lane."""
+        start = start.astype(jnp.uint32)
+
+        def lane(l: jax.Array, T: jax.Array) -> jax.Array:
+            at = (l.astype(jnp.uint32), start[l])
+            return lax.dynamic_update_slice(T, new(l, lax.dynamic_slice(T, at, (1, width))), at)
+
+        return lax.fori_loop(0, self.B, lane, T, unroll=UPDATE_UNROLL)
 
     def per_lane(self, x: jax.Array) -> jax.Array:
         """A per-lane value ``x`` ``[B]`` shaped to broadcast against a table
@@ -157,8 +173,8 @@ class Table:
             The updated table: one pass over a small table, one scatter into a large one.
         """
         if self.lane_first:
-            cols = (s * width).astype(jnp.uint32)[:, None] + jnp.arange(width, dtype=jnp.uint32)
-            return T.at[self._lanes()[:, None], cols].add(delta.T, mode="promise_in_bounds")
+            rows = delta.T
+            return self._update_lanes(T, s * width, width, lambda l, old: old + rows[l][None])
         rows = jnp.arange(self.n, dtype=jnp.int32)[:, None]
         tiled = jnp.tile(delta, (self.n // width, 1))  # entry i gets delta[i % width]
         return T + jnp.where(rows // width == s[None], tiled, additive_identity(T))  # see add()
@@ -185,8 +201,7 @@ class Table:
         """``T[idx[l]] += delta[l]`` for every lane ``l`` (``idx``, ``delta`` ``[B]``);
         returns the updated table."""
         if self.lane_first:
-            return T.at[self._lanes(), idx.astype(jnp.uint32)].add(
-                delta, mode="promise_in_bounds")
+            return self._update_lanes(T, idx, 1, lambda l, old: old + delta[l])
         # T + (delta or -0.0), not where(hit, T + delta, T): the same bits (x + -0.0 is x
         # for every x, -0.0 included), but a select between a new value and the table
         # itself compiles to masked stores, which AMD Zen CPUs execute slowly: 4x4 grid
@@ -206,8 +221,10 @@ class Table:
         """
         value = value.astype(T.dtype)
         if self.lane_first:
-            target = idx if mask is None else jnp.where(mask, idx, self.n)  # n: dropped
-            return T.at[self._lanes(), target.astype(jnp.uint32)].set(value, mode="drop")
+            if mask is None:
+                return self._update_lanes(T, idx, 1, lambda l, old: value[l][None, None])
+            return self._update_lanes(T, idx, 1,
+                                      lambda l, old: jnp.where(mask[l], value[l], old))
         rows = jnp.arange(self.n, dtype=jnp.int32)[:, None]
         hit = rows == idx[None] if mask is None else (rows == idx[None]) & mask[None]
         return jnp.where(hit, value[None], T)
