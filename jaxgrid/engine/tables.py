@@ -19,7 +19,7 @@ from jax import lax
 #: The largest table stored lane-minor ``[n, B]`` and accessed with selects over all
 #: entries (vectorised over lanes, no scatter), where the CPU is fast at that; larger
 #: ones are stored lane-first ``[B, n]`` (a lane's Q-row is contiguous) and use gathers
-#: and scatters, whose cost does not grow with the table (windy grid, 280 entries:
+#: and per-lane updates, whose cost does not grow with the table (windy grid, 280 entries:
 #: 1.26x Numba lane-first vs 1.09x lane-minor, Intel AVX-512). Which of the two a run
 #: uses for its small tables is its :class:`jaxgrid.engine.strategy.Strategy`.
 SELECT_MAX_ENTRIES = 64
@@ -27,6 +27,7 @@ SELECT_MAX_ENTRIES = 64
 #: unrolled by this much, rather than XLA's scatter (which XLA:CPU expands into a loop that
 #: keeps its counter and indices in memory): Q-learning, 10^4 seeds, AMD EPYC (Zen 3),
 #: same run, 1.16x on Taxi and CliffWalking, 1.23x on the 4x4 grid stored lane-first.
+#: Unrolled fully (64) they ran 1.04x faster again but compiled Dyna-Q in 9.0 s, not 2.8 s.
 UPDATE_UNROLL = 8
 #: Single entries of lane-minor tables larger than this are gathered (one load per lane)
 #: rather than selected (one select per entry): Dyna-Q's model look-ups, 1.0x vs 0.24x.
@@ -51,7 +52,7 @@ class Table:
 
     Storage: tables of at most ``select_max`` entries are lane-minor ``[n, B]`` and
     accessed with selects over all entries; larger ones are lane-first ``[B, n]`` and
-    accessed with gathers and scatters. ``select_max`` comes from the run's
+    accessed with gathers and per-lane updates. ``select_max`` comes from the run's
     :class:`~jaxgrid.engine.strategy.Strategy` (0: every table lane-first). Indices are
     converted to unsigned, so that indexing adds no negative-index wrap. Both layouts
     give identical numbers (tested bitwise). Whole-table arithmetic of tables of the same
@@ -170,7 +171,7 @@ class Table:
             T: the table; ``s``: int32 ``[B]``; ``delta``: ``[width, B]`` (a row as
                 :meth:`row` returns it); ``width``: the row length.
         Returns:
-            The updated table: one pass over a small table, one scatter into a large one.
+            The updated table: one pass over a small table, a loop over the lanes of a large one.
         """
         if self.lane_first:
             rows = delta.T

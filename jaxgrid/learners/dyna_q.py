@@ -81,15 +81,17 @@ def plan(ctx: Context, m: State, tr: Transition) -> Array:
     qt, st, A = ctx.q_table, ctx.state_table, ctx.n_actions
     n_plan = jnp.where(tr.learn, ctx.hp["planning_steps"], 0)
 
-    def draw(stream, n):
-        u = ctx.uniform(tr.t, stream)
+    def draw(u, n):
         return jnp.minimum((u * n.astype(jnp.float32)).astype(jnp.int32), jnp.maximum(n - 1, 0))
 
     def body(pc):
         j, q = pc
         stream = ctx.learner_stream + 2 * j.astype(jnp.uint32)
-        s_p = st.get(m.obs_s, draw(stream, m.n_s))
-        a_p = qt.get(m.obs_a, s_p * A + draw(stream + 1, st.get(m.n_a, s_p)))
+        # the draws before the look-ups: fused with a gather they would run one lane at a
+        # time (jaxgrid.engine.fusion.reads_tables)
+        u_s, u_a = ctx.barrier((ctx.uniform(tr.t, stream), ctx.uniform(tr.t, stream + 1)))
+        s_p = st.get(m.obs_s, draw(u_s, m.n_s))
+        a_p = qt.get(m.obs_a, s_p * A + draw(u_a, st.get(m.n_a, s_p)))
         idx = ctx.barrier(s_p * A + a_p)
         nxt = qt.get(m.m_next, idx)
         discount = ctx.hp["gamma"] * (1.0 - (nxt & 1).astype(jnp.float32))
