@@ -15,6 +15,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+import jaxgrid
 from jaxgrid import training
 from jaxgrid.engine import fusion, step_loop
 from jaxgrid.engine import lanes as L
@@ -55,3 +56,23 @@ def test_barrier_is_an_identity():
     out = jax.jit(fusion.barrier)(tree, jnp.int32(1))
     jax.tree.map(np.testing.assert_array_equal, out, tree)
 
+
+
+def test_reads_tables_finds_an_environment_s_look_ups():
+    """A table environment's step reads tables (the loops then separate it from the
+    policy); the built-in grids compute theirs, and a TabularMDP of at most 64 pairs
+    selects its entries (no gather)."""
+    def tabular(env):
+        model = env.model()
+        return jaxgrid.envs.TabularMDP(model.P, model.R, terminal=model.terminal)
+
+    x = jnp.zeros(8, jnp.int32)
+    big, small = jaxgrid.envs.make("stochastic", size=8), jaxgrid.envs.make("stochastic")
+    for env, expected in ((tabular(big), True), (tabular(small), False), (big, False),
+                          (jaxgrid.envs.make("windy"), False)):
+        params = jax.tree.map(lambda v: jnp.broadcast_to(jnp.asarray(v), (8, *jnp.shape(v))),
+                              env.default_params())
+        u = tuple(jnp.zeros(8) for _ in range(env.n_uniforms))
+        assert fusion.reads_tables(env.transition, x, x, u, params) is expected, env
+    assert fusion.reads_tables(lambda t, i: t[i], jnp.zeros(4), jnp.int32(1))
+    assert not fusion.reads_tables(lambda t: t * 2, jnp.zeros(4))
