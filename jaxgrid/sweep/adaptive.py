@@ -508,6 +508,70 @@ def _check_in_bounds(values: np.ndarray, keep: list[int], bounds: np.ndarray, fi
                 "bounds=(lo, hi)")
 
 
+def _adaptive_plan(env: Any, train_settings: dict[str, Any], rule: str, last: int) -> Any:
+    """The sweep's :class:`~jaxgrid.training.Plan`, after the checks only an adaptive run
+    needs (the rounds choose the seeds; per-lane tables cannot follow them)."""
+    for name in ("n_seeds", "first_seed"):
+        if name in train_settings:
+            raise ValueError(f"{name} is chosen by the rounds of an adaptive run; give "
+                             "max_seeds (and round_seeds) instead")
+    if np.ndim(train_settings.get("q_init", 0.0)) > 2:
+        raise ValueError("q_init with one table per lane cannot be used in an adaptive run "
+                         "(the lanes change between rounds); give one value or one table")
+    plan = Plan(env, **train_settings, n_seeds=1)
+    if last > plan.n_episodes:
+        raise ValueError(f"last={last} exceeds n_episodes={plan.n_episodes}")
+    if rule != "halfwidth" and plan.grid.n_settings < 2:
+        raise ValueError(f"decide={rule!r} needs at least two settings; the sweep has one "
+                         "(sweep a setting, e.g. env_params={'p_success': [0.6, 0.9]})")
+    return plan
+
+
+def _check_round(plan: Any, K: int, max_seeds: int, round_seeds: int | None) -> int:
+    """Seeds per round: given, or the default (:func:`_default_round`), within the budget."""
+    if round_seeds is None:
+        round_seeds = _default_round(plan, K, max_seeds)
+    round_seeds = _check_count(round_seeds, "round_seeds")
+    if max_seeds < round_seeds:
+        raise ValueError(f"max_seeds={max_seeds} is smaller than one round of "
+                         f"round_seeds={round_seeds}; raise max_seeds or lower round_seeds")
+    if plan.first_seed + max_seeds > 2**32:
+        raise ValueError("max_seeds must be below 2**32")
+    return round_seeds
+
+
+def _statistic_bounds(plan: Any, statistic: str, bounds: Any) -> np.ndarray:
+    """The range of every seed's statistic: given, or from the environment."""
+    if statistic != "greedy_value":
+        return _resolve_bounds(plan, bounds)
+    try:
+        plan.env.model(plan.env.default_params())
+    except NotImplementedError:
+        raise ValueError(f"statistic='greedy_value' needs an exact model; {plan.env!r} "
+                         "has none (use statistic='final_return')") from None
+    return greedy_bounds(plan) if bounds is None else _resolve_bounds(plan, bounds)
+
+
+def _initial_state(path: Path | None, arguments: dict[str, Any], plan: Any) -> dict[str, Any]:
+    """The state to go on from: the one in ``path`` (a resumed run, which must have the
+    same arguments) or a fresh one."""
+    if path is None or not path.exists():
+        K = plan.grid.n_settings
+        return {"format": FORMAT, "arguments": arguments,
+                "stats": [[] for _ in range(K)], "status": [ACTIVE] * K,
+                "history": [], "separated": {}, "axes": list(plan.grid.axes),
+                "coords": _jsonable(plan.grid.coords)}
+    state = read_state(path.parent)
+    if state["arguments"] != arguments:
+        diff = sorted(k for k in set(arguments) | set(state["arguments"])
+                      if arguments.get(k) != state["arguments"].get(k))
+        raise ValueError(
+            f"{path} holds an adaptive run with other arguments (differing: "
+            f"{', '.join(diff)}); rerun with the same arguments to resume it, or use "
+            "another out_dir")
+    return state
+
+
 def run_adaptive(
     env: Any,
     out_dir: str | os.PathLike | None = None,
@@ -593,64 +657,23 @@ def run_adaptive(
     if statistic not in STATISTICS:
         raise ValueError(f"statistic must be 'final_return' or 'greedy_value', got "
                          f"statistic={statistic!r}")
-    for name in ("n_seeds", "first_seed"):
-        if name in train_settings:
-            raise ValueError(f"{name} is chosen by the rounds of an adaptive run; give "
-                             "max_seeds (and round_seeds) instead")
-    if np.ndim(train_settings.get("q_init", 0.0)) > 2:
-        raise ValueError("q_init with one table per lane cannot be used in an adaptive run "
-                         "(the lanes change between rounds); give one value or one table")
-    plan = Plan(env, **train_settings, n_seeds=1)
+    plan = _adaptive_plan(env, train_settings, rule, last)
     K = plan.grid.n_settings
-    if last > plan.n_episodes:
-        raise ValueError(f"last={last} exceeds n_episodes={plan.n_episodes}")
-    if rule != "halfwidth" and K < 2:
-        raise ValueError(f"decide={rule!r} needs at least two settings; the sweep has one "
-                         "(sweep a setting, e.g. env_params={'p_success': [0.6, 0.9]})")
-    if round_seeds is None:
-        round_seeds = _default_round(plan, K, max_seeds)
-    round_seeds = _check_count(round_seeds, "round_seeds")
-    if max_seeds < round_seeds:
-        raise ValueError(f"max_seeds={max_seeds} is smaller than one round of "
-                         f"round_seeds={round_seeds}; raise max_seeds or lower round_seeds")
-    if plan.first_seed + max_seeds > 2**32:
-        raise ValueError("max_seeds must be below 2**32")
-    if statistic == "greedy_value":
-        try:
-            plan.env.model(plan.env.default_params())
-        except NotImplementedError:
-            raise ValueError(f"statistic='greedy_value' needs an exact model; {plan.env!r} "
-                             "has none (use statistic='final_return')") from None
-        b = greedy_bounds(plan) if bounds is None else _resolve_bounds(plan, bounds)
-    else:
-        b = _resolve_bounds(plan, bounds)
+    round_seeds = _check_round(plan, K, max_seeds, round_seeds)
+    b = _statistic_bounds(plan, statistic, bounds)
     arguments = {
         "config": plan.config, "rule": rule, "halfwidth": halfwidth, "max_seeds": max_seeds,
         "round_seeds": round_seeds, "level": level, "last": last, "bounds": b,
         "method": method}
     if statistic != "final_return":  # older state files have no such key
         arguments["statistic"] = statistic
-    arguments = _jsonable(arguments)
     path = Path(out_dir) / STATE if out_dir is not None else None
-    if path is not None and path.exists():
-        state = read_state(out_dir)
-        if state["arguments"] != arguments:
-            diff = sorted(k for k in set(arguments) | set(state["arguments"])
-                          if arguments.get(k) != state["arguments"].get(k))
-            raise ValueError(
-                f"{path} holds an adaptive run with other arguments (differing: "
-                f"{', '.join(diff)}); rerun with the same arguments to resume it, or use "
-                "another out_dir")
-    else:
-        state = {"format": FORMAT, "arguments": arguments,
-                 "stats": [[] for _ in range(K)], "status": [ACTIVE] * K,
-                 "history": [], "separated": {}, "axes": list(plan.grid.axes),
-                 "coords": _jsonable(plan.grid.coords)}
+    state = _initial_state(path, _jsonable(arguments), plan)
     stats = [list(s) for s in state["stats"]]
     status = list(state["status"])
     say = (lambda m: print(f"jaxgrid adaptive: {m}", file=sys.stderr)) if progress else \
         (lambda m: None)
-    while any(s == ACTIVE for s in status):
+    while any(s == ACTIVE for s in status):  # one round of seeds of the undecided settings
         keep = [i for i in range(K) if status[i] == ACTIVE]
         first = len(stats[keep[0]])
         n = min(round_seeds, max_seeds - first)
