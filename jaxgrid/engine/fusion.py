@@ -36,19 +36,18 @@ def barrier(x: Any, one: jax.Array) -> Any:
 def reads_tables(fn: Any, *args: Any) -> bool:
     """Whether ``fn(*args)`` reads arrays at computed indices: a ``gather`` or
     ``dynamic_slice`` anywhere in its jaxpr (traced abstractly, nothing is computed)."""
-    found = False
-
-    def walk(jaxpr: Any) -> None:
-        nonlocal found
-        for eqn in jaxpr.eqns:
-            found |= eqn.primitive.name in ("gather", "dynamic_slice")
-            for value in eqn.params.values():
-                for sub in value if isinstance(value, tuple | list) else (value,):
-                    inner = getattr(sub, "jaxpr", sub)
-                    if hasattr(inner, "eqns"):
-                        walk(inner)
-
     abstract = jax.tree.map(lambda v: jax.ShapeDtypeStruct(jnp.shape(v), jnp.result_type(v)),
                             args)
-    walk(jax.make_jaxpr(fn)(*abstract).jaxpr)
-    return found
+    return any(eqn.primitive.name in ("gather", "dynamic_slice")
+               for eqn in _equations(jax.make_jaxpr(fn)(*abstract).jaxpr))
+
+
+def _equations(jaxpr: Any) -> Any:
+    """Every equation of ``jaxpr``, and of the jaxprs in its equations' parameters."""
+    for eqn in jaxpr.eqns:
+        yield eqn
+        for value in eqn.params.values():
+            for sub in value if isinstance(value, tuple | list) else (value,):
+                inner = getattr(sub, "jaxpr", sub)
+                if hasattr(inner, "eqns"):
+                    yield from _equations(inner)

@@ -35,10 +35,10 @@ in it. So the step loop has none of its own: episode records go to a few per-lan
 and are flushed to the record arrays between step loops, and the next episodes'
 epsilons (and drawn start states) are preloaded at each flush. Tables
 (:class:`~jaxgrid.engine.tables.Table`) are read and updated with selects where the
-CPU is fast at that, else stored lane-first with gathers and scatters
-(:mod:`jaxgrid.engine.strategy`; the lane-first updates are loops over the lanes, which
-hoist too). For an environment that reads its dynamics from tables, a barrier separates
-the policy from the environment's step (:func:`jaxgrid.engine.fusion.reads_tables`). The
+CPU is fast at that, else stored lane-first, read with gathers and updated by loops over
+the lanes, which hoist too (:mod:`jaxgrid.engine.strategy`). For an environment that
+reads its dynamics from tables, a barrier separates the policy from the environment's
+step (:func:`jaxgrid.engine.fusion.reads_tables`). The
 step function is long because the barriers split it into phases that must each see the
 whole step's values; each phase is a few lines.
 """

@@ -33,8 +33,8 @@ def init(ctx: Context) -> State:
 
 def act(ctx: Context, st: State, s, t, eps) -> Action:
     # materialised once: the softmax reads each logit several times, and XLA would redo
-    # a small table's row selects for each (actor-critic, 4x4 grid, 10^4 seeds, AMD EPYC:
-    # 1.7x with the barrier stored lane-minor, 0.9x lane-first)
+    # a small table's row selects for each (4x4 grid, 10^4 seeds, AMD EPYC, Zen 3: 1.7x
+    # with the table lane-minor and read by selects, 0.9x with it lane-first)
     logits = ctx.barrier(ctx.q_table.row(st.theta, s, ctx.n_actions))
     return Action(*ctx.softmax(logits, ctx.hp["temperature"], t))
 

@@ -33,7 +33,7 @@ def init(ctx: Context) -> State:
 
 
 def act(ctx: Context, st: State, s, t, eps) -> Action:
-    # materialised once, as in actor_critic.act (REINFORCE, 4x4 grid lane-first: 1.12x)
+    # materialised once, as in actor_critic.act (4x4 grid lane-first, AMD EPYC: 1.12x)
     logits = ctx.barrier(ctx.q_table.row(st.theta, s, ctx.n_actions))
     return Action(*ctx.softmax(logits, ctx.hp["temperature"], t))
 

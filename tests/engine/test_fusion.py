@@ -57,7 +57,6 @@ def test_barrier_is_an_identity():
     jax.tree.map(np.testing.assert_array_equal, out, tree)
 
 
-
 def test_reads_tables_finds_an_environment_s_look_ups():
     """A table environment's step reads tables (the loops then separate it from the
     policy); the built-in grids compute theirs, and a TabularMDP of at most 64 pairs
