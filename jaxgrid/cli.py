@@ -468,7 +468,7 @@ def _sweep_options(args: argparse.Namespace, extra: list[str]) -> dict[str, Any]
             kwargs[st.name] = st.default
     for key, h in hyper.items():
         if key in opts:
-            kind = str if h.choices else int if np.issubdtype(np.dtype(h.dtype), np.integer) \
+            kind = str if h.choices else int if np.issubdtype(np.dtype(h.lane_dtype), np.integer) \
                 else float
             kwargs[key] = _values(opts.pop(key), kind, h.flag)
     n_seeds = int(kwargs.get("n_seeds", config.BY_NAME["n_seeds"].default))

@@ -48,7 +48,7 @@ class SweepGrid:
             checked = [h.check(_item(h.name, i, swept), v) for i, v in enumerate(values)]
             self.hyperparams[h.name] = h
             index = [h.choices.index(v) for v in checked] if h.choices else checked
-            self._add(h.name, index, swept, h.dtype, labels=checked)
+            self._add(h.name, index, swept, h.lane_dtype, labels=checked)
         self.axes = tuple(self.axes)
         self.shape = tuple(len(self.coords[a]) for a in self.axes)
 

@@ -261,7 +261,7 @@ LAM = learners.Hyperparam("lam", 0.5, real(0.0, 0.5, hi_open=True), "my lambda")
 
 def _evaluate(ctx, st, tr):
     q_next = tabular.next_row(ctx, st.q, tr.s2)
-    error = td.q_learning(st.row.T, tr.a, tr.r, tr.discount, q_next.T)
+    error = td.q_learning(st.row, tr.a, tr.r, tr.discount, q_next)
     return tabular.step_size(ctx, tr, error), q_next
 
 

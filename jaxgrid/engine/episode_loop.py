@@ -26,7 +26,7 @@ import jax.numpy as jnp
 from jax import lax
 
 from jaxgrid import rng
-from jaxgrid.engine.fusion import barrier
+from jaxgrid.engine.fusion import RowStore, barrier
 from jaxgrid.engine.lanes import (
     LaneInputs,
     LaneOutputs,
@@ -98,15 +98,18 @@ def run_block(spec: EpisodeSpec, x: LaneInputs, eps_table: Array, one) -> LaneOu
     gamma = x.hp["gamma"]
     ctx = context(spec, x, eps_table[x.eps_row, 0], one)
     env_gathers = env_reads_tables(env, x)
+    rows = RowStore(B, env.n_actions)  # the learner's rows, stored actions-first
+    state0 = learner.init(ctx)
+    kept = rows.mask(state0)
     disc_shape = (B,) if spec.discounted else (0,)
 
     def step(c: Play, state: Any, eps: Array) -> Play:
         p = from_component_major(pT)
         active = ~c.done
-        act = learner.act(ctx, state, c.s, c.t, eps)
+        act = learner.act(ctx, rows.load(state, kept), c.s, c.t, eps)
         u = tuple(ctx.uniform(c.t, rng.ENV + j) for j in range(env.n_uniforms))
         if env_gathers:  # keep the policy vectorised (see env_reads_tables)
-            act, u = barrier((act, u), one)
+            act, u = rows.barrier((act, u), one)
         s2, event = env.transition(c.s, act.a, u, p)
         a, explore, event, s2 = packing.unpack(
             barrier(packing.pack(act.a, act.explore, event, s2), one))
@@ -144,21 +147,23 @@ def run_block(spec: EpisodeSpec, x: LaneInputs, eps_table: Array, one) -> LaneOu
                               play)
         state = g.learner
         if spec.learn:
-            state = learner.end_episode(ctx, state, Episode(*play.buffers, play.length, play.i))
+            ended = learner.end_episode(ctx, rows.load(state, kept),
+                                        Episode(*play.buffers, play.length, play.i))
+            state = rows.store(ended, kept)
         returns, lengths, disc = g.records
         records = (returns.at[:, e].set(play.ret), lengths.at[:, e].set(play.length),
                    disc.at[:, e].set(play.dret) if spec.discounted else disc)
         return Lanes(state, play.t, play.explore, play.visited, records)
 
     first = Lanes(
-        learner=learner.init(ctx), t=jnp.zeros((B,), jnp.uint32),
+        learner=rows.store(state0, kept), t=jnp.zeros((B,), jnp.uint32),
         explore=jnp.zeros((B,), jnp.int32),
         visited=visit_bits(ctx.s0, S),
         records=(jnp.zeros((B, E), jnp.float32), jnp.zeros((B, E), jnp.int32),
                  jnp.zeros((B, E if spec.discounted else 0), jnp.float32)))
     g = lax.fori_loop(0, E, episode, first)
     returns, lengths, disc = g.records
-    q = learner.values(ctx, g.learner)
+    q = learner.values(ctx, rows.load(g.learner, kept))
     return LaneOutputs(
         returns=returns, lengths=lengths, discounted_returns=disc, q=q,
         explore_counts=g.explore, states_visited=count_visited(g.visited),

@@ -14,15 +14,29 @@ loops put a barrier between the policy and such an environment's step. Measured 
 AMD EPYC (Zen 3, AVX2), Q-learning, 10^4 seeds, same run: Taxi 1.47x, FrozenLake 8x8
 1.78x, CliffWalking 1.53x faster with it; the built-in grids, computed arithmetically,
 0.87-1.10x, so they go without.
+
+Why :class:`RowStore`: a learner works on rows ``[B, A]`` (actions last, as
+:mod:`jaxgrid.learners.td` takes them), but an array the engine materialises (the
+learner's state between steps, what ``act`` and ``evaluate`` hand on, ``ctx.barrier``)
+is best stored actions-first ``[A, B]``, where each action's values of a block's lanes
+are contiguous and the next phase reads them vectorised over lanes. Carried as ``[B, A]``
+they are read at a stride of ``A``: Q-learning on the 4x4 grid 15-20% slower (AMD EPYC,
+Zen 3). Only the storage is turned: the transposes become index arithmetic inside the
+fusions next to them (Q-learning and double Q-learning compiled this way run at 1.01x
+the speed of the same learners written actions-first, same process, same CPU).
 """
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any
 
 import jax
 import jax.numpy as jnp
 from jax import lax
+from jax.experimental.layout import Layout, with_layout_constraint
+
+_ROW_MAJOR = Layout(major_to_minor=(0, 1))
 
 
 def barrier(x: Any, one: jax.Array) -> Any:
@@ -51,3 +65,39 @@ def _equations(jaxpr: Any) -> Any:
                 inner = getattr(sub, "jaxpr", sub)
                 if hasattr(inner, "eqns"):
                     yield from _equations(inner)
+
+
+@dataclasses.dataclass(frozen=True)
+class RowStore:
+    """How the engine stores the rows a learner hands it: every array of shape ``[B, A]``
+    in a pytree is kept as ``[A, B]`` (see the module docstring), and given back ``[B, A]``.
+
+    ``mask(x)`` marks those arrays (a pytree of bools, static while tracing); ``store(x,
+    mask)`` and ``load(x, mask)`` turn the marked ones and are inverses, so storing and
+    loading with the mask of the learner-side value is exact, whichever other arrays have
+    that shape. ``store`` (the loop's carry) also fixes the stored array's layout
+    (row-major, a block's lanes contiguous per action): left free, XLA makes the two
+    transposes free by giving the carry the lane-strided layout instead
+    (``tests/engine/test_fusion.py`` checks the carry). Across a :meth:`barrier` the
+    layout stays XLA's choice: a row gathered from a lane-first table crosses it as
+    gathered (forcing the row-major layout there cost Q-learning 8% on the 4x4 grid,
+    AMD EPYC, Zen 3).
+    """
+
+    B: int  # lanes of a block
+    A: int  # actions
+
+    def mask(self, x: Any) -> Any:
+        return jax.tree.map(lambda v: jnp.shape(v) == (self.B, self.A), x)
+
+    def store(self, x: Any, mask: Any) -> Any:
+        return jax.tree.map(lambda v, m: with_layout_constraint(v.T, _ROW_MAJOR) if m else v,
+                            x, mask)
+
+    def load(self, x: Any, mask: Any) -> Any:
+        return jax.tree.map(lambda v, m: v.T if m else v, x, mask)
+
+    def barrier(self, x: Any, one: jax.Array) -> Any:
+        """:func:`barrier` with rows turned actions-first across it."""
+        m = self.mask(x)
+        return self.load(barrier(self.load(x, m), one), m)

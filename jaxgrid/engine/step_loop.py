@@ -54,7 +54,7 @@ import jax.numpy as jnp
 from jax import lax
 
 from jaxgrid import rng
-from jaxgrid.engine.fusion import barrier
+from jaxgrid.engine.fusion import RowStore
 from jaxgrid.engine.lanes import (
     LaneInputs,
     LaneOutputs,
@@ -178,6 +178,9 @@ def run_block(spec: StepSpec, x: LaneInputs, eps_table: Array, max_steps, one) -
     eps0 = eps_table[x.eps_row, jnp.minimum(ep0, E - 1)]
     ctx = context(spec, x, eps0, one)
     env_gathers = env_reads_tables(env, x)
+    rows = RowStore(B, env.n_actions)  # the learner's rows, stored actions-first
+    state0 = learner.init(ctx)
+    kept = rows.mask(state0)
 
     def visited(c: Carry, active: Array, s2: Array, s0: Array, end: Array) -> Array:
         """The states seen: every ``s'`` and, when drawn, the start of a next episode."""
@@ -193,12 +196,14 @@ def run_block(spec: StepSpec, x: LaneInputs, eps_table: Array, max_steps, one) -
         # --- act: policy and environment -------------------------------------------
         rec = c.records
         eps = kt1.get(rec.eps, rec.n)
-        act = learner.act(ctx, c.learner, s, t, eps)
+        st = rows.load(c.learner, kept)
+        act = learner.act(ctx, st, s, t, eps)
         u = tuple(ctx.uniform(t, rng.ENV + j) for j in range(env.n_uniforms))
         if env_gathers:  # keep the policy vectorised (see env_reads_tables)
-            act, u = barrier((act, u), one)
+            act, u = rows.barrier((act, u), one)
         s2, event = env.transition(s, act.a, u, p)
-        packed, extra = barrier((packing.pack(act.a, act.explore, event, s2), act.extra), one)
+        packed, extra = rows.barrier((packing.pack(act.a, act.explore, event, s2), act.extra),
+                                     one)
         a, explore, event, s2 = packing.unpack(packed)
         # --- evaluate: the learner's TD errors -------------------------------------------
         r = env.reward(s, a, s2, event, p)
@@ -213,9 +218,9 @@ def run_block(spec: StepSpec, x: LaneInputs, eps_table: Array, max_steps, one) -
             discount=gamma * (1.0 - term.astype(jnp.float32)), eps=eps,
             learn=active & jnp.asarray(spec.learn), done=done,
             s_next=jnp.where(done, s0, s2), eps_next=eps_next, extra=extra)
-        ev = barrier(learner.evaluate(ctx, c.learner, tr), one)
+        ev = rows.barrier(learner.evaluate(ctx, st, tr), one)
         # --- apply: the learner's updates, then the loop's bookkeeping -----------------
-        state = learner.apply(ctx, c.learner, tr, ev)
+        state = rows.store(learner.apply(ctx, st, tr, ev), kept)
         ret = c.ret + r
         # Records go to a small per-lane buffer, zeroed at each flush, by an addition:
         # slot + (value or -0.0) is the value in the slot it goes to and leaves the others'
@@ -245,7 +250,7 @@ def run_block(spec: StepSpec, x: LaneInputs, eps_table: Array, max_steps, one) -
 
     Kd, Bd = (K, B) if spec.discounted else (0, 0)
     carry = Carry(
-        learner=learner.init(ctx), s=ctx.s0, t=jnp.uint32(0),
+        learner=rows.store(state0, kept), s=ctx.s0, t=jnp.uint32(0),
         ep=ep0, tep=jnp.zeros((B,), jnp.int32), ret=jnp.zeros((B,), jnp.float32),
         dret=jnp.zeros((Bd,), jnp.float32), dpow=jnp.ones((Bd,), jnp.float32),
         records=Records(jnp.zeros((K, B), jnp.float32), jnp.zeros((K, B), jnp.int32),
@@ -293,7 +298,7 @@ def run_block(spec: StepSpec, x: LaneInputs, eps_table: Array, max_steps, one) -
             jnp.zeros((B, E if spec.discounted else 0), jnp.float32))
     c, (returns, lengths, disc) = lax.while_loop(lambda oc: jnp.any(oc[0].ep < E), outer,
                                                  (carry, out0))
-    q = learner.values(ctx, c.learner)
+    q = learner.values(ctx, rows.load(c.learner, kept))
     return LaneOutputs(
         returns=returns, lengths=lengths, discounted_returns=disc, q=q,
         explore_counts=c.explore, states_visited=count_visited(c.visited), steps=c.steps,

@@ -15,6 +15,7 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 from jax import lax
+from jax.experimental.layout import Layout, with_layout_constraint
 
 #: The largest table stored lane-minor ``[n, B]`` and accessed with selects over all
 #: entries (vectorised over lanes, no scatter), where the CPU is fast at that; larger
@@ -33,6 +34,9 @@ UPDATE_UNROLL = 8
 #: rather than selected (one select per entry): Dyna-Q's model look-ups, 1.0x vs 0.24x.
 TAKE_SELECT_MAX_ENTRIES = 16
 
+#: ``[B, width]`` rows laid out entry-major, lanes contiguous (the lane-minor table's order)
+_ENTRIES_MAJOR = Layout(major_to_minor=(1, 0))
+
 
 def additive_identity(T: jax.Array) -> jax.Array:
     """The additive identity of ``T``'s dtype that keeps every bit: -0.0 for floats (+0.0
@@ -46,9 +50,10 @@ class Table:
 
     A learner need not know the storage: it makes tables with :meth:`full` or
     :meth:`from_lanes` and reads and writes them only through these methods, with
-    per-lane values ``[B]``. Rows come as ``[width, B]`` (entries of the row first, lanes
-    last, as the step loop carries them fastest); ``rows.T`` is the ``[B, width]`` that
-    :mod:`jaxgrid.learners.td` takes.
+    per-lane values ``[B]``. Rows come as ``[B, width]`` (a lane's row last, as
+    :mod:`jaxgrid.learners.td` takes them), whatever the storage; where the engine keeps
+    them between phases it stores them actions-first
+    (:class:`jaxgrid.engine.fusion.RowStore`).
 
     Storage: tables of at most ``select_max`` entries are lane-minor ``[n, B]`` and
     accessed with selects over all entries; larger ones are lane-first ``[B, n]`` and
@@ -142,12 +147,11 @@ class Table:
             T: the table; ``s``: int32 ``[B]``, the row of each lane (a state, for a
                 Q-table with ``width`` the number of actions); ``width``: the row length.
         Returns:
-            ``[width, B]``: lane ``l``'s row in ``out[:, l]``.
+            ``[B, width]``: lane ``l``'s row in ``out[l]``.
         """
         if self.lane_first:
             base = (s * width).astype(jnp.uint32)
-            rows = jax.vmap(lambda t, b: lax.dynamic_slice(t, (b,), (width,)))(T, base)
-            return rows.T
+            return jax.vmap(lambda t, b: lax.dynamic_slice(t, (b,), (width,)))(T, base)
         n_rows = self.n // width
         hit = [s == i for i in range(n_rows)]  # shared by the columns
         cols = []
@@ -156,28 +160,30 @@ class Table:
             for i in range(1, n_rows):
                 v = jnp.where(hit[i], T[i * width + j], v)
             cols.append(v)
-        return jnp.stack(cols)
+        return jnp.stack(cols).T  # built per entry across lanes, the storage's orientation
 
     def fixed_row(self, T: jax.Array, s: int, width: int) -> jax.Array:
-        """Row ``s`` (a Python int, the same for every lane) as ``[width, B]``."""
+        """Row ``s`` (a Python int, the same for every lane) as ``[B, width]``."""
         if self.lane_first:
-            return jnp.stack([T[:, s * width + j] for j in range(width)])
-        return jnp.stack([T[s * width + j] for j in range(width)])
+            return jnp.stack([T[:, s * width + j] for j in range(width)]).T
+        return jnp.stack([T[s * width + j] for j in range(width)]).T
 
     def row_add(self, T: jax.Array, s: jax.Array, delta: jax.Array, width: int) -> jax.Array:
         """``T[s[l] * width + j] += delta[j, l]`` for ``j < width`` and every lane ``l``.
 
         Args:
-            T: the table; ``s``: int32 ``[B]``; ``delta``: ``[width, B]`` (a row as
+            T: the table; ``s``: int32 ``[B]``; ``delta``: ``[B, width]`` (a row as
                 :meth:`row` returns it); ``width``: the row length.
         Returns:
             The updated table: one pass over a small table, a loop over the lanes of a large one.
         """
         if self.lane_first:
-            rows = delta.T
-            return self._update_lanes(T, s * width, width, lambda l, old: old + rows[l][None])
+            return self._update_lanes(T, s * width, width, lambda l, old: old + delta[l][None])
         rows = jnp.arange(self.n, dtype=jnp.int32)[:, None]
-        tiled = jnp.tile(delta, (self.n // width, 1))  # entry i gets delta[i % width]
+        # laid out as the table is: left to XLA, the softmax learners' gradient rows were
+        # computed lane-strided (actor-critic 1.14x, REINFORCE 1.7x with it; AMD EPYC)
+        delta = with_layout_constraint(delta, _ENTRIES_MAJOR)
+        tiled = jnp.tile(delta.T, (self.n // width, 1))  # entry i gets delta[i % width]
         return T + jnp.where(rows // width == s[None], tiled, additive_identity(T))  # see add()
 
     # --- single entries ---------------------------------------------------------------

@@ -12,10 +12,11 @@
 A learner of your own is a :class:`StepLearner` or an :class:`EpisodeLearner` of pure
 functions (``Learner(...)`` builds either); :func:`register` it and train it by name
 (docs/guides/learners.md walks through one, ``q_lambda.py``, in about 50 lines). It sees
-its block through a :class:`Context` and its tables through :class:`Table` (per-lane values
-``[B]`` whatever the storage; rows ``[A, B]``). :mod:`jaxgrid.learners.td` holds the TD
-errors in rlax's notation, :mod:`jaxgrid.learners.tabular` the Q-table building blocks
-the value learners share and :mod:`jaxgrid.learners.traces` the eligibility traces.
+its block through a :class:`Context` and its tables through :class:`Table` (per-lane
+values ``[B]`` and rows ``[B, A]``, actions last, whatever the storage).
+:mod:`jaxgrid.learners.td` holds the TD errors in rlax's notation,
+:mod:`jaxgrid.learners.tabular` the Q-table building blocks the value learners share and
+:mod:`jaxgrid.learners.traces` the eligibility traces.
 """
 
 from jaxgrid.engine.tables import Table

@@ -48,7 +48,7 @@ def apply(ctx: Context, st: State, tr: Transition, delta: jax.Array) -> State:
     v = ctx.state_table.add(st.v, tr.s, ctx.hp["alpha_critic"] * delta)
     step = ctx.hp["alpha"] * delta
     g = grad_log_pi(ctx, ctx.q_table.row(st.theta, tr.s, ctx.n_actions), tr.a)
-    return State(ctx.q_table.row_add(st.theta, tr.s, step[None] * g, ctx.n_actions), v)
+    return State(ctx.q_table.row_add(st.theta, tr.s, step[:, None] * g, ctx.n_actions), v)
 
 
 LEARNER = register(Learner(

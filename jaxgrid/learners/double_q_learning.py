@@ -37,8 +37,8 @@ def act(ctx: Context, st: State, s, t, eps) -> Action:
 
 def evaluate(ctx: Context, st: State, tr: Transition) -> tuple:
     n1, n2 = tabular.next_row(ctx, st.q1.q, tr.s2), tabular.next_row(ctx, st.q2.q, tr.s2)
-    td1 = td.double_q_learning(st.q1.row.T, tr.a, tr.r, tr.discount, n2.T, n1.T)
-    td2 = td.double_q_learning(st.q2.row.T, tr.a, tr.r, tr.discount, n1.T, n2.T)
+    td1 = td.double_q_learning(st.q1.row, tr.a, tr.r, tr.discount, n2, n1)
+    td2 = td.double_q_learning(st.q2.row, tr.a, tr.r, tr.discount, n1, n2)
     return tabular.step_size(ctx, tr, jnp.where(tr.extra == 1, td1, td2)), n1, n2
 
 

@@ -95,7 +95,7 @@ def plan(ctx: Context, m: State, tr: Transition) -> Array:
         idx = ctx.barrier(s_p * A + a_p)
         nxt = qt.get(m.m_next, idx)
         discount = ctx.hp["gamma"] * (1.0 - (nxt & 1).astype(jnp.float32))
-        target = td.q_learning_target(qt.get(m.m_r, idx), discount, qt.row(q, nxt >> 1, A).T)
+        target = td.q_learning_target(qt.get(m.m_r, idx), discount, qt.row(q, nxt >> 1, A))
         error = target - qt.get(q, idx)  # Q-learning's TD error at a modelled (s, a)
         delta = ctx.barrier(jnp.where(j < n_plan, ctx.hp["alpha"] * error, 0.0))
         return j + 1, qt.add(q, idx, delta)

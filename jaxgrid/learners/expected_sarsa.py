@@ -14,8 +14,8 @@ from jaxgrid.learners.registry import register
 
 def evaluate(ctx: Context, st: tabular.QState, tr: Transition) -> tuple:
     q_next = tabular.next_row(ctx, st.q, tr.s2)
-    probs = td.epsilon_greedy_probs(q_next.T, tr.eps)
-    error = td.expected_sarsa(st.row.T, tr.a, tr.r, tr.discount, q_next.T, probs)
+    probs = td.epsilon_greedy_probs(q_next, tr.eps)
+    error = td.expected_sarsa(st.row, tr.a, tr.r, tr.discount, q_next, probs)
     return tabular.step_size(ctx, tr, error), q_next
 
 

@@ -19,8 +19,8 @@ TEMPERATURE = Hyperparam("temperature", 1.0, real(0.0, float("inf"), lo_open=Tru
 
 
 def grad_log_pi(ctx: Context, logits: jax.Array, a: jax.Array) -> jax.Array:
-    """``d log pi(a|s) / d theta[s]`` ``[A, B]`` = ``(onehot(a) - pi(s)) / temperature``."""
-    temperature = ctx.hp["temperature"]
-    pi = jax.nn.softmax(logits.T / temperature[:, None], axis=-1).T
-    onehot = (jnp.arange(ctx.n_actions)[:, None] == a[None]).astype(pi.dtype)
-    return (onehot - pi) / temperature[None]
+    """``d log pi(a|s) / d theta[s]`` ``[B, A]`` = ``(onehot(a) - pi(s)) / temperature``."""
+    temperature = ctx.hp["temperature"][:, None]
+    pi = jax.nn.softmax(logits / temperature, axis=-1)
+    onehot = (a[:, None] == jnp.arange(ctx.n_actions)).astype(pi.dtype)
+    return (onehot - pi) / temperature

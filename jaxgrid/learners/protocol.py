@@ -6,9 +6,9 @@ lane: one seed of one setting). Per-lane values are ``[B]``; tables are opaque a
 made and accessed through :class:`~jaxgrid.engine.tables.Table` (``ctx.q_table`` for
 ``[S * A]`` tables, ``ctx.state_table`` for ``[S]``), whose methods also combine them
 with per-lane values (``scale``, ``axpy``, ``select``), whatever their storage. Rows of a
-table (``ctx.row``, ``ctx.start_row``) and the policies' arguments are ``[A, B]``, the
-orientation the step loop carries fastest; ``row.T`` is what :mod:`jaxgrid.learners.td`
-takes (actions last).
+table (``ctx.row``, ``ctx.start_row``) and the policies' arguments are ``[B, A]``
+(actions last), as :mod:`jaxgrid.learners.td` takes them; the engine stores the rows it
+keeps between phases in the orientation it reads fastest, which a learner never sees.
 Per-lane hyperparameters are traced arrays ``[B]`` in ``ctx.hp``, so a sweep over them
 compiles once; a choice hyperparameter is compared by name with ``ctx.is_choice``.
 
@@ -53,7 +53,7 @@ import numpy as np
 from jax import lax
 
 from jaxgrid import rng
-from jaxgrid.engine.fusion import barrier
+from jaxgrid.engine.fusion import RowStore
 from jaxgrid.engine.tables import Table
 from jaxgrid.learners import td
 from jaxgrid.validation import check_choice, check_in_range, check_int
@@ -67,17 +67,24 @@ class Hyperparam(NamedTuple):
 
     ``check(label, value)`` validates one value on the host and returns it normalised (it
     raises ``ValueError``/``TypeError`` naming ``label``). ``dtype`` is the per-lane
-    array type in ``ctx.hp``; a hyperparameter with ``choices`` takes one of those strings
-    and reaches the learner as the index of the choice (int32); compare it by name with
-    ``ctx.is_choice(name, option)``.
+    array type in ``ctx.hp`` (:attr:`lane_dtype`: float32 unless given). A hyperparameter
+    with ``choices`` takes one of those strings; the learner compares it by name with
+    ``ctx.is_choice(name, option)`` (it travels as the index of the choice, int32).
     """
 
     name: str
     default: Any
     check: Callable[[str, Any], Any]
     help: str
-    dtype: Any = np.float32
+    dtype: Any = None
     choices: tuple[str, ...] = ()
+
+    @property
+    def lane_dtype(self) -> Any:
+        """The per-lane array type: ``dtype``, else int32 for a choice, float32 otherwise."""
+        if self.dtype is not None:
+            return self.dtype
+        return np.int32 if self.choices else np.float32
 
     @property
     def flag(self) -> str:
@@ -147,7 +154,7 @@ class Context:
     """What a learner sees of its block: sizes, hyperparameters, random numbers, tables.
 
     Built by the engine inside the compiled loop; its arrays are traced. Per-lane values
-    are ``[B]`` and rows ``[A, B]`` (``rows.T`` for :mod:`jaxgrid.learners.td`); tables
+    are ``[B]`` and rows ``[B, A]`` (actions last, as :mod:`jaxgrid.learners.td`); tables
     are made and accessed through :attr:`q_table` and :attr:`state_table`
     (:class:`~jaxgrid.engine.tables.Table`), whose storage the learner never sees.
 
@@ -189,12 +196,12 @@ class Context:
         return Table(self.n_states, self.n_lanes, self.select_max)
 
     def row(self, T: Array, s: Array) -> Array:
-        """``[A, B]``: the rows ``T(s[l], .)`` of ``[S * A]`` table ``T`` at the states ``s``
+        """``[B, A]``: the rows ``T(s[l], .)`` of ``[S * A]`` table ``T`` at the states ``s``
         (int32 ``[B]``); ``ctx.q_table.row(T, s, ctx.n_actions)``."""
         return self.q_table.row(T, s, self.n_actions)
 
     def start_row(self, T: Array, s0: Array) -> Array:
-        """``[A, B]``: the rows of ``[S * A]`` table ``T`` at the start states ``s0`` (int32
+        """``[B, A]``: the rows of ``[S * A]`` table ``T`` at the start states ``s0`` (int32
         ``[B]``; a read of one fixed row when the environment has a fixed start)."""
         if self.start_state is None:
             return self.q_table.row(T, s0, self.n_actions)
@@ -229,12 +236,12 @@ class Context:
 
     # --- policies ---------------------------------------------------------------------
     def greedy(self, rows: Array, t: Array) -> Array:
-        """int32 ``[B]``: the greedy action of ``rows`` ``[A, B]``: the first maximum
+        """int32 ``[B]``: the greedy action of ``rows`` ``[B, A]``: the first maximum
         (``np.argmax``), or a uniformly random maximiser with ``tie_break="random"``
         (stream ``rng.TIE`` at step ``t``)."""
         if self.tie_break == "random":
-            return td.argmax_random(rows.T, self.uniform(t, rng.TIE))
-        return td.argmax_first(rows.T)
+            return td.argmax_random(rows, self.uniform(t, rng.TIE))
+        return td.argmax_first(rows)
 
     def epsilon_greedy(self, rows: Array, t: Array, eps: Array, word: Array | None = None,
                        *, stream: int | Array = rng.AGENT,
@@ -242,7 +249,7 @@ class Context:
         """An epsilon-greedy action w.r.t. ``rows`` and whether the coin explored.
 
         Args:
-            rows: ``[A, B]``, the action values of each lane's state.
+            rows: ``[B, A]``, the action values of each lane's state.
             t: uint32 ``[]`` or ``[B]``, the step (the counter of the draws).
             eps: float32 ``[B]``, the probability of a uniform action.
             word: uint32 ``[B]``, the lanes' ``word(t, stream)`` where the caller has it
@@ -271,26 +278,27 @@ class Context:
         """An action sampled from ``softmax(logits / tau)`` and whether it explores.
 
         Args:
-            logits: ``[A, B]``; ``tau``: float32 ``[B]``, the temperature; ``t``: the step.
+            logits: ``[B, A]``; ``tau``: float32 ``[B]``, the temperature; ``t``: the step.
             stream: the uniform's stream (default ``rng.AGENT``).
         Returns:
             ``(a, explore)``: int32 ``[B]``, drawn by inversion with one uniform, and bool
             ``[B]``, whether it differs from the most probable action (first maximum): a
             softmax policy's exploration actions.
         """
-        pi = jax.nn.softmax(logits.T / tau[:, None], axis=-1)  # [B, A]
+        pi = jax.nn.softmax(logits / tau[:, None], axis=-1)  # [B, A]
         u = self.uniform(t, stream)
         a = jnp.minimum(jnp.sum(jnp.cumsum(pi, axis=-1) <= u[:, None], axis=-1), self.n_actions - 1)
         a = a.astype(jnp.int32)
-        return a, a != td.argmax_first(logits.T)
+        return a, a != td.argmax_first(logits)
 
     # --- fusion -----------------------------------------------------------------------
     def barrier(self, x: Any) -> Any:
         """``x`` (any pytree), materialised: an identity XLA cannot fuse across.
 
         See :func:`jaxgrid.engine.fusion.barrier`, and the module docstring for when a
-        learner needs one."""
-        return barrier(x, self.one)
+        learner needs one; rows ``[B, A]`` are stored actions-first across it
+        (:class:`jaxgrid.engine.fusion.RowStore`)."""
+        return RowStore(self.n_lanes, self.n_actions).barrier(x, self.one)
 
 
 # --------------------------------------------------------------------------- the learners

@@ -14,14 +14,14 @@ from jaxgrid.learners import Action, Hyperparam, StepLearner, choice, real, regi
 
 LAM = Hyperparam("lam", 0.9, real(0.0, 1.0), "trace decay lambda (default 0.9)")
 TRACE = Hyperparam("trace", "accumulating", choice(("accumulating", "replacing")),
-                   "eligibility traces: accumulating or replacing", dtype=jnp.int32,
+                   "eligibility traces: accumulating or replacing",
                    choices=("accumulating", "replacing"))
 
 
 class State(NamedTuple):
     q: jnp.ndarray  # Q-table (ctx.q_table layout)
     e: jnp.ndarray  # eligibility traces (ctx.q_table layout)
-    row: jnp.ndarray  # [A, B]: Q(s, .) of the current state
+    row: jnp.ndarray  # [B, A]: Q(s, .) of the current state
 
 
 def init(ctx):
@@ -35,11 +35,11 @@ def act(ctx, st, s, t, eps):
 
 def evaluate(ctx, st, tr):
     q_next = ctx.barrier(ctx.row(st.q, tr.s2))  # read once (the barrier rule)
-    return jnp.where(tr.learn, td.q_learning(st.row.T, tr.a, tr.r, tr.discount, q_next.T), 0.0)
+    return jnp.where(tr.learn, td.q_learning(st.row, tr.a, tr.r, tr.discount, q_next), 0.0)
 
 
 def apply(ctx, st, tr, delta):
-    greedy = td.take(st.row.T, tr.a) == td.max_value(st.row.T)  # else the traces are cut
+    greedy = td.take(st.row, tr.a) == td.max_value(st.row)  # else the traces are cut
     q, e = traces.update(
         ctx.q_table, st.q, st.e, tr.s * ctx.n_actions + tr.a, ctx.hp["alpha"] * delta,
         replacing=ctx.is_choice("trace", "replacing"), learn=tr.learn, keep=greedy,

@@ -16,7 +16,7 @@ from jaxgrid.learners.registry import register
 
 def evaluate(ctx: Context, st: tabular.QState, tr: Transition) -> tuple:
     q_next = tabular.next_row(ctx, st.q, tr.s2)
-    error = td.q_learning(st.row.T, tr.a, tr.r, tr.discount, q_next.T)
+    error = td.q_learning(st.row, tr.a, tr.r, tr.discount, q_next)
     return tabular.step_size(ctx, tr, error), q_next
 
 

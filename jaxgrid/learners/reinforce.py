@@ -56,7 +56,7 @@ def end_episode(ctx: Context, st: State, ep: Episode) -> State:
         delta = jnp.where(k < ep.length, returns[k] - vt.get(v, s), 0.0)
         v = vt.add(v, s, ctx.hp["alpha_baseline"] * delta)
         g = grad_log_pi(ctx, qt.row(theta, s, A), ep.actions[k])
-        return k + 1, v, qt.row_add(theta, s, (ctx.hp["alpha"] * delta)[None] * g, A)
+        return k + 1, v, qt.row_add(theta, s, (ctx.hp["alpha"] * delta)[:, None] * g, A)
 
     _, v, theta = lax.while_loop(lambda c: c[0] < ep.max_length, forward,
                                  (jnp.int32(0), st.v, st.theta))

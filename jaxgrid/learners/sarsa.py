@@ -39,7 +39,7 @@ def evaluate(ctx: Context, st: State, tr: Transition) -> tuple:
     q_next = tabular.next_row(ctx, st.q.q, tr.s2)
     w = ctx.word(tr.t + 1, rng.AGENT)  # the next step's policy draw, shared with apply
     a2, explore2 = ctx.epsilon_greedy(q_next, tr.t + 1, tr.eps, w)
-    error = td.sarsa(st.q.row.T, tr.a, tr.r, tr.discount, q_next.T, a2)
+    error = td.sarsa(st.q.row, tr.a, tr.r, tr.discount, q_next, a2)
     return tabular.step_size(ctx, tr, error), q_next, a2, explore2, w
 
 

@@ -19,7 +19,7 @@ from jaxgrid.learners.q_lambda import LAM, TRACE
 class State(NamedTuple):
     q: jnp.ndarray  # Q-table (ctx.q_table layout)
     e: jnp.ndarray  # eligibility traces (ctx.q_table layout)
-    row: jnp.ndarray  # [A, B]: Q(s, .) of the current state
+    row: jnp.ndarray  # [B, A]: Q(s, .) of the current state
     a: jnp.ndarray  # [B]: the action taken next, and whether it explores
     explore: jnp.ndarray
 
@@ -35,7 +35,7 @@ def evaluate(ctx, st, tr):
     q_next = ctx.barrier(ctx.row(st.q, tr.s2))
     w = ctx.word(tr.t + 1, rng.AGENT)  # the next step's policy draw, shared with apply
     a2, explore2 = ctx.epsilon_greedy(q_next, tr.t + 1, tr.eps, w)
-    delta = td.sarsa(st.row.T, tr.a, tr.r, tr.discount, q_next.T, a2)
+    delta = td.sarsa(st.row, tr.a, tr.r, tr.discount, q_next, a2)
     return jnp.where(tr.learn, delta, 0.0), a2, explore2, w
 
 

@@ -20,7 +20,7 @@ Array = jax.Array
 
 class QState(NamedTuple):
     q: Array  # float32: the Q-table, ctx.q_table layout (entry s * A + a)
-    row: Array  # float32 [A, B]: Q(s, .) of each lane's current state
+    row: Array  # float32 [B, A]: Q(s, .) of each lane's current state
 
 
 def init(ctx: Context) -> QState:
@@ -35,7 +35,7 @@ def act(ctx: Context, st: QState, s: Array, t: Array, eps: Array) -> Action:
 
 
 def next_row(ctx: Context, q: Array, s2: Array) -> Array:
-    """``Q(s', .)`` ``[A, B]``, materialised once (else each consumer re-reads it)."""
+    """``Q(s', .)`` ``[B, A]``, materialised once (else each consumer re-reads it)."""
     return ctx.barrier(ctx.q_table.row(q, s2, ctx.n_actions))
 
 
@@ -48,9 +48,9 @@ def updated(ctx: Context, q: Array, tr: Transition, delta: Array, q_next: Array)
     """``(Q', row')``: ``Q(s, a) += delta`` and the Q-values of the next step's state."""
     A = ctx.n_actions
     q = ctx.q_table.add(q, tr.s * A + tr.a, delta)
-    same = (tr.s2 == tr.s)[None] & (tr.a[None] == jnp.arange(A)[:, None])  # [A, B]
-    row = q_next + jnp.where(same, delta[None], 0.0)
-    return q, jnp.where(tr.done[None], ctx.start_row(q, tr.s_next), row)
+    same = (tr.s2 == tr.s)[:, None] & (tr.a[:, None] == jnp.arange(A))  # [B, A]
+    row = q_next + jnp.where(same, delta[:, None], 0.0)
+    return q, jnp.where(tr.done[:, None], ctx.start_row(q, tr.s_next), row)
 
 
 def apply(ctx: Context, st: QState, tr: Transition, ev: tuple) -> QState:

@@ -38,6 +38,11 @@ def _count(hlo: str, op: str) -> int:
     return len(re.findall(rf"\s{op}\(", hlo))
 
 
+class _WithoutBarrier(fusion.RowStore):
+    def barrier(self, x, one):
+        return x
+
+
 @pytest.mark.skipif(jax.default_backend() != "cpu", reason="the barrier is XLA:CPU's")
 def test_the_engine_barrier_keeps_the_random_numbers_from_being_recomputed(monkeypatch):
     """Without the barrier after ``act``, XLA recomputes the step's Threefry words (its
@@ -45,10 +50,40 @@ def test_the_engine_barrier_keeps_the_random_numbers_from_being_recomputed(monke
     instructions in the compiled 4x4 grid (measured 21 with, 249 without)."""
     monkeypatch.setenv("JAXGRID_AUTOTUNE", "0")
     with_barrier = _count(_compiled_block("simple", "q_learning"), "xor")
-    monkeypatch.setattr(step_loop, "barrier", lambda x, one: x)
+    monkeypatch.setattr(step_loop, "RowStore", _WithoutBarrier)
     without = _count(_compiled_block("simple", "q_learning"), "xor")
     assert with_barrier > 0
     assert without > 4 * with_barrier, (with_barrier, without)
+
+
+def test_the_learner_s_rows_are_stored_actions_first(monkeypatch):
+    """The learner carries its row ``[B, A]`` between steps; the engine stores it ``[A,
+    B]`` with the row-major layout (a block's lanes contiguous per action). With a plain
+    transpose instead of the layout constraint, XLA gives the carry the lane-strided layout
+    ``f32[4,64]{0,1}`` (measured), which the check below sees."""
+    monkeypatch.setenv("JAXGRID_AUTOTUNE", "0")
+    def strided_carry(hlo: str) -> bool:
+        carries = [line for line in hlo.splitlines() if " while(" in line]
+        assert carries
+        return any(f"f32[4,{L.LANES_PER_BLOCK}]{{0,1}}" in line for line in carries)
+
+    assert not strided_carry(_compiled_block("simple", "q_learning"))
+    monkeypatch.setattr(fusion.RowStore, "store",
+                        lambda self, x, mask: self.load(x, mask))  # a plain transpose
+    assert strided_carry(_compiled_block("simple", "q_learning"))
+
+
+def test_row_store_round_trips_whatever_the_shapes():
+    """store and load are inverses under the mask of the learner-side value, also for an
+    array that has the stored shape already (B == A)."""
+    rows = fusion.RowStore(B=3, A=3)
+    x = {"row": jnp.arange(9.0).reshape(3, 3), "lane": jnp.arange(3), "table": jnp.ones((5, 3))}
+    m = rows.mask(x)
+    assert m == {"row": True, "lane": False, "table": False}
+    np.testing.assert_array_equal(rows.store(x, m)["row"], x["row"].T)
+    jax.tree.map(np.testing.assert_array_equal, rows.load(rows.store(x, m), m), x)
+    out = jax.jit(rows.barrier)(x, jnp.int32(1))
+    jax.tree.map(np.testing.assert_array_equal, out, x)
 
 
 def test_barrier_is_an_identity():

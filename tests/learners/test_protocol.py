@@ -31,7 +31,7 @@ BONUS = learners.Hyperparam("bonus", 0.0, real(-1.0, 1.0), "reward bonus per ste
 
 def _evaluate(ctx, st, tr):
     q_next = tabular.next_row(ctx, st.q, tr.s2)
-    error = td.q_learning(st.row.T, tr.a, tr.r + ctx.hp["bonus"], tr.discount, q_next.T)
+    error = td.q_learning(st.row, tr.a, tr.r + ctx.hp["bonus"], tr.discount, q_next)
     return tabular.step_size(ctx, tr, error), q_next
 
 
