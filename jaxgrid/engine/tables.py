@@ -49,7 +49,7 @@ class Table:
     """Layout of a per-lane table of ``n`` entries in a block of ``B`` lanes.
 
     A learner need not know the storage: it makes tables with :meth:`full` or
-    :meth:`from_lanes` and reads and writes them only through these methods, with
+    :meth:`from_lane_first` and reads and writes them only through these methods, with
     per-lane values ``[B]``. Rows come as ``[B, width]`` (a lane's row last, as
     :mod:`jaxgrid.learners.td` takes them), whatever the storage; where the engine keeps
     them between phases it stores them actions-first
@@ -96,13 +96,8 @@ class Table:
         (``[B, 1]`` or ``[1, B]``)."""
         return x[:, None] if self.lane_first else x[None]
 
-    def lanes(self, x: jax.Array) -> jax.Array:
-        """Deprecated alias of :meth:`per_lane` (use :meth:`scale`, :meth:`axpy` and
-        :meth:`select` instead)."""
-        return self.per_lane(x)
-
     # --- whole tables -------------------------------------------------------------------
-    def from_lanes(self, x: jax.Array) -> jax.Array:
+    def from_lane_first(self, x: jax.Array) -> jax.Array:
         """A table from a lane-first array.
 
         Args:
@@ -112,7 +107,7 @@ class Table:
         """
         return x if self.lane_first else x.T
 
-    def to_lanes(self, T: jax.Array) -> jax.Array:
+    def to_lane_first(self, T: jax.Array) -> jax.Array:
         """The lane-first array ``[B, n]`` of table ``T`` (what ``values`` returns)."""
         return T if self.lane_first else T.T
 

@@ -28,7 +28,7 @@ class State(NamedTuple):
 
 
 def init(ctx: Context) -> State:
-    return State(ctx.q_table.from_lanes(ctx.q0), ctx.state_table.full(0.0, jnp.float32))
+    return State(ctx.q_table.from_lane_first(ctx.q0), ctx.state_table.full(0.0, jnp.float32))
 
 
 def act(ctx: Context, st: State, s, t, eps) -> Action:
@@ -53,5 +53,5 @@ def apply(ctx: Context, st: State, tr: Transition, delta: jax.Array) -> State:
 
 LEARNER = register(Learner(
     name="actor_critic", init=init, act=act, evaluate=evaluate, apply=apply,
-    values=lambda ctx, st: ctx.q_table.to_lanes(st.theta),
+    values=lambda ctx, st: ctx.q_table.to_lane_first(st.theta),
     uses_epsilon=False, hyperparams=(TEMPERATURE, ALPHA_CRITIC), doc=__doc__))

@@ -51,7 +51,7 @@ def apply(ctx: Context, st: State, tr: Transition, ev: tuple) -> State:
 
 
 def values(ctx: Context, st: State) -> jax.Array:
-    return ctx.q_table.to_lanes((st.q1.q + st.q2.q) * 0.5)
+    return ctx.q_table.to_lane_first((st.q1.q + st.q2.q) * 0.5)
 
 
 LEARNER = register(Learner(

@@ -17,7 +17,7 @@ from jaxgrid.learners.registry import register
 
 
 def init(ctx: Context) -> jax.Array:
-    return ctx.q_table.from_lanes(ctx.q0)
+    return ctx.q_table.from_lane_first(ctx.q0)
 
 
 def act(ctx: Context, q: jax.Array, s, t, eps) -> Action:
@@ -44,4 +44,4 @@ def end_episode(ctx: Context, q: jax.Array, ep: Episode) -> jax.Array:
 
 LEARNER = register(Learner(
     name="mc_control", init=init, act=act, end_episode=end_episode,
-    values=lambda ctx, q: ctx.q_table.to_lanes(q), doc=__doc__))
+    values=lambda ctx, q: ctx.q_table.to_lane_first(q), doc=__doc__))

@@ -34,7 +34,7 @@ computation of a phase (the next state's row, read in ``evaluate`` for the TD ta
 returned to ``apply``) goes through ``ctx.barrier`` (``tabular.next_row`` does it).
 
 ``init(ctx) -> state`` builds the learner's state for a block, ``values(ctx, state)`` the
-table reported as ``Result.q`` (lane-first ``[B, S * A]``, ``ctx.q_table.to_lanes``).
+table reported as ``Result.q`` (lane-first ``[B, S * A]``, ``ctx.q_table.to_lane_first``).
 Hyperparameters beyond ``alpha``, ``gamma`` and ``epsilon`` are declared with
 :class:`Hyperparam` next to the learner; they become keyword arguments of
 :func:`jaxgrid.train`, flags of ``jaxgrid sweep``, TOML keys and sweep axes without any

@@ -25,7 +25,7 @@ class State(NamedTuple):
 
 
 def init(ctx):
-    q = ctx.q_table.from_lanes(ctx.q0)
+    q = ctx.q_table.from_lane_first(ctx.q0)
     return State(q, ctx.q_table.full(0.0, jnp.float32), ctx.start_row(q, ctx.s0))
 
 
@@ -48,5 +48,5 @@ def apply(ctx, st, tr, delta):
 
 
 LEARNER = register(StepLearner(
-    "q_lambda", init, act, evaluate, apply, values=lambda ctx, st: ctx.q_table.to_lanes(st.q),
+    "q_lambda", init, act, evaluate, apply, values=lambda ctx, st: ctx.q_table.to_lane_first(st.q),
     hyperparams=(LAM, TRACE), doc=__doc__))

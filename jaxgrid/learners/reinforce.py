@@ -29,7 +29,7 @@ class State(NamedTuple):
 
 
 def init(ctx: Context) -> State:
-    return State(ctx.q_table.from_lanes(ctx.q0), ctx.state_table.full(0.0, jnp.float32))
+    return State(ctx.q_table.from_lane_first(ctx.q0), ctx.state_table.full(0.0, jnp.float32))
 
 
 def act(ctx: Context, st: State, s, t, eps) -> Action:
@@ -65,5 +65,5 @@ def end_episode(ctx: Context, st: State, ep: Episode) -> State:
 
 LEARNER = register(Learner(
     name="reinforce", init=init, act=act, end_episode=end_episode,
-    values=lambda ctx, st: ctx.q_table.to_lanes(st.theta),
+    values=lambda ctx, st: ctx.q_table.to_lane_first(st.theta),
     uses_epsilon=False, hyperparams=(TEMPERATURE, ALPHA_BASELINE), doc=__doc__))

@@ -25,7 +25,7 @@ class State(NamedTuple):
 
 
 def init(ctx):
-    q = ctx.q_table.from_lanes(ctx.q0)
+    q = ctx.q_table.from_lane_first(ctx.q0)
     row = ctx.start_row(q, ctx.s0)
     return State(q, ctx.q_table.full(0.0, jnp.float32), row,
                  *ctx.epsilon_greedy(row, jnp.uint32(0), ctx.eps0))
@@ -52,5 +52,5 @@ def apply(ctx, st, tr, ev):
 
 LEARNER = register(StepLearner(
     "sarsa_lambda", init, act=lambda ctx, st, s, t, eps: Action(st.a, st.explore),
-    evaluate=evaluate, apply=apply, values=lambda ctx, st: ctx.q_table.to_lanes(st.q),
+    evaluate=evaluate, apply=apply, values=lambda ctx, st: ctx.q_table.to_lane_first(st.q),
     hyperparams=(LAM, TRACE), doc=__doc__))

@@ -25,7 +25,7 @@ class QState(NamedTuple):
 
 def init(ctx: Context) -> QState:
     """Q = q_init; the lanes start in their first start states."""
-    q = ctx.q_table.from_lanes(ctx.q0)
+    q = ctx.q_table.from_lane_first(ctx.q0)
     return QState(q, ctx.start_row(q, ctx.s0))
 
 
@@ -60,4 +60,4 @@ def apply(ctx: Context, st: QState, tr: Transition, ev: tuple) -> QState:
 
 
 def values(ctx: Context, st: QState) -> Array:
-    return ctx.q_table.to_lanes(st.q)
+    return ctx.q_table.to_lane_first(st.q)

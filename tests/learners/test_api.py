@@ -56,8 +56,8 @@ def test_traces_update_is_the_inline_update_bitwise(select_max):
     B, n = 5, 8
     rng = np.random.default_rng(0)
     qt = Table(n, B, select_max)
-    q = qt.from_lanes(jnp.asarray(rng.normal(size=(B, n)), jnp.float32))
-    e = qt.from_lanes(jnp.asarray(rng.uniform(size=(B, n)), jnp.float32))
+    q = qt.from_lane_first(jnp.asarray(rng.normal(size=(B, n)), jnp.float32))
+    e = qt.from_lane_first(jnp.asarray(rng.uniform(size=(B, n)), jnp.float32))
     idx = jnp.asarray(rng.integers(0, n, B), jnp.int32)
     step = jnp.asarray(rng.normal(size=B), jnp.float32)
     factor = jnp.asarray(rng.uniform(size=B), jnp.float32)
@@ -68,10 +68,10 @@ def test_traces_update_is_the_inline_update_bitwise(select_max):
                         keep=keep)
     # the update both lambda learners made inline before
     one = jnp.ones_like(step)
-    e0 = jnp.where(qt.lanes(keep), e, 0.0)
-    e1 = jnp.where(qt.lanes(replacing), qt.set(e0, idx, one, learn), qt.add(e0, idx, one))
-    want = (q + qt.lanes(step) * e1, e1 * qt.lanes(factor))
+    e0 = jnp.where(qt.per_lane(keep), e, 0.0)
+    e1 = jnp.where(qt.per_lane(replacing), qt.set(e0, idx, one, learn), qt.add(e0, idx, one))
+    want = (q + qt.per_lane(step) * e1, e1 * qt.per_lane(factor))
     for g, w in zip(got, want, strict=True):
-        np.testing.assert_array_equal(qt.to_lanes(g), qt.to_lanes(w))
-    np.testing.assert_array_equal(qt.to_lanes(qt.set(e, idx, step)),
-                                  qt.to_lanes(qt.set(e, idx, step, jnp.ones(B, bool))))
+        np.testing.assert_array_equal(qt.to_lane_first(g), qt.to_lane_first(w))
+    np.testing.assert_array_equal(qt.to_lane_first(qt.set(e, idx, step)),
+                                  qt.to_lane_first(qt.set(e, idx, step, jnp.ones(B, bool))))
