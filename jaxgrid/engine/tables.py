@@ -145,6 +145,8 @@ class Table:
             ``[B, width]``: lane ``l``'s row in ``out[l]``.
         """
         if self.lane_first:
+            # one gather of B rows; one gather per entry ([B] each, so that the rows need no
+            # transpose where the engine keeps them) ran 0.72-0.87x (AMD EPYC, Zen 3)
             base = (s * width).astype(jnp.uint32)
             return jax.vmap(lambda t, b: lax.dynamic_slice(t, (b,), (width,)))(T, base)
         n_rows = self.n // width
@@ -164,7 +166,7 @@ class Table:
         return jnp.stack([T[s * width + j] for j in range(width)]).T
 
     def row_add(self, T: jax.Array, s: jax.Array, delta: jax.Array, width: int) -> jax.Array:
-        """``T[s[l] * width + j] += delta[j, l]`` for ``j < width`` and every lane ``l``.
+        """``T[s[l] * width + j] += delta[l, j]`` for ``j < width`` and every lane ``l``.
 
         Args:
             T: the table; ``s``: int32 ``[B]``; ``delta``: ``[B, width]`` (a row as
