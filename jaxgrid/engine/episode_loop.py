@@ -106,7 +106,7 @@ def run_block(spec: EpisodeSpec, x: LaneInputs, eps_table: Array, one) -> LaneOu
     def step(c: Play, state: Any, eps: Array) -> Play:
         p = from_component_major(pT)
         active = ~c.done
-        act = learner.act(ctx, rows.load(state, kept), c.s, c.t, eps)
+        act = learner.act(ctx, state, c.s, c.t, eps)
         u = tuple(ctx.uniform(c.t, rng.ENV + j) for j in range(env.n_uniforms))
         if env_gathers:  # keep the policy vectorised (see env_reads_tables)
             act, u = rows.barrier((act, u), one)
@@ -143,12 +143,11 @@ def run_block(spec: EpisodeSpec, x: LaneInputs, eps_table: Array, one) -> LaneOu
             t=g.t, explore=g.explore, visited=visited,
             buffers=(jnp.zeros((T, B), jnp.int32), jnp.zeros((T, B), jnp.int32),
                      jnp.zeros((T, B), jnp.float32)))
-        play = lax.while_loop(lambda c: jnp.any(~c.done), lambda c: step(c, g.learner, eps),
-                              play)
+        view = rows.load(g.learner, kept)  # once per episode, not at every step
+        play = lax.while_loop(lambda c: jnp.any(~c.done), lambda c: step(c, view, eps), play)
         state = g.learner
         if spec.learn:
-            ended = learner.end_episode(ctx, rows.load(state, kept),
-                                        Episode(*play.buffers, play.length, play.i))
+            ended = learner.end_episode(ctx, view, Episode(*play.buffers, play.length, play.i))
             state = rows.store(ended, kept)
         returns, lengths, disc = g.records
         records = (returns.at[:, e].set(play.ret), lengths.at[:, e].set(play.length),
