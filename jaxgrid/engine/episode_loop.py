@@ -69,7 +69,7 @@ class Lanes(NamedTuple):
     learner: Any
     t: Array  # uint32 [B]: each lane's steps so far (its random-stream index)
     explore: Array  # int32 [B]
-    visited: Array  # uint32 [W, B]
+    visited: Array  # uint32 [W, B]: bit set of the states seen
     records: tuple  # returns [B, E], lengths [B, E], discounted [B, E or 0]
 
 
@@ -85,7 +85,7 @@ class Play(NamedTuple):
     dpow: Array  # float32 [B] ([0] unless discounted)
     t: Array  # uint32 [B]
     explore: Array  # int32 [B]
-    visited: Array  # uint32 [W, B]
+    visited: Array  # uint32 [W, B]: bit set of the states seen
     buffers: tuple  # states, actions, rewards [T, B]
 
 
@@ -127,7 +127,7 @@ def run_block(spec: EpisodeSpec, x: LaneInputs, eps_table: Array, one) -> LaneOu
             ret=jnp.where(active, c.ret + r, c.ret), dret=dret, dpow=dpow,
             t=c.t + active.astype(jnp.uint32),
             explore=c.explore + (explore & active).astype(jnp.int32),
-            visited=c.visited | jnp.where(active[None], visit_bits(s2, S), jnp.uint32(0)),
+            visited=c.visited | visit_bits(s2, S, active),
             buffers=(states.at[c.i].set(c.s), actions.at[c.i].set(a), rewards.at[c.i].set(r)))
 
     def episode(e: Array, g: Lanes) -> Lanes:

@@ -169,17 +169,22 @@ def context(spec: Any, x: LaneInputs, eps0: jax.Array, one: jax.Array) -> Any:
         choices={h.name: h.choices for h in spec.learner.hyperparams if h.choices})
 
 
-def visit_bits(s: jax.Array, n_states: int) -> jax.Array:
-    """``[W, B]`` words with bit ``s`` set, W = ceil(S / 32)."""
-    word = s >> 5
+def visit_bits(s: jax.Array, n_states: int, seen: jax.Array | None = None) -> jax.Array:
+    """``[W, B]`` words with bit ``s`` set (no bit where ``seen`` is False), W = ceil(S / 32).
+
+    One comparison of the words' index with ``s // 32``: built as a stack of one select per
+    word, the words were a concatenation, which XLA:CPU computes element by element with a
+    choice among its operands (the 32x32 grid 1.2x faster this way; AMD EPYC)."""
     bit = jnp.left_shift(jnp.uint32(1), (s & 31).astype(jnp.uint32))
-    return jnp.stack([jnp.where(word == w, bit, jnp.uint32(0))
-                      for w in range((n_states + 31) // 32)])
+    if seen is not None:
+        bit = jnp.where(seen, bit, jnp.uint32(0))
+    words = jnp.arange((n_states + 31) // 32, dtype=jnp.int32)[:, None]
+    return jnp.where(words == (s >> 5)[None], bit[None], jnp.uint32(0))
 
 
 def count_visited(visited: jax.Array) -> jax.Array:
-    return sum(lax.population_count(visited[w]) for w in range(visited.shape[0])).astype(
-        jnp.int32)
+    """int32 ``[B]``: the states in each lane's bit set ``[W, B]``."""
+    return lax.population_count(visited).sum(axis=0).astype(jnp.int32)
 
 
 def component_major(params: Any) -> Any:
