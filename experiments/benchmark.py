@@ -253,7 +253,7 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--configs", default=",".join(CONFIGS),
                         help=f"comma-separated subset of {', '.join(CONFIGS)}")
     parser.add_argument("--numpy-seeds", type=int, default=20,
-                        help="seeds the sequential NumPy agent runs (it is slow)")
+                        help="seeds the sequential NumPy agent runs (it is slow; 0: skip it)")
     parser.add_argument("--repeats", type=int, default=5, help="timed jaxgrid/Numba pairs")
     parser.add_argument("--quick", action="store_true", help="tiny sizes for a smoke test")
     parser.add_argument("--no-native", action="store_true", help="skip the Numba loop")
@@ -290,7 +290,7 @@ def main(argv: list[str] | None = None) -> dict:
             row = {"config": name, "label": label, "n_seeds": n, **cfg}
             row.update(run_pair(cfg, n, args.repeats, not args.no_native))
             result = row.pop("_result")
-            if "algo" not in cfg:  # the tutorial's NumPy agent is Q-learning
+            if "algo" not in cfg and args.numpy_seeds > 0:  # the tutorial's agent: Q-learning
                 if name not in numpy_cache:
                     numpy_cache[name] = run_numpy(cfg, args.numpy_seeds)
                 npy = numpy_cache[name]

@@ -34,6 +34,16 @@ UPDATE_UNROLL = 8
 #: rather than selected (one select per entry): Dyna-Q's model look-ups, 1.0x vs 0.24x.
 TAKE_SELECT_MAX_ENTRIES = 16
 
+#: A lane-first table whose lanes are a multiple of this many entries apart (8 cache lines
+#: of float32) gets :data:`PAD_ENTRIES` more per lane. Otherwise the same entry of every
+#: lane falls in at most 8 of the L1 cache's 64 sets, 8 or more lanes per 8-way set, and
+#: reading it for the whole block (as the start state's row is read at every step) missed
+#: the cache: with the padding, 16x16 grid 1.9x, 32x32 1.7x, 8x8 1.26x and FrozenLake 8x8
+#: 1.16x faster (AMD EPYC); tables of other sizes gain nothing (Taxi's 3000 entries ran
+#: 0.97x padded), so they are left as they are.
+PAD_EVERY_ENTRIES = 128
+PAD_ENTRIES = 16
+
 #: ``[B, width]`` rows laid out entry-major, lanes contiguous (the lane-minor table's order)
 _ENTRIES_MAJOR = Layout(major_to_minor=(1, 0))
 
@@ -77,6 +87,13 @@ class Table:
         tests, a learner does not need it."""
         return self.n > self.select_max
 
+    @property
+    def stride(self) -> int:
+        """Entries stored per lane: ``n``, plus :data:`PAD_ENTRIES` (never read) for a
+        lane-first table of a multiple of :data:`PAD_EVERY_ENTRIES` entries."""
+        pad = self.lane_first and self.n % PAD_EVERY_ENTRIES == 0
+        return self.n + PAD_ENTRIES if pad else self.n
+
     def _lanes(self) -> jax.Array:
         return jnp.arange(self.B, dtype=jnp.uint32)
 
@@ -105,15 +122,17 @@ class Table:
         Returns:
             The table ``T`` holding those entries.
         """
-        return x if self.lane_first else x.T
+        if not self.lane_first:
+            return x.T
+        return jnp.pad(x, ((0, 0), (0, self.stride - self.n))) if self.stride > self.n else x
 
     def to_lane_first(self, T: jax.Array) -> jax.Array:
         """The lane-first array ``[B, n]`` of table ``T`` (what ``values`` returns)."""
-        return T if self.lane_first else T.T
+        return T[:, :self.n] if self.lane_first else T.T
 
     def full(self, value: Any, dtype: Any) -> jax.Array:
         """A table with every entry of every lane ``value`` (of ``dtype``)."""
-        shape = (self.B, self.n) if self.lane_first else (self.n, self.B)
+        shape = (self.B, self.stride) if self.lane_first else (self.n, self.B)
         return jnp.full(shape, value, dtype)
 
     def scale(self, T: jax.Array, x: jax.Array) -> jax.Array:
