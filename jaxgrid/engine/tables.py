@@ -39,7 +39,7 @@ TAKE_SELECT_MAX_ENTRIES = 16
 #: lane falls in at most 8 of the L1 cache's 64 sets, 8 or more lanes per 8-way set, and
 #: reading it for the whole block (as the start state's row is read at every step) missed
 #: the cache: with the padding, 16x16 grid 1.9x, 32x32 1.7x, 8x8 1.26x and FrozenLake 8x8
-#: 1.16x faster (AMD EPYC); tables of other sizes gain nothing (Taxi's 3000 entries ran
+#: 1.14x faster (AMD EPYC); tables of other sizes gain nothing (Taxi's 3000 entries ran
 #: 0.97x padded), so they are left as they are.
 PAD_EVERY_ENTRIES = 128
 PAD_ENTRIES = 16
@@ -66,8 +66,9 @@ class Table:
     (:class:`jaxgrid.engine.fusion.RowStore`).
 
     Storage: tables of at most ``select_max`` entries are lane-minor ``[n, B]`` and
-    accessed with selects over all entries; larger ones are lane-first ``[B, n]`` and
-    accessed with gathers and per-lane updates. ``select_max`` comes from the run's
+    accessed with selects over all entries; larger ones are lane-first ``[B, stride]``
+    (:attr:`stride`: ``n``, padded where cache sets require it) and accessed with gathers
+    and per-lane updates. ``select_max`` comes from the run's
     :class:`~jaxgrid.engine.strategy.Strategy` (0: every table lane-first). Indices are
     converted to unsigned, so that indexing adds no negative-index wrap. Both layouts
     give identical numbers (tested bitwise). Whole-table arithmetic of tables of the same
