@@ -8,14 +8,21 @@ on chunking or on the device count, which is what makes results bitwise
 reproducible. Settings share streams by seed index (common random numbers), so
 comparisons between settings are paired by seed.
 
-Streams, numbered here once for every loop and learner:
+One Threefry block gives two 32-bit words, ``x0`` and ``x1``; a single draw takes
+``x0`` (:func:`random_word`). The environment's uniforms are taken two per block
+(:func:`env_uniforms`), because the block is the cost: 20 rounds on 8 lanes per AVX2
+instruction, two fifths of the stochastic grid's step, which runs 1.09x faster with its two
+slip uniforms from one block (AMD EPYC). Taking the policy's second number (below) or
+Dyna-Q's two planning draws from one block instead measured no faster there, so those
+keep a stream each. Streams, numbered here once for every loop and learner:
 
 * ``AGENT`` (0): the behaviour policy; epsilon-greedy takes the epsilon coin from bits
   31..8 and the random action from bits 7..0 (when the number of actions divides 256),
   a softmax policy its uniform; Double Q-learning its table coin from bit 0;
 * ``ACTION`` (1): the random action when the number of actions does not divide 256;
 * ``TIE`` (2): random tie-breaking;
-* ``ENV`` (3) and up: the environment's uniforms, one stream each;
+* ``ENV`` (3) and up: the environment's uniforms, two per stream: uniforms ``2i`` and
+  ``2i + 1`` are ``x0`` and ``x1`` of stream ``ENV + i`` (:func:`env_uniforms`);
 * :func:`learner_stream` and up: the learner's own (Dyna-Q's planning draws), never
   overlapping the environment's;
 * ``START`` (``2**31``) and up: the uniforms of a random start state
@@ -75,10 +82,25 @@ def threefry2x32(
     return x0, x1
 
 
-def random_word(k0: jax.Array, k1: jax.Array, t: jax.Array, stream: int) -> jax.Array:
-    """One uint32 word per lane for global step ``t`` and a fixed ``stream`` number."""
+def random_words(k0: jax.Array, k1: jax.Array, t: jax.Array,
+                 stream: int | jax.Array) -> tuple[jax.Array, jax.Array]:
+    """The two uint32 words ``(x0, x1)`` per lane of one block: global step ``t``,
+    ``stream``."""
     t = jnp.broadcast_to(jnp.asarray(t, jnp.uint32), jnp.shape(k0))
-    return threefry2x32(k0, k1, t, jnp.full(jnp.shape(k0), stream, jnp.uint32))[0]
+    stream = jnp.broadcast_to(jnp.asarray(stream, jnp.uint32), jnp.shape(k0))
+    return threefry2x32(k0, k1, t, stream)
+
+
+def random_word(k0: jax.Array, k1: jax.Array, t: jax.Array, stream: int | jax.Array) -> jax.Array:
+    """One uint32 word per lane (``x0``) for global step ``t`` and ``stream``."""
+    return random_words(k0, k1, t, stream)[0]
+
+
+def env_uniforms(k0: jax.Array, k1: jax.Array, t: jax.Array, n: int) -> tuple[jax.Array, ...]:
+    """The environment's ``n`` uniforms per lane at step ``t``: two per block, uniforms
+    ``2i`` and ``2i + 1`` from stream ``ENV + i``; the same in both loops."""
+    words = [w for i in range(-(-n // 2)) for w in random_words(k0, k1, t, ENV + i)]
+    return tuple(uniform24(w) for w in words[:n])
 
 
 def uniform24(word: jax.Array) -> jax.Array:

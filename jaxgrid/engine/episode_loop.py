@@ -107,7 +107,7 @@ def run_block(spec: EpisodeSpec, x: LaneInputs, eps_table: Array, one) -> LaneOu
         p = from_component_major(pT)
         active = ~c.done
         act = learner.act(ctx, state, c.s, c.t, eps)
-        u = tuple(ctx.uniform(c.t, rng.ENV + j) for j in range(env.n_uniforms))
+        u = rng.env_uniforms(ctx.k0, ctx.k1, c.t, env.n_uniforms)
         if env_gathers:  # keep the policy vectorised (see env_reads_tables)
             act, u = rows.barrier((act, u), one)
         s2, event = env.transition(c.s, act.a, u, p)

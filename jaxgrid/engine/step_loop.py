@@ -202,7 +202,7 @@ def run_block(spec: StepSpec, x: LaneInputs, eps_table: Array, max_steps, one) -
         eps = kt1.get(rec.eps, rec.n)
         st = rows.load(c.learner, kept)
         act = learner.act(ctx, st, s, t, eps)
-        u = tuple(ctx.uniform(t, rng.ENV + j) for j in range(env.n_uniforms))
+        u = rng.env_uniforms(ctx.k0, ctx.k1, t, env.n_uniforms)
         if env_gathers:  # keep the policy vectorised (see env_reads_tables)
             act, u = rows.barrier((act, u), one)
         s2, event = env.transition(s, act.a, u, p)
