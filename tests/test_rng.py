@@ -10,6 +10,7 @@ import pytest
 from jax.extend.random import threefry_2x32
 from scipy import stats
 
+import jaxgrid
 from jaxgrid import rng
 from jaxgrid.learners.protocol import Context
 
@@ -93,3 +94,30 @@ def test_epsilon_greedy_draws_coin_and_action_as_documented(n_actions):
     # uniform draw)
     counts = np.bincount(np.asarray(a)[np.asarray(explore)], minlength=n_actions)
     assert stats.chisquare(counts).pvalue > 1e-6, counts
+
+
+def test_the_step_loop_acts_on_the_documented_policy_words():
+    """With epsilon 1 every action is the AGENT word's low 8 bits, so the grid's episodes
+    replay in NumPy from ``random_word(key, t, AGENT)`` alone: the loop draws the word of
+    step ``t`` at step ``t`` (it is drawn a step ahead), for every lane and episode."""
+    from tests.reference import simple_step
+
+    n_seeds, n_episodes, max_steps = 3, 6, 12
+    r = jaxgrid.train("simple", n_seeds=n_seeds, n_episodes=n_episodes, epsilon=1.0,
+                      max_steps=max_steps, seed=7, progress=False)
+    keys = rng.lane_keys(7, np.arange(n_seeds))
+    for lane, (k0, k1) in enumerate(keys):
+        t, lengths, returns = 0, [], []
+        for _ in range(n_episodes):
+            s, n, ret = 0, 0, 0.0
+            while True:
+                w = int(rng.random_word(jnp.uint32(k0), jnp.uint32(k1), jnp.uint32(t),
+                                        rng.AGENT))
+                s, reward, done = simple_step(s, ((w & 0xFF) * 4) >> 8)
+                t, n, ret = t + 1, n + 1, ret + reward
+                if done or n == max_steps:
+                    break
+            lengths.append(n)
+            returns.append(ret)
+        np.testing.assert_array_equal(r.lengths[lane], lengths)
+        np.testing.assert_allclose(r.returns[lane], returns, rtol=1e-5)

@@ -38,7 +38,13 @@ epsilons (and drawn start states) are preloaded at each flush. Tables
 CPU is fast at that, else stored lane-first, read with gathers and updated by loops over
 the lanes, which hoist too (:mod:`jaxgrid.engine.strategy`). For an environment that
 reads its dynamics from tables, a barrier separates the policy from the environment's
-step (:func:`jaxgrid.engine.fusion.reads_tables`). The
+step (:func:`jaxgrid.engine.fusion.reads_tables`). The policy's random word of the
+next step (``rng.AGENT``) is drawn at the end of each step and carried
+(``Context.drawn``): the same number, drawn among the step's
+bookkeeping instead of in the policy's phase, ahead of a barrier (measured against
+drawing it in the policy, Q-learning, 10^4 seeds, AMD EPYC: CliffWalking 1.13x,
+FrozenLake 8x8 1.07x, Double Q-learning 1.09x, windy 0.97x, Taxi and Expected SARSA
+0.98x, the 4x4 and 16x16 grids the same). The
 step function is long because the barriers split it into phases that must each see the
 whole step's values; each phase is a few lines.
 """
@@ -156,6 +162,7 @@ class Carry(NamedTuple):
     explore: Array  # int32 [B]: exploration actions
     steps: Array  # int32 [B]: steps taken
     visited: Array  # uint32 [W, B]: bit set of the states seen
+    word: Array  # uint32 [B]: the policy's word (rng.AGENT) of step t, drawn ahead
 
 
 def run_block(spec: StepSpec, x: LaneInputs, eps_table: Array, max_steps, one) -> LaneOutputs:
@@ -201,7 +208,7 @@ def run_block(spec: StepSpec, x: LaneInputs, eps_table: Array, max_steps, one) -
         rec = c.records
         eps = kt1.get(rec.eps, rec.n)
         st = rows.load(c.learner, kept)
-        act = learner.act(ctx, st, s, t, eps)
+        act = learner.act(dataclasses.replace(ctx, drawn=(t, c.word)), st, s, t, eps)
         u = rng.env_uniforms(ctx.k0, ctx.k1, t, env.n_uniforms)
         if env_gathers:  # keep the policy vectorised (see env_reads_tables)
             act, u = rows.barrier((act, u), one)
@@ -250,7 +257,8 @@ def run_block(spec: StepSpec, x: LaneInputs, eps_table: Array, max_steps, one) -
             records=records,
             explore=c.explore + (explore & active).astype(jnp.int32),
             steps=c.steps + active.astype(jnp.int32),
-            visited=c.visited | visit_bits(s2, S, active))
+            visited=c.visited | visit_bits(s2, S, active),
+            word=ctx.word(t + jnp.uint32(1), rng.AGENT))
 
     Kd, Bd = (K, B) if spec.discounted else (0, 0)
     carry = Carry(
@@ -262,7 +270,7 @@ def run_block(spec: StepSpec, x: LaneInputs, eps_table: Array, max_steps, one) -
                         jnp.zeros((K + 1, B), jnp.float32),
                         jnp.zeros((K if random_start else 0, B), jnp.int32)),
         explore=jnp.zeros((B,), jnp.int32), steps=jnp.zeros((B,), jnp.int32),
-        visited=visit_bits(ctx.s0, S))
+        visited=visit_bits(ctx.s0, S), word=ctx.word(jnp.uint32(0), rng.AGENT))
 
     def run_until_flush(c: Carry) -> Carry:
         return lax.while_loop(lambda c: jnp.any(c.ep < E) & jnp.all(c.records.n < K), step, c)

@@ -182,6 +182,9 @@ class Context:
     select_max: int = 64  # tables of at most this many entries are lane-minor (the Strategy)
     choices: Mapping[str, tuple[str, ...]] = dataclasses.field(default_factory=dict)
     # the options of each choice hyperparameter (Hyperparam.choices), by name
+    drawn: tuple[Array, Array] | None = None
+    # (t, word): the policy's word (rng.AGENT) of the current step t, drawn by the engine
+    # at the end of the step before; word(t, rng.AGENT) returns it (the same number)
 
     # --- tables ---------------------------------------------------------------------------
     @property
@@ -227,6 +230,9 @@ class Context:
     def word(self, t: Array, stream: int | Array) -> Array:
         """uint32 ``[B]``: the lanes' random word of ``stream`` at step ``t`` (uint32,
         ``[]`` or ``[B]``)."""
+        if (self.drawn is not None and t is self.drawn[0] and isinstance(stream, int)
+                and stream == rng.AGENT):
+            return self.drawn[1]  # the same word, drawn ahead (see the step loop)
         return rng.random_word(self.k0, self.k1, t, stream)
 
     def uniform(self, t: Array, stream: int | Array) -> Array:

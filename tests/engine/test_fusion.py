@@ -2,8 +2,8 @@
 
 The barrier test reads the optimized program XLA compiles for one block of the step loop
 (no timing): with the engine's barrier between acting and learning, the Threefry rounds
-of a step appear once; with an identity in its place XLA duplicates the random-number
-and environment chain into the consumers of every table entry.
+of the environment's uniforms appear once; with an identity in its place XLA duplicates
+the random-number and environment chain into the consumers of every table entry.
 """
 
 from __future__ import annotations
@@ -47,11 +47,13 @@ class _WithoutBarrier(fusion.RowStore):
 def test_the_engine_barrier_keeps_the_random_numbers_from_being_recomputed(monkeypatch):
     """Without the barrier after ``act``, XLA recomputes the step's Threefry words (its
     ``xor`` rounds) in the fusion of every Q-table entry: more than 4x the ``xor``
-    instructions in the compiled 4x4 grid (measured 21 with, 249 without)."""
+    instructions in the compiled stochastic grid, whose two slip uniforms are drawn in the
+    step (measured 62 with, 302 without). The policy's word is drawn a step ahead and
+    carried, so the 4x4 grid's count is the same either way (42)."""
     monkeypatch.setenv("JAXGRID_AUTOTUNE", "0")
-    with_barrier = _count(_compiled_block("simple", "q_learning"), "xor")
+    with_barrier = _count(_compiled_block("stochastic", "q_learning"), "xor")
     monkeypatch.setattr(step_loop, "RowStore", _WithoutBarrier)
-    without = _count(_compiled_block("simple", "q_learning"), "xor")
+    without = _count(_compiled_block("stochastic", "q_learning"), "xor")
     assert with_barrier > 0
     assert without > 4 * with_barrier, (with_barrier, without)
 
