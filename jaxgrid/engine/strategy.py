@@ -65,8 +65,14 @@ CANDIDATES = (SELECTS, LANE_FIRST)
 AUTOTUNE_MIN_WORK = 2_000_000
 #: Another candidate replaces the default only when it is at least this much faster.
 MARGIN = 1.05
-#: Timed runs stop after this many seconds in all (at least one run of each candidate).
+#: Timed runs stop after this many seconds in all (at least one run of each candidate),
+#: or after :data:`ROUNDS` runs of each.
 TIME_BUDGET = 3.0
+#: Alternating runs of each candidate at most. A block's run takes 10-20 ms on the 4x4
+#: grid; with 5 runs and their median, Double Q-learning chose selects in 1 of 3
+#: processes on an AMD EPYC (lane-first measured 14.5 ms there, 11.1 ms in the others),
+#: which run it 1.19x slower (10^4 seeds).
+ROUNDS = 15
 CACHE_FILE = "jaxgrid-autotune.json"
 
 
@@ -133,8 +139,10 @@ def _first_lanes(x: Any, m: int) -> Any:
 
 def measure(make_runner: Callable[[Strategy], Callable], x: Any, shared: tuple,
             candidates: tuple[Strategy, ...] = CANDIDATES) -> dict[Strategy, float]:
-    """Median seconds of each candidate's runner on the inputs ``x`` (already small),
-    compiled in parallel threads and run in alternation within :data:`TIME_BUDGET`."""
+    """Seconds of each candidate's runner on the inputs ``x`` (already small), compiled in
+    parallel threads and run in alternation within :data:`TIME_BUDGET`: the fastest run
+    of each, because on a shared host the noise (other tenants, the other device's
+    thread) only ever adds time."""
     runners = {c: make_runner(c) for c in candidates}
 
     def first(c: Strategy) -> None:  # compiles
@@ -144,14 +152,14 @@ def measure(make_runner: Callable[[Strategy], Callable], x: Any, shared: tuple,
         list(pool.map(first, candidates))
     times: dict[Strategy, list[float]] = {c: [] for c in candidates}
     start = time.perf_counter()
-    for _ in range(5):
+    for _ in range(ROUNDS):
         for c in candidates:
             t0 = time.perf_counter()
             jax.block_until_ready(runners[c](x, *shared))
             times[c].append(time.perf_counter() - t0)
         if time.perf_counter() - start > TIME_BUDGET:
             break
-    return {c: float(np.median(v)) for c, v in times.items()}
+    return {c: float(np.min(v)) for c, v in times.items()}
 
 
 def choose(spec: Any, devices: tuple, block_lanes: int, work: int,
