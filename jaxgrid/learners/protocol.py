@@ -184,7 +184,8 @@ class Context:
     # the options of each choice hyperparameter (Hyperparam.choices), by name
     drawn: tuple[Array, Array] | None = None
     # (t, word): the policy's word (rng.AGENT) of the current step t, drawn by the engine
-    # at the end of the step before; word(t, rng.AGENT) returns it (the same number)
+    # at the end of the step before; word(t, rng.AGENT) returns it (the same number) when
+    # t is that very traced value, and draws any other step's word as usual
 
     # --- tables ---------------------------------------------------------------------------
     @property
