@@ -13,6 +13,7 @@ from scipy import stats
 import jaxgrid
 from jaxgrid import rng
 from jaxgrid.learners.protocol import Context
+from tests import reference
 
 
 def test_threefry_is_jax_threefry_2x32_in_both_words():
@@ -100,8 +101,6 @@ def test_the_step_loop_acts_on_the_documented_policy_words():
     """With epsilon 1 every action is the AGENT word's low 8 bits, so the grid's episodes
     replay in NumPy from ``random_word(key, t, AGENT)`` alone: the loop draws the word of
     step ``t`` at step ``t`` (it is drawn a step ahead), for every lane and episode."""
-    from tests.reference import simple_step
-
     n_seeds, n_episodes, max_steps = 3, 6, 12
     r = jaxgrid.train("simple", n_seeds=n_seeds, n_episodes=n_episodes, epsilon=1.0,
                       max_steps=max_steps, seed=7, progress=False)
@@ -113,7 +112,7 @@ def test_the_step_loop_acts_on_the_documented_policy_words():
             while True:
                 w = int(rng.random_word(jnp.uint32(k0), jnp.uint32(k1), jnp.uint32(t),
                                         rng.AGENT))
-                s, reward, done = simple_step(s, ((w & 0xFF) * 4) >> 8)
+                s, reward, done = reference.simple_step(s, ((w & 0xFF) * 4) >> 8)
                 t, n, ret = t + 1, n + 1, ret + reward
                 if done or n == max_steps:
                     break
