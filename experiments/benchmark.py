@@ -268,7 +268,7 @@ def main(argv: list[str] | None = None) -> dict:
                         help="on an AVX-512 CPU, skip the second run limited to AVX2")
     args = parser.parse_args(argv)
     if args.isa == "avx2" and host.max_isa_bits() > 256:
-        return _avx2_child(argv or sys.argv[1:], args)
+        return _avx2_child(argv or sys.argv[1:], Path(args.out))
     if args.readme and args.from_json:
         report = json.loads(Path(args.from_json).read_text())
         update_readme(Path(args.readme), report)
@@ -323,12 +323,11 @@ def main(argv: list[str] | None = None) -> dict:
     }
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
+    (out / "benchmark.json").write_text(json.dumps(report, indent=2))  # kept if the next fails
     if "avx512f" in cpu.isa and cpu.vector_bits > 256 and not args.no_avx2_pass:
         # Every run measures both CPU families: here, XLA and Numba limited to AVX2 too.
-        child = _avx2_child([a for a in (argv or sys.argv[1:]) if a != "--readme"]
-                            + ["--out", str(out / "avx2")], args)
-        report["avx2"] = child
-    (out / "benchmark.json").write_text(json.dumps(report, indent=2))
+        report["avx2"] = _avx2_child(argv or sys.argv[1:], out / "avx2")
+        (out / "benchmark.json").write_text(json.dumps(report, indent=2))
     if any(r["config"] in TABLE_CONFIGS for r in rows):
         try:
             figure(report, out / "throughput.png")
@@ -343,20 +342,43 @@ def main(argv: list[str] | None = None) -> dict:
     return report
 
 
-def _avx2_child(argv: list[str], args: argparse.Namespace) -> dict:
+#: Options that take a value, which the AVX2 child process gets from its parent or not.
+_CHILD_DROPS = ("--readme", "--out", "--isa", "--from")
+
+
+def avx2_child_argv(argv: list[str], out: Path) -> list[str]:
+    """The child's arguments: the parent's, without the README (the parent writes it), its
+    output folder and ISA choice, then ``out`` and one pass at the ISA it is started at."""
+    kept, skip = [], False
+    for a in argv:
+        if skip:
+            skip = False
+        elif a in _CHILD_DROPS:
+            skip = True  # and its value
+        elif a != "--no-avx2-pass" and not a.startswith(tuple(f"{d}=" for d in _CHILD_DROPS)):
+            kept.append(a)
+    return [*kept, "--isa", "native", "--no-avx2-pass", "--out", str(out)]
+
+
+def avx2_child_env(environ: dict[str, str], user_flags: str) -> dict[str, str]:
+    """The child's environment: XLA limited to AVX2 and Numba to Haswell's features.
+
+    ``XLA_FLAGS`` are the user's own (``user_flags``) and the limit, not the parent's, so
+    that the child's jaxgrid adds the options of an AVX2 CPU, as it would on one:
+    inherited, the parent's ``--xla_cpu_prefer_vector_width=512`` stayed set."""
+    env = dict(environ, NUMBA_CPU_NAME="haswell", NUMBA_CPU_FEATURES="")
+    env["XLA_FLAGS"] = f"{user_flags} --xla_cpu_max_isa=AVX2".strip()
+    return env
+
+
+def _avx2_child(argv: list[str], out: Path) -> dict:
     """This benchmark in a child process with XLA and Numba limited to AVX2 (their ISA
-    is fixed when they start); returns its report."""
+    is fixed when they start); returns its report (also in ``out/benchmark.json``)."""
     import subprocess
 
-    env = dict(os.environ, NUMBA_CPU_NAME="haswell", NUMBA_CPU_FEATURES="")
-    env["XLA_FLAGS"] = f"{env.get('XLA_FLAGS', '')} --xla_cpu_max_isa=AVX2".strip()
-    argv = [a for a in argv if not a.startswith("--isa")] + ["--isa", "native",
-                                                              "--no-avx2-pass"]
-    if "--out" not in argv:
-        argv += ["--out", str(Path(args.out) / "avx2")]
     print("\n--- the same, XLA and Numba limited to AVX2 ---", flush=True)
-    subprocess.run([sys.executable, __file__, *argv], env=env, check=True)
-    out = Path(argv[argv.index("--out") + 1])
+    subprocess.run([sys.executable, __file__, *avx2_child_argv(argv, out)],
+                   env=avx2_child_env(dict(os.environ), host.user_xla_flags()), check=True)
     return json.loads((out / "benchmark.json").read_text())
 
 

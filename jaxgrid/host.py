@@ -262,6 +262,17 @@ def requested_cpu_devices() -> int:
     return os.cpu_count() or 1
 
 
+#: ``XLA_FLAGS`` as the process had them before :func:`configure_host` added jaxgrid's
+#: (empty until it runs): a child process started with these and other limits, such as
+#: the benchmark's AVX2 pass, gets the options of its own limits, not the parent's.
+USER_XLA_FLAGS: list[str] = []
+
+
+def user_xla_flags() -> str:
+    """``XLA_FLAGS`` without what jaxgrid's import added (see :data:`USER_XLA_FLAGS`)."""
+    return USER_XLA_FLAGS[0] if USER_XLA_FLAGS else os.environ.get("XLA_FLAGS", "")
+
+
 def configure_host() -> None:
     """Add jaxgrid's CPU settings to ``XLA_FLAGS``, leaving alone what the user set.
 
@@ -273,6 +284,8 @@ def configure_host() -> None:
     """
     n = requested_cpu_devices()
     flags = os.environ.get("XLA_FLAGS", "")
+    if not USER_XLA_FLAGS:
+        USER_XLA_FLAGS.append(flags)
     if n == 0:
         return
     if _DEVICE_FLAG not in flags:

@@ -67,3 +67,15 @@ def test_user_flags_win():
     flags = _flags_after_import(JAXGRID_CPU_DEVICES="2", XLA_FLAGS=mine)
     assert flags.count("xla_cpu_use_fusion_emitters") == 1 and mine in flags
     assert flags.count("--xla_backend_extra_options") == 1
+
+
+def test_the_users_own_flags_are_kept_apart_from_jaxgrids():
+    """What a child process limited otherwise (the benchmark's AVX2 pass) starts from."""
+    code = ("import os, jaxgrid; "
+            "print(jaxgrid.host.user_xla_flags() + '|' + os.environ['XLA_FLAGS'])")
+    environ = dict(os.environ, JAXGRID_CPU_DEVICES="2", XLA_FLAGS="--xla_dump_to=/nowhere")
+    done = subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=environ,
+                          capture_output=True, text=True, check=True, timeout=600)
+    user, full = done.stdout.strip().split("|")
+    assert user == "--xla_dump_to=/nowhere"
+    assert full.startswith(user) and "--xla_force_host_platform_device_count=2" in full
