@@ -229,6 +229,36 @@ def _event_mdp(n_extra: int = 0) -> TabularMDP:
     return TabularMDP.from_outcomes(out, terminal=terminal, start=start)
 
 
+@pytest.mark.parametrize("case", ["small-events", "large-events", "taxi-rainy"])
+def test_rewards_paid_by_code_are_those_read_by_outcome(case, monkeypatch):
+    """With few distinct rewards the sampled step reads next state and reward code from one
+    table (``event`` is the code); with more, or with the codes off, ``event`` is the
+    outcome's index and the reward another read. Both pay bitwise the same rewards."""
+    import copy
+
+    import jaxgrid.envs.tabular as tabular
+
+    make = {"small-events": _event_mdp, "large-events": lambda: _event_mdp(30)}.get(
+        case, lambda: _pair(case)[1])
+    coded = make()
+    indexed = copy.copy(coded)
+    monkeypatch.setattr(tabular, "MAX_REWARD_CODES", 0)
+    indexed._setup_events(coded.n_states, coded.n_actions)
+    assert coded._reward_values is not None and indexed._reward_values is None
+    assert coded.n_events == len(np.unique(coded._rew))
+    S, A = coded.n_states, coded.n_actions
+    s = np.repeat(np.arange(S, dtype=np.int32), A * 64)
+    a = np.tile(np.repeat(np.arange(A, dtype=np.int32), 64), S)
+    u = np.asarray(jax.random.uniform(jax.random.PRNGKey(3), s.shape), np.float32)
+    out = []
+    for env in (coded, indexed):
+        s2, event = env.transition(jnp.asarray(s), jnp.asarray(a), (jnp.asarray(u),), None)
+        assert int(np.min(event)) >= 0 and int(np.max(event)) < env.n_events
+        out.append((np.asarray(s2), np.asarray(env.reward(s, a, s2, event, None))))
+    np.testing.assert_array_equal(out[0][0], out[1][0])
+    np.testing.assert_array_equal(out[0][1].view(np.uint32), out[1][1].view(np.uint32))
+
+
 @pytest.mark.parametrize("case", ["small-events", "large-events", "cliff-slippery",
                                   "taxi-rainy"])
 def test_sampler_is_the_inverse_cdf_of_the_outcomes(case):
@@ -262,7 +292,7 @@ def test_sampler_is_the_inverse_cdf_of_the_outcomes(case):
     r = env.reward(s, a, s2, event, None)
     np.testing.assert_array_equal(np.asarray(s2), want_s)
     np.testing.assert_array_equal(np.asarray(r), np.asarray(want_r, np.float32))
-    assert np.asarray(event).max() < 4
+    assert np.asarray(event).max() < env.n_events
     # The model: P sums the outcomes, R their expected rewards.
     m = env.model()
     for si, ai in {(int(x), int(y)) for x, y in zip(ss, aa, strict=True)}:

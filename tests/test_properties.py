@@ -53,7 +53,7 @@ def check_sampled_support(sample_step, env, params, seed: int = 0) -> None:
     a = np.tile(np.repeat(np.arange(A), DRAWS), S)
     s2, event, r, term = sample_step(env, params, s, a, jax.random.PRNGKey(seed))
     assert np.all((s2 >= 0) & (s2 < S))
-    assert np.all((event >= 0) & (event < 4))
+    assert np.all((event >= 0) & (event < env.n_events))
     assert np.all(np.isfinite(r))
     np.testing.assert_array_equal(term, m.terminal[s2])
     live = ~m.terminal[s]

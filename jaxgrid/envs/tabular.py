@@ -20,6 +20,12 @@ SELECT_MAX_ENTRIES = 64
 OR_MAX_TERMINALS = 16
 #: Distinct rewards one ``(s, a, s')`` may carry (the sampled step's ``event`` has 2 bits).
 MAX_EVENTS = 4
+#: Distinct rewards of all outcomes at most, for the sampled step to pay the drawn
+#: outcome's reward by its code: ``event`` is the code, read with the next state from one
+#: packed table, and the reward a choice among these few values, so that the step reads
+#: one table instead of two (more distinct rewards: ``event`` is the outcome's index and
+#: the reward one more table read).
+MAX_REWARD_CODES = 16
 #: Tolerance of the sums of probability rows and of the start distribution.
 SUM_ATOL = 1e-6
 
@@ -319,9 +325,7 @@ class TabularMDP(Environment):
         self._next, self._event, self._cdf, self._rew = nxt, ev, cdf, rew
         self._n_outcomes = K
         self._reward_per_pair = bool(np.all(rew == rew[:, :1]))
-        # The sampled step's event is the drawn outcome's index, so that its reward is one
-        # read of rew[s * A + a, k]; no event where the reward does not depend on it.
-        self.n_events = 1 if self._reward_per_pair else K
+        self._setup_events(S, A)
         self._start_probs = probs
         support = np.flatnonzero(probs > 0)
         if len(support) == 1:
@@ -343,6 +347,36 @@ class TabularMDP(Environment):
                 h.update(arr.tobytes())
             self._key = (type(self), self.P.shape, h.hexdigest())
 
+    def _setup_events(self, S: int, A: int) -> None:
+        """What the sampled step's ``event`` is, and the packed table it is read from.
+
+        With at most :data:`MAX_REWARD_CODES` distinct rewards (Taxi has 3, FrozenLake and
+        CliffWalking 2), ``event`` is the drawn outcome's reward code, an index into
+        ``_reward_values`` (sorted), stored above the next state's bits of one table:
+        the step reads next state and code with one look-up and pays the reward by a
+        choice among the few values. Otherwise ``event`` is the outcome's index ``k`` and
+        the reward is one more read of ``rew[s * A + a, k]`` (0 where the reward does not
+        depend on the outcome). The rewards are the same float32 values either way.
+        """
+        values = np.unique(self._rew)
+        s_bits = max(1, int(np.ceil(np.log2(S))))
+        c_bits = max(1, int(np.ceil(np.log2(len(values)))))
+        # the step loop packs action, flag, event and next state into 31 bits
+        fits = s_bits + c_bits + max(1, int(np.ceil(np.log2(A)))) + 1 <= 31
+        if len(values) <= MAX_REWARD_CODES and fits:
+            codes = np.searchsorted(values, self._rew).astype(np.int32)
+            self._reward_values = values.astype(np.float32)
+            self._s_bits = s_bits
+            self._packed = (self._next | (codes << s_bits)).astype(np.int32)
+            self.n_events = len(values)
+        else:
+            self._reward_values = None
+            self.n_events = 1 if self._reward_per_pair else self._n_outcomes
+
+    def _unpack(self, packed: Any) -> tuple[Any, Any]:
+        """``(s2, reward code)`` from an entry of the packed table."""
+        return packed & ((1 << self._s_bits) - 1), packed >> self._s_bits
+
     # --- dynamics ----------------------------------------------------------------------
     @property
     def _small(self) -> bool:
@@ -354,23 +388,35 @@ class TabularMDP(Environment):
         outcomes, else 0."""
         idx = jnp.asarray(s, jnp.int32) * self.n_actions + jnp.asarray(a, jnp.int32)
         K = self._n_outcomes
+        coded = self._reward_values is not None
+        nxt = self._packed if coded else self._next  # see _setup_events
         if K == 1:
-            return _take(self._next[:, 0], idx), jnp.zeros(jnp.shape(idx), jnp.int32)
-        if self._small:
-            s2 = _take(self._next[:, 0], idx)
+            s2 = _take(nxt[:, 0], idx)
+            k = jnp.zeros(jnp.shape(idx), jnp.int32)
+        elif self._small:
+            s2 = _take(nxt[:, 0], idx)
             k = jnp.zeros(jnp.shape(idx), jnp.int32)
             for j in range(K - 1):  # cdf is non-decreasing: the last crossing wins
                 up = u[0] >= _take(self._cdf[:, j], idx)
-                s2 = jnp.where(up, _take(self._next[:, j + 1], idx), s2)
+                s2 = jnp.where(up, _take(nxt[:, j + 1], idx), s2)
                 k = k + up.astype(jnp.int32)
         else:
             cdf = _take_rows(self._cdf[:, : K - 1], idx)
             k = jnp.sum((u[0][..., None] >= cdf).astype(jnp.int32), axis=-1)
-            s2 = _take(self._next.ravel(), idx * K + k)
+            s2 = _take(nxt.ravel(), idx * K + k)
+        if coded:
+            return self._unpack(s2)
         return s2, (jnp.zeros_like(k) if self._reward_per_pair else k)
 
     def reward(self, s, a, s2, event, params):
-        """``rew[s * A + a, event]``: the drawn outcome's reward (``event`` is its index)."""
+        """The drawn outcome's reward: the value of its code ``event``, or
+        ``rew[s * A + a, event]`` where ``event`` is its index (see ``_setup_events``)."""
+        if self._reward_values is not None:
+            values = self._reward_values
+            r = jnp.full(jnp.shape(event), values[0], jnp.float32)
+            for j in range(1, len(values)):
+                r = jnp.where(event == j, values[j], r)
+            return r
         idx = jnp.asarray(s, jnp.int32) * self.n_actions + jnp.asarray(a, jnp.int32)
         if self._reward_per_pair:
             return _take(self._rew[:, 0], idx)
