@@ -89,6 +89,14 @@ class Table:
         return self.n > self.select_max
 
     @property
+    def gathers(self) -> bool:
+        """Whether :meth:`get` reads with a gather (else with selects). XLA:CPU compiles a
+        fusion that contains a gather into a loop over the lanes, one at a time, and pulls
+        the arithmetic of its index into it: a learner that computes an index (a draw
+        scaled to a count) materialises it first (``ctx.barrier``) where this is true."""
+        return self.lane_first or self.n > TAKE_SELECT_MAX_ENTRIES
+
+    @property
     def stride(self) -> int:
         """Entries stored per lane: ``n``, plus :data:`PAD_ENTRIES` (never read) for a
         lane-first table of a multiple of :data:`PAD_EVERY_ENTRIES` entries."""

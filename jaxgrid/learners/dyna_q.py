@@ -88,11 +88,19 @@ def plan(ctx: Context, m: State, tr: Transition) -> Array:
         j, q = pc
         stream = ctx.learner_stream + 2 * j.astype(jnp.uint32)
         # the draws before the look-ups: fused with a gather they would run one lane at a
-        # time (jaxgrid.engine.fusion.reads_tables)
-        u_s, u_a = ctx.barrier((ctx.uniform(tr.t, stream), ctx.uniform(tr.t, stream + 1)))
-        s_p = st.get(m.obs_s, draw(u_s, m.n_s))
-        a_p = qt.get(m.obs_a, s_p * A + draw(u_a, st.get(m.n_a, s_p)))
-        idx = ctx.barrier(s_p * A + a_p)
+        # time (jaxgrid.engine.fusion.reads_tables, Table.gathers); the action's draw
+        # scaled to the state's count too where that count is gathered (10^4 seeds, Intel
+        # Xeon limited to AVX2, lane-first: 1.34x; with selects the barriers cost 0.91x)
+        k_s, u_a = ctx.barrier((draw(ctx.uniform(tr.t, stream), m.n_s),
+                                ctx.uniform(tr.t, stream + 1)))
+        s_p = st.get(m.obs_s, k_s)
+        n_a = st.get(m.n_a, s_p)
+        if st.gathers:
+            s_p, n_a = ctx.barrier((s_p, n_a))
+            k_a = ctx.barrier(draw(u_a, n_a))
+        else:
+            k_a = draw(u_a, n_a)
+        idx = ctx.barrier(s_p * A + qt.get(m.obs_a, s_p * A + k_a))
         nxt = qt.get(m.m_next, idx)
         discount = ctx.hp["gamma"] * (1.0 - (nxt & 1).astype(jnp.float32))
         target = td.q_learning_target(qt.get(m.m_r, idx), discount, qt.row(q, nxt >> 1, A))
