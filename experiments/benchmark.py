@@ -119,6 +119,26 @@ def peak_rss_mib() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
+def cpu_times() -> list[int] | None:
+    """The host's CPU time counters (the ``cpu`` line of ``/proc/stat``; Linux only)."""
+    try:
+        with open("/proc/stat") as f:
+            return [int(v) for v in f.readline().split()[1:]]
+    except (OSError, ValueError):
+        return None
+
+
+def steal_fraction(before: list[int] | None, after: list[int] | None) -> float | None:
+    """The share of the CPU time between two :func:`cpu_times` that the hypervisor gave to
+    other guests (``steal``, the eighth counter): on a shared virtual machine, the part of
+    a row's time its timings did not get."""
+    if not before or not after or len(before) < 8 or len(after) < 8:
+        return None
+    delta = [a - b for a, b in zip(after, before, strict=False)]
+    total = sum(delta[:8])
+    return delta[7] / total if total > 0 else None
+
+
 def jaxgrid_runner(cfg: dict, n_seeds: int):
     kwargs = {k: cfg[k] for k in ("alpha", "gamma", "epsilon", "n_episodes", "max_steps")}
     kwargs["n_seeds"] = n_seeds
@@ -288,7 +308,9 @@ def main(argv: list[str] | None = None) -> dict:
         for n in (int(s) for s in args.seeds.split(",")):
             cfg = dict(base, n_episodes=200) if args.quick else dict(base)
             row = {"config": name, "label": label, "n_seeds": n, **cfg}
+            before = cpu_times()
             row.update(run_pair(cfg, n, args.repeats, not args.no_native))
+            row["steal"] = steal_fraction(before, cpu_times())
             result = row.pop("_result")
             if "algo" not in cfg and args.numpy_seeds > 0:  # the tutorial's agent: Q-learning
                 if name not in numpy_cache:
@@ -405,6 +427,8 @@ def _format_row(row: dict) -> str:
     if "numpy" in row:
         parts += [f"x{row['ratio_jaxgrid_vs_numpy']:.0f} vs numpy"]
     parts.append(f"peak RSS {row['peak_rss_mib']:.0f} MiB")
+    if row.get("steal") is not None:
+        parts.append(f"steal {100 * row['steal']:.0f}%")
     return " | ".join(parts)
 
 
@@ -433,10 +457,12 @@ def _machine(report: dict) -> str:
 def markdown_table(report: dict) -> str:
     """The README's performance table (one row per configuration and seed count), and the
     same for the AVX2-limited run where the benchmark made one."""
+    steal = any(row.get("steal") is not None for row in report["rows"])
     lines = [
         "| configuration | seeds | S×A | jaxgrid steps/s | Numba steps/s | jaxgrid / Numba "
-        "| jaxgrid / NumPy | compile | tables |",
-        "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | --- |",
+        "| jaxgrid / NumPy | compile | tables |" + (" steal |" if steal else ""),
+        "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | --- |"
+        + (" ---: |" if steal else ""),
     ]
     for row in report["rows"]:
         jx = row["jaxgrid"]
@@ -448,12 +474,16 @@ def markdown_table(report: dict) -> str:
         lines.append(
             f"| {row['label']} | {row['n_seeds']:,} | {row.get('table_entries', '—')} "
             f"| {jx['steps_per_s']:.3g} | {numba} | {ratio} | {numpy} "
-            f"| {_compile(jx):.1f} s | {chosen} |")
+            f"| {_compile(jx):.1f} s | {chosen} |"
+            + (f" {100 * row['steal']:.0f}% |" if row.get("steal") is not None else
+               (" — |" if steal else "")))
     lines.append("")
     lines.append(f"Measured on {_machine(report)}; median of {report.get('repeats', '?')} "
                  "alternating jaxgrid/Numba pairs; *compile*: XLA compilation in the first "
                  "call, with the autotune's candidates where it measured; *tables*: the table "
-                 "strategy the run used (`jaxgrid.engine.strategy`) and how it was chosen.")
+                 "strategy the run used (`jaxgrid.engine.strategy`) and how it was chosen"
+                 + ("; *steal*: the share of the host's CPU time the hypervisor gave to "
+                    "other guests during the row" if steal else "") + ".")
     if "avx2" in report:
         lines += ["", "The same run with XLA and Numba limited to AVX2:", "",
                   markdown_table(report["avx2"])]

@@ -13,8 +13,10 @@ One Threefry block gives two 32-bit words, ``x0`` and ``x1``; a single draw take
 (:func:`env_uniforms`), because the block is the cost: 20 rounds on 8 lanes per AVX2
 instruction, two fifths of the stochastic grid's step, which runs 1.09x faster with its two
 slip uniforms from one block (AMD EPYC). Taking the policy's second number (below) or
-Dyna-Q's two planning draws from one block instead measured no faster there, so those
-keep a stream each. Streams, numbered here once for every loop and learner:
+Dyna-Q's two planning draws from one block instead measured no faster there (Dyna-Q again
+0.97-0.98x on an Intel Xeon, with AVX-512 and limited to AVX2, after its draws were
+vectorised), so those keep a stream each. Streams, numbered here once for every loop and
+learner:
 
 * ``AGENT`` (0): the behaviour policy; epsilon-greedy takes the epsilon coin from bits
   31..8 and the random action from bits 7..0 (when the number of actions divides 256),

@@ -40,3 +40,13 @@ def test_the_child_starts_from_the_users_flags_limited_to_avx2():
     assert env["XLA_FLAGS"] == "--mine --xla_cpu_max_isa=AVX2"
     assert env["NUMBA_CPU_NAME"] == "haswell" and env["HOME"] == "/h"
     assert bm.avx2_child_env({}, "")["XLA_FLAGS"] == "--xla_cpu_max_isa=AVX2"
+
+
+def test_steal_is_the_eighth_counter_s_share_of_the_interval():
+    bm = _benchmark()
+    before = [100, 0, 50, 800, 0, 0, 10, 40, 0, 0]
+    after = [400, 0, 90, 900, 0, 0, 10, 140, 0, 0]  # 300 user, 40 system, 100 idle, 100 steal
+    assert bm.steal_fraction(before, after) == 100 / 540
+    assert bm.steal_fraction(None, after) is None and bm.steal_fraction(before, before) is None
+    now = bm.cpu_times()
+    assert now is None or (len(now) >= 8 and all(v >= 0 for v in now))
