@@ -390,10 +390,7 @@ class TabularMDP(Environment):
         K = self._n_outcomes
         coded = self._reward_values is not None
         nxt = self._packed if coded else self._next  # see _setup_events
-        if K == 1:
-            s2 = _take(nxt[:, 0], idx)
-            k = jnp.zeros(jnp.shape(idx), jnp.int32)
-        elif self._small:
+        if K == 1 or self._small:
             s2 = _take(nxt[:, 0], idx)
             k = jnp.zeros(jnp.shape(idx), jnp.int32)
             for j in range(K - 1):  # cdf is non-decreasing: the last crossing wins
@@ -412,11 +409,7 @@ class TabularMDP(Environment):
         """The drawn outcome's reward: the value of its code ``event``, or
         ``rew[s * A + a, event]`` where ``event`` is its index (see ``_setup_events``)."""
         if self._reward_values is not None:
-            values = self._reward_values
-            r = jnp.full(jnp.shape(event), values[0], jnp.float32)
-            for j in range(1, len(values)):
-                r = jnp.where(event == j, values[j], r)
-            return r
+            return _take(self._reward_values, event)  # at most 16 values: selects
         idx = jnp.asarray(s, jnp.int32) * self.n_actions + jnp.asarray(a, jnp.int32)
         if self._reward_per_pair:
             return _take(self._rew[:, 0], idx)
