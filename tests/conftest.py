@@ -25,6 +25,15 @@ from jaxgrid.rng import uniform24  # noqa: E402
 _SAMPLERS: dict[Environment, Callable] = {}
 
 
+def pytest_xdist_auto_num_workers(config) -> int | None:
+    """``-n auto``: one worker per core this process may run on, not per core of the
+    machine (xdist's count through psutil), so that a suite pinned to one core
+    (``taskset -c 0``) runs one worker. ``PYTEST_XDIST_AUTO_NUM_WORKERS`` still decides."""
+    if "PYTEST_XDIST_AUTO_NUM_WORKERS" in os.environ or not hasattr(os, "sched_getaffinity"):
+        return None  # xdist's own count
+    return len(os.sched_getaffinity(0))
+
+
 @pytest.fixture(scope="session", autouse=True)
 def _compilation_cache(tmp_path_factory):
     """The experiments and the CLI keep compiled programs on disk; in tests, in this
