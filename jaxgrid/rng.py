@@ -38,7 +38,10 @@ learner:
 2011), bit-identical to :func:`jax.extend.random.threefry_2x32` (tested). It is
 written here as plain unrolled ``uint32`` arithmetic because that lowers to a single
 vectorised loop fusion on CPU, whereas the library primitive lowers to a rolled loop
-that cannot fuse with the training step.
+that cannot fuse with the training step. It is not what bounds the loop: with the block
+replaced by a four-multiplication hash (other numbers; an upper bound of any cheaper
+generator), the step loops ran 0.99-1.24x as fast on a first-generation AMD EPYC (the
+stochastic grid, two blocks per step, 1.21-1.85x): not enough to reach the Numba loop there.
 """
 
 from __future__ import annotations
