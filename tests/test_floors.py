@@ -26,8 +26,8 @@ FLOORS: list[tuple[str, tuple[str, ...]]] = [
                "jaxgrid.learners.td")),
     # engine.tables is the table type a learner writes to, engine.fusion the barrier its
     # context places (neither imports anything of jaxgrid)
-    ("definitions", ("jaxgrid.envs", "jaxgrid.learners", "jaxgrid.engine.tables",
-                     "jaxgrid.engine.fusion", "jaxgrid.config", "jaxgrid.grid",
+    ("definitions", ("jaxgrid.envs", "jaxgrid.learners", "jaxgrid.layout.tables",
+                     "jaxgrid.layout.fusion", "jaxgrid.config", "jaxgrid.grid",
                      "jaxgrid.record")),
     # the numbers, tables and figures of a result, from anything with a result's fields
     # (a Result, a LazyResult's seed blocks, a ReportData): below the store, whose
@@ -56,7 +56,8 @@ ALLOWED_FUNCTION_IMPORTS: dict[tuple[str, str], str] = {
 
 #: Import cycles that remain, each as its sorted module list, with its reason (none: the
 #: last one, learners.protocol <-> engine.lanes, went with the barrier's move to
-#: engine.fusion).
+#: layout.fusion; the built-in learners are registered by plain imports that do not
+#: import the package back).
 KNOWN_CYCLES: dict[tuple[str, ...], str] = {}
 
 #: Imports that go up a floor, (importer, imported) -> reason. Each is a known exception.

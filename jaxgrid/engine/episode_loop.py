@@ -26,7 +26,6 @@ import jax.numpy as jnp
 from jax import lax
 
 from jaxgrid import rng
-from jaxgrid.engine.fusion import RowStore, barrier
 from jaxgrid.engine.lanes import (
     LaneInputs,
     LaneOutputs,
@@ -41,6 +40,7 @@ from jaxgrid.engine.lanes import (
 from jaxgrid.engine.step_loop import Packing
 from jaxgrid.engine.strategy import SELECTS, Strategy
 from jaxgrid.envs.base import Environment
+from jaxgrid.layout.fusion import RowStore, barrier
 from jaxgrid.learners.protocol import Episode, Learner
 
 Array = jax.Array

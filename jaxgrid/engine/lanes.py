@@ -6,7 +6,7 @@ A *lane* is one seed of one setting. A compiled call trains a multiple of
 step loop and the episode loop have in common: the per-lane inputs and outputs, the block
 layout and padding, the lanes' keys, the sharding over devices, the cache of compiled
 loops, and the copy of results to the host. The fusion barrier is in
-:mod:`jaxgrid.engine.fusion`.
+:mod:`jaxgrid.layout.fusion`.
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ import numpy as np
 from jax import lax
 
 from jaxgrid import rng
-from jaxgrid.engine.fusion import reads_tables
+from jaxgrid.layout.fusion import reads_tables
 from jaxgrid.learners.protocol import Context
 from jaxgrid.rng import lane_keys
 
@@ -150,7 +150,7 @@ def start_states(env: Any, x: LaneInputs, e: jax.Array, params: Any) -> jax.Arra
 
 
 def env_reads_tables(env: Any, x: LaneInputs) -> bool:
-    """Whether ``env``'s step reads tables (:func:`jaxgrid.engine.fusion.reads_tables`):
+    """Whether ``env``'s step reads tables (:func:`jaxgrid.layout.fusion.reads_tables`):
     the loops then put a barrier between the policy and the environment's step."""
     lane_int = jax.ShapeDtypeStruct(x.k0.shape, jnp.int32)
     u = tuple(jax.ShapeDtypeStruct(x.k0.shape, jnp.float32) for _ in range(env.n_uniforms))

@@ -5,7 +5,7 @@ next one on the following step, and the block ends when every lane has played
 ``n_episodes`` episodes. A lane therefore never waits for the slowest episode of the
 block, only for the block's total work. The learner (a
 :class:`jaxgrid.learners.Learner` with ``evaluate`` and ``apply``) is called in three
-phases per step, separated by fusion barriers (:func:`jaxgrid.engine.fusion.barrier`):
+phases per step, separated by fusion barriers (:func:`jaxgrid.layout.fusion.barrier`):
 act (policy, then the environment), evaluate (TD errors), apply (updates), then this
 loop's own bookkeeping.
 
@@ -34,11 +34,11 @@ whole loop into one kernel (``jaxgrid.host.XLA_OPTIONS``), but only a loop with 
 in it. So the step loop has none of its own: episode records go to a few per-lane slots
 and are flushed to the record arrays between step loops, and the next episodes'
 epsilons (and drawn start states) are preloaded at each flush. Tables
-(:class:`~jaxgrid.engine.tables.Table`) are read and updated with selects where the
+(:class:`~jaxgrid.layout.tables.Table`) are read and updated with selects where the
 CPU is fast at that, else stored lane-first, read with gathers and updated by loops over
 the lanes, which hoist too (:mod:`jaxgrid.engine.strategy`). For an environment that
 reads its dynamics from tables, a barrier separates the policy from the environment's
-step (:func:`jaxgrid.engine.fusion.reads_tables`). The policy's random word of the
+step (:func:`jaxgrid.layout.fusion.reads_tables`). The policy's random word of the
 next step (``rng.AGENT``) is drawn at the end of each step and carried
 (``Context.drawn``): the same number, drawn among the step's
 bookkeeping instead of in the policy's phase, ahead of a barrier (measured against
@@ -60,7 +60,6 @@ import jax.numpy as jnp
 from jax import lax
 
 from jaxgrid import rng
-from jaxgrid.engine.fusion import RowStore
 from jaxgrid.engine.lanes import (
     LaneInputs,
     LaneOutputs,
@@ -73,8 +72,9 @@ from jaxgrid.engine.lanes import (
     visit_bits,
 )
 from jaxgrid.engine.strategy import SELECTS, Strategy
-from jaxgrid.engine.tables import UPDATE_UNROLL, Table, additive_identity
 from jaxgrid.envs.base import Environment
+from jaxgrid.layout.fusion import RowStore
+from jaxgrid.layout.tables import UPDATE_UNROLL, Table, additive_identity
 from jaxgrid.learners.protocol import Learner, Transition
 
 #: Episode records buffered per lane between flushes to the record arrays: writing the

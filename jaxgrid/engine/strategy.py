@@ -42,7 +42,7 @@ import jax
 import numpy as np
 
 from jaxgrid import host
-from jaxgrid.engine.tables import SELECT_MAX_ENTRIES
+from jaxgrid.layout.tables import SELECT_MAX_ENTRIES
 
 
 @dataclasses.dataclass(frozen=True)

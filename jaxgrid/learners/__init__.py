@@ -19,7 +19,7 @@ values ``[B]`` and rows ``[B, A]``, actions last, whatever the storage).
 :mod:`jaxgrid.learners.traces` the eligibility traces.
 """
 
-from jaxgrid.engine.tables import Table
+from jaxgrid.layout.tables import Table
 from jaxgrid.learners import tabular, td, traces
 from jaxgrid.learners.protocol import (
     Action,
@@ -37,17 +37,23 @@ from jaxgrid.learners.protocol import (
 )
 from jaxgrid.learners.registry import REGISTRY, get, hyperparam_users, register
 
+# The built-in learners register themselves when imported, in this order (plain imports:
+# none of them imports this package back).
+# isort: off
+from jaxgrid.learners import (  # noqa: F401
+    q_learning,
+    sarsa,
+    expected_sarsa,
+    double_q_learning,
+    dyna_q,
+    q_lambda,
+    sarsa_lambda,
+    actor_critic,
+    reinforce,
+    mc_control,
+)
+# isort: on
 
-def _register_builtins() -> None:
-    """Import the built-in learners, which register themselves, in this order."""
-    import importlib
-
-    for name in ("q_learning", "sarsa", "expected_sarsa", "double_q_learning", "dyna_q",
-                 "q_lambda", "sarsa_lambda", "actor_critic", "reinforce", "mc_control"):
-        importlib.import_module(f"jaxgrid.learners.{name}")
-
-
-_register_builtins()
 #: The built-in learners' names (each defined in ``jaxgrid/learners/<name>.py``).
 BUILTINS = tuple(REGISTRY)
 

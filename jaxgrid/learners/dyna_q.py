@@ -88,7 +88,7 @@ def plan(ctx: Context, m: State, tr: Transition) -> Array:
         j, q = pc
         stream = ctx.learner_stream + 2 * j.astype(jnp.uint32)
         # the draws before the look-ups: fused with a gather they would run one lane at a
-        # time (jaxgrid.engine.fusion.reads_tables, Table.gathers); the action's draw
+        # time (jaxgrid.layout.fusion.reads_tables, Table.gathers); the action's draw
         # scaled to the state's count too where that count is gathered (10^4 seeds, Intel
         # Xeon limited to AVX2, lane-first: 1.34x; with selects the barriers cost 0.91x)
         k_s, u_a = ctx.barrier((draw(ctx.uniform(tr.t, stream), m.n_s),

@@ -3,7 +3,7 @@
 In the spirit of optax's ``GradientTransformation(init, update)``, a learner is a named
 tuple of pure functions that jaxgrid's compiled loops call, on a block of ``B`` lanes (one
 lane: one seed of one setting). Per-lane values are ``[B]``; tables are opaque arrays
-made and accessed through :class:`~jaxgrid.engine.tables.Table` (``ctx.q_table`` for
+made and accessed through :class:`~jaxgrid.layout.tables.Table` (``ctx.q_table`` for
 ``[S * A]`` tables, ``ctx.state_table`` for ``[S]``), whose methods also combine them
 with per-lane values (``scale``, ``axpy``, ``select``), whatever their storage. Rows of a
 table (``ctx.row``, ``ctx.start_row``) and the policies' arguments are ``[B, A]``
@@ -53,8 +53,8 @@ import numpy as np
 from jax import lax
 
 from jaxgrid import rng
-from jaxgrid.engine.fusion import RowStore
-from jaxgrid.engine.tables import Table
+from jaxgrid.layout.fusion import RowStore
+from jaxgrid.layout.tables import Table
 from jaxgrid.learners import td
 from jaxgrid.validation import check_choice, check_in_range, check_int
 
@@ -156,7 +156,7 @@ class Context:
     Built by the engine inside the compiled loop; its arrays are traced. Per-lane values
     are ``[B]`` and rows ``[B, A]`` (actions last, as :mod:`jaxgrid.learners.td`); tables
     are made and accessed through :attr:`q_table` and :attr:`state_table`
-    (:class:`~jaxgrid.engine.tables.Table`), whose storage the learner never sees.
+    (:class:`~jaxgrid.layout.tables.Table`), whose storage the learner never sees.
 
     Random numbers: every draw names its stream (:mod:`jaxgrid.rng`): ``rng.AGENT`` and
     ``rng.ACTION`` are the policy's (``epsilon_greedy`` and ``softmax`` use them by
@@ -196,7 +196,7 @@ class Context:
 
     @property
     def state_table(self) -> Table:
-        """The :class:`~jaxgrid.engine.tables.Table` of ``[S]`` tables (state values)."""
+        """The :class:`~jaxgrid.layout.tables.Table` of ``[S]`` tables (state values)."""
         return Table(self.n_states, self.n_lanes, self.select_max)
 
     def row(self, T: Array, s: Array) -> Array:
@@ -302,9 +302,9 @@ class Context:
     def barrier(self, x: Any) -> Any:
         """``x`` (any pytree), materialised: an identity XLA cannot fuse across.
 
-        See :func:`jaxgrid.engine.fusion.barrier`, and the module docstring for when a
+        See :func:`jaxgrid.layout.fusion.barrier`, and the module docstring for when a
         learner needs one; rows ``[B, A]`` are stored actions-first across it
-        (:class:`jaxgrid.engine.fusion.RowStore`)."""
+        (:class:`jaxgrid.layout.fusion.RowStore`)."""
         return RowStore(self.n_lanes, self.n_actions).barrier(x, self.one)
 
 

@@ -10,7 +10,9 @@ from typing import NamedTuple
 
 import jax.numpy as jnp
 
-from jaxgrid.learners import Action, Hyperparam, StepLearner, choice, real, register, td, traces
+from jaxgrid.learners import td, traces
+from jaxgrid.learners.protocol import Action, Hyperparam, StepLearner, choice, real
+from jaxgrid.learners.registry import register
 
 LAM = Hyperparam("lam", 0.9, real(0.0, 1.0), "trace decay lambda (default 0.9)")
 TRACE = Hyperparam("trace", "accumulating", choice(("accumulating", "replacing")),

@@ -12,8 +12,10 @@ from typing import NamedTuple
 import jax.numpy as jnp
 
 from jaxgrid import rng
-from jaxgrid.learners import Action, StepLearner, register, td, traces
+from jaxgrid.learners import td, traces
+from jaxgrid.learners.protocol import Action, StepLearner
 from jaxgrid.learners.q_lambda import LAM, TRACE
+from jaxgrid.learners.registry import register
 
 
 class State(NamedTuple):

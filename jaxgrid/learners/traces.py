@@ -13,7 +13,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from jaxgrid.engine.tables import Table
+from jaxgrid.layout.tables import Table
 
 Array = jax.Array
 

@@ -1,4 +1,4 @@
-"""The fusion barrier (:mod:`jaxgrid.engine.fusion`).
+"""The fusion barrier (:mod:`jaxgrid.layout.fusion`).
 
 The barrier test reads the optimized program XLA compiles for one block of the step loop
 (no timing): with the engine's barrier between acting and learning, the Threefry rounds
@@ -17,8 +17,9 @@ import pytest
 
 import jaxgrid
 from jaxgrid import training
-from jaxgrid.engine import fusion, step_loop
 from jaxgrid.engine import lanes as L
+from jaxgrid.engine import step_loop
+from jaxgrid.layout import fusion
 
 
 def _compiled_block(env: str, algo: str) -> str:

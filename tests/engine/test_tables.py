@@ -7,8 +7,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxgrid.engine import tables
-from jaxgrid.engine.tables import Table
+from jaxgrid.layout import tables
+from jaxgrid.layout.tables import Table
 
 B, A = 8, 4
 #: (entries, select_max): lane-minor; lane-first; lane-first padded (a multiple of 128)

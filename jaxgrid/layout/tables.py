@@ -63,7 +63,7 @@ class Table:
     per-lane values ``[B]``. Rows come as ``[B, width]`` (a lane's row last, as
     :mod:`jaxgrid.learners.td` takes them), whatever the storage; where the engine keeps
     them between phases it stores them actions-first
-    (:class:`jaxgrid.engine.fusion.RowStore`).
+    (:class:`jaxgrid.layout.fusion.RowStore`).
 
     Storage: tables of at most ``select_max`` entries are lane-minor ``[n, B]`` and
     accessed with selects over all entries; larger ones are lane-first ``[B, stride]``
