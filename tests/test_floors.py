@@ -22,12 +22,11 @@ FLOORS: list[tuple[str, tuple[str, ...]]] = [
                 "jaxgrid.rng", "jaxgrid.host", "jaxgrid.distributed")),
     # solvers: the package (evaluation, control) over _checks, _common and its two
     # backends, _numpy and _jax (see SOLVER_BACKENDS)
-    ("maths", ("jaxgrid.stats", "jaxgrid.solvers", "jaxgrid.schedules",
-               "jaxgrid.learners.td")),
-    # engine.tables is the table type a learner writes to, engine.fusion the barrier its
-    # context places (neither imports anything of jaxgrid)
-    ("definitions", ("jaxgrid.envs", "jaxgrid.learners", "jaxgrid.layout.tables",
-                     "jaxgrid.layout.fusion", "jaxgrid.config", "jaxgrid.grid",
+    ("maths", ("jaxgrid.stats", "jaxgrid.solvers", "jaxgrid.schedules")),
+    # layout: the table type a learner writes to and the barrier its context places
+    # (neither imports anything of jaxgrid), below both the learners and the engine
+    ("layout", ("jaxgrid.layout",)),
+    ("definitions", ("jaxgrid.envs", "jaxgrid.learners", "jaxgrid.config", "jaxgrid.grid",
                      "jaxgrid.record")),
     # the numbers, tables and figures of a result, from anything with a result's fields
     # (a Result, a LazyResult's seed blocks, a ReportData): below the store, whose
@@ -288,6 +287,60 @@ def test_package_init_only_reexports():
     defined = [n.name for n in tree.body
                if isinstance(n, ast.FunctionDef | ast.AsyncFunctionDef | ast.ClassDef)]
     assert not defined, f"jaxgrid/__init__.py defines {defined}; define them on their floor"
+
+
+def _package_of(module: str) -> str | None:
+    """The top-level folder of ``module`` (``jaxgrid.engine`` for ``jaxgrid.engine.lanes``),
+    or None for a module directly in ``jaxgrid/``."""
+    parts = module.split(".")
+    if len(parts) >= 2 and (PACKAGE / parts[1]).is_dir():
+        return ".".join(parts[:2])
+    return None
+
+
+def test_floors_are_declared_by_folder():
+    """Folders are floors: every entry of FLOORS is a top-level folder (package) of jaxgrid
+    or a module directly in ``jaxgrid/``, never a module inside a folder, so that no
+    folder is split across two floors and the folders are the picture of the layering."""
+    for floor, prefixes in FLOORS:
+        for prefix in prefixes:
+            if prefix == "jaxgrid":
+                continue
+            assert prefix.count(".") == 1, (
+                f"floor {floor!r} names {prefix!r}, a module inside a folder: declare "
+                "floors by folder (move the module to a folder of its own floor)")
+    spread: dict[str, set[int]] = collections.defaultdict(set)
+    for name in modules():
+        package = _package_of(name)
+        if package is not None:
+            spread[package].add(floor_of(name))
+    split = {p: sorted(FLOORS[i][0] for i in floors) for p, floors in spread.items()
+             if len(floors) > 1}
+    assert not split, f"folders split across floors: {split}"
+
+
+def test_no_module_imports_its_own_package():
+    """A module inside a folder never imports its folder's ``__init__`` (which imports its
+    modules: a cycle, even where the package loads them by name at run time)."""
+    back = [e for e in imports() if _package_of(e.importer) == e.imported
+            and e.importer != e.imported]
+    assert not back, "modules that import their own package back:\n" + "\n".join(
+        f"  {e}" for e in back)
+
+
+def test_no_module_is_loaded_by_name():
+    """jaxgrid's own modules are imported by plain imports, which this test sees, never
+    through ``importlib.import_module`` with a jaxgrid name (an edge no test would see)."""
+    loaded = []
+    for name, path in modules().items():
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+            if (isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute)
+                    and node.func.attr == "import_module" and node.args
+                    and isinstance(node.args[0], ast.Constant | ast.JoinedStr)):
+                text = ast.unparse(node.args[0])
+                if "jaxgrid" in text:
+                    loaded.append(f"{name}:{node.lineno}: import_module({text})")
+    assert not loaded, "jaxgrid modules loaded by name:\n" + "\n".join(loaded)
 
 
 if __name__ == "__main__":  # the counts: python tests/test_floors.py
