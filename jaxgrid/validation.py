@@ -34,7 +34,14 @@ def plural(n: int, noun: str) -> str:
 
 
 def check_int(name: str, value: Any, *, minimum: int | None = None) -> int:
-    """``value`` as an ``int`` (bools and non-integral floats rejected)."""
+    """``value`` as an ``int``, at least ``minimum`` where given: the one integer check of the
+    package (counts, sizes, seeds, indices).
+
+    Integral floats (``10.0``) are accepted as their ``int``; bools and non-integral numbers
+    raise ``TypeError`` (``"n must be an integer, got 2.5"``), a value below ``minimum``
+    ``ValueError`` (``"n must be a positive integer, got 0"`` for ``minimum=1``,
+    ``"n must be an integer >= 2, got 1"`` otherwise).
+    """
     if isinstance(value, bool) or not isinstance(value, Integral | np.integer):
         if isinstance(value, float | np.floating) and float(value).is_integer():
             value = int(value)
@@ -45,6 +52,24 @@ def check_int(name: str, value: Any, *, minimum: int | None = None) -> int:
         what = "a positive integer" if minimum == 1 else f"an integer >= {minimum}"
         raise ValueError(f"{name} must be {what}, got {value}")
     return value
+
+
+def check_level(name: str, value: Any) -> float:
+    """``value`` as a float in the open interval (0, 1): a confidence level, a test's
+    ``alpha`` or a target power.
+
+    Every bad value raises ``ValueError`` naming it as ``name=value`` (``"level must be in
+    the open interval (0, 1), got level=1.5"``); bools are refused, NaN is outside.
+    """
+    if isinstance(value, bool | np.bool_):
+        raise ValueError(f"{name} must be a float in (0, 1), got {name}={value!r}")
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a float in (0, 1), got {name}={value!r}") from None
+    if not (0.0 < v < 1.0):  # also rejects NaN
+        raise ValueError(f"{name} must be in the open interval (0, 1), got {name}={value!r}")
+    return v
 
 
 def check_finite_scalar(name: str, value: Any) -> float:

@@ -5,7 +5,7 @@ over all other axes with NumPy, so a whole grid of settings is summarised in one
 Inputs are converted to ``float64`` and NaN inputs are rejected; randomised procedures
 (bootstrap) are deterministic for a given ``rng``.  The package depends only on NumPy and
 SciPy (imported lazily; install the ``jaxgrid[stats]`` extra) and imports nothing else
-from ``jaxgrid``.
+from ``jaxgrid`` but its argument checks (:mod:`jaxgrid.validation`).
 
 Modules
 -------
@@ -24,8 +24,9 @@ Modules
     :func:`summarize`: n, mean, sd, sem, t interval, median, IQM, min and max at once.
 ``sequences``
     Anytime-valid confidence sequences for bounded means, valid under optional stopping
-    (:func:`confidence_sequence`, :func:`paired_difference_cs`), and planning the number
-    of seeds: :func:`seeds_for_halfwidth`, :func:`seeds_for_difference`,
+    (:func:`confidence_sequence`, :func:`paired_difference_cs`).
+``planning``
+    Planning the number of seeds: :func:`seeds_for_halfwidth`, :func:`seeds_for_difference`,
     :func:`welch_power`, :func:`expected_seeds_cs`.
 """
 
@@ -56,16 +57,14 @@ from jaxgrid.stats.intervals import (
 )
 from jaxgrid.stats.intervals import DEFAULT_CHUNK_BYTES as DEFAULT_CHUNK_BYTES
 from jaxgrid.stats.intervals import Statistic as Statistic
-from jaxgrid.stats.sequences import (
-    CS,
+from jaxgrid.stats.planning import (
     ExpectedSeeds,
-    confidence_sequence,
     expected_seeds_cs,
-    paired_difference_cs,
     seeds_for_difference,
     seeds_for_halfwidth,
     welch_power,
 )
+from jaxgrid.stats.sequences import CS, confidence_sequence, paired_difference_cs
 from jaxgrid.stats.summary import summarize
 
 __all__ = [

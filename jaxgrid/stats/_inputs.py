@@ -24,27 +24,6 @@ def _scalar(a: np.ndarray) -> Any:
     return a[()] if a.ndim == 0 else a
 
 
-def _check_level(level: float, name: str = "level") -> float:
-    """``level`` (or another probability called ``name``) as a float in (0, 1)."""
-    if isinstance(level, (bool, np.bool_)):
-        raise ValueError(f"{name} must be a float in (0, 1), got {name}={level!r}")
-    try:
-        lv = float(level)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a float in (0, 1), got {name}={level!r}") from None
-    if not (0.0 < lv < 1.0):  # also rejects NaN
-        raise ValueError(f"{name} must be in the open interval (0, 1), got {name}={level!r}")
-    return lv
-
-
-def _check_n_resamples(n_resamples: int) -> int:
-    if isinstance(n_resamples, (bool, np.bool_)) or not isinstance(n_resamples, (int, np.integer)):
-        raise ValueError(f"n_resamples must be a positive integer, got n_resamples={n_resamples!r}")
-    if n_resamples < 1:
-        raise ValueError(f"n_resamples must be >= 1, got n_resamples={n_resamples!r}")
-    return int(n_resamples)
-
-
 def _check_choice(name: str, value: Any, choices: tuple[str, ...]) -> str:
     if not isinstance(value, str) or value not in choices:
         raise ValueError(f"{name} must be one of {choices}, got {name}={value!r}")

@@ -33,8 +33,6 @@ from jaxgrid.stats._inputs import (
     RNGLike,
     _as_generator,
     _check_choice,
-    _check_level,
-    _check_n_resamples,
     _prep_two,
     _scalar,
 )
@@ -45,6 +43,7 @@ from jaxgrid.stats.intervals import (
     _sub_rows,
     _t_ci_last,
 )
+from jaxgrid.validation import check_int, check_level
 
 
 class WelchResult(NamedTuple):
@@ -178,8 +177,8 @@ def probability_of_improvement(
     est = _poi_last(xl, yl)
     if not ci:
         return _scalar(est)
-    level = _check_level(level)
-    n_resamples = _check_n_resamples(n_resamples)
+    level = check_level("level", level)
+    n_resamples = check_int("n_resamples", n_resamples, minimum=1)
     gen = _as_generator(rng)
     dist = _poi_bootstrap(xl, yl, n_resamples, gen, chunk_bytes)
     alpha = 1.0 - level
@@ -299,7 +298,7 @@ def paired_difference(
     """
     from scipy import stats as sst
 
-    level = _check_level(level)
+    level = check_level("level", level)
     test = _check_choice("test", test, ("t", "wilcoxon"))
     alternative = _check_choice("alternative", alternative, ("two-sided", "less", "greater"))
     xl, yl = _prep_two(x, y, axis, min_n=2, paired=True)

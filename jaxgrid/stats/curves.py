@@ -10,11 +10,11 @@ from jaxgrid.stats._inputs import (
     RNGLike,
     _as_float,
     _check_choice,
-    _check_level,
     _norm_axis,
     _scalar,
 )
 from jaxgrid.stats.intervals import DEFAULT_CHUNK_BYTES, _t_ci_last, bootstrap_ci
+from jaxgrid.validation import check_int, check_level
 
 
 class LearningCurve(NamedTuple):
@@ -24,14 +24,6 @@ class LearningCurve(NamedTuple):
     mean: np.ndarray
     lo: np.ndarray
     hi: np.ndarray
-
-
-def _check_window(window: int) -> int:
-    if isinstance(window, (bool, np.bool_)) or not isinstance(window, (int, np.integer)):
-        raise ValueError(f"window must be a positive integer, got window={window!r}")
-    if window < 1:
-        raise ValueError(f"window must be >= 1, got window={window!r}")
-    return int(window)
 
 
 def _block_means(returns: Any, axis_seed: int, window: int) -> np.ndarray:
@@ -88,9 +80,9 @@ def learning_curve(
         ``start + (window-1)/2``, as float), and ``mean``, ``lo``, ``hi`` of shape
         ``batch + (n_blocks,)``.
     """
-    level = _check_level(level)
+    level = check_level("level", level)
     method = _check_choice("method", method, ("t", "bootstrap"))
-    window = _check_window(window)
+    window = check_int("window", window, minimum=1)
     blocks = _block_means(returns, axis_seed, window)
     if method == "t":
         m, lo, hi = _t_ci_last(blocks, level)
@@ -142,7 +134,7 @@ def episodes_to_threshold(
         Shape of ``curve`` without ``axis``.
     """
     direction = _check_choice("direction", direction, ("above", "below"))
-    window = _check_window(window)
+    window = check_int("window", window, minimum=1)
     c = _as_float(curve, "curve")
     if c.ndim == 0:
         raise ValueError("curve must have at least one (episode) axis")

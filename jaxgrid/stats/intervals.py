@@ -26,12 +26,11 @@ from jaxgrid.stats._inputs import (
     RNGLike,
     _as_generator,
     _check_choice,
-    _check_level,
-    _check_n_resamples,
     _prep,
     _scalar,
 )
 from jaxgrid.stats.aggregates import _iqm_last
+from jaxgrid.validation import check_int, check_level
 
 Statistic = str | Callable[..., Any]
 
@@ -133,7 +132,7 @@ def mean_ci(x: Any, axis: Axis = -1, level: float = 0.95) -> CI:
     CI
         ``(estimate, lo, hi)`` with the sample axis removed.
     """
-    level = _check_level(level)
+    level = check_level("level", level)
     a = _prep(x, axis, "x", min_n=2)
     m, lo, hi = _t_ci_last(a, level)
     return CI(_scalar(m), _scalar(lo), _scalar(hi))
@@ -278,7 +277,7 @@ def bootstrap_distribution(
     numpy.ndarray
         Shape ``batch + (n_resamples,)``.
     """
-    n_resamples = _check_n_resamples(n_resamples)
+    n_resamples = check_int("n_resamples", n_resamples, minimum=1)
     f = _resolve_statistic(statistic)
     gen = _as_generator(rng)
     a = _prep(x, axis, "x")
@@ -354,8 +353,8 @@ def bootstrap_ci(
     CI
         ``(estimate, lo, hi)``; ``estimate`` is the statistic on the original data.
     """
-    level = _check_level(level)
-    n_resamples = _check_n_resamples(n_resamples)
+    level = check_level("level", level)
+    n_resamples = check_int("n_resamples", n_resamples, minimum=1)
     method = _check_choice("method", method, ("percentile", "bca"))
     f = _resolve_statistic(statistic)
     gen = _as_generator(rng)

@@ -7,9 +7,10 @@ from typing import Any
 
 import numpy as np
 
-from jaxgrid.stats._inputs import Axis, _check_level, _prep, _scalar
+from jaxgrid.stats._inputs import Axis, _prep, _scalar
 from jaxgrid.stats.aggregates import _iqm_last
 from jaxgrid.stats.intervals import _t_ci_last
+from jaxgrid.validation import check_level
 
 
 def summarize(x: Any, axis: Axis = -1, level: float = 0.95) -> dict[str, Any]:
@@ -20,7 +21,7 @@ def summarize(x: Any, axis: Axis = -1, level: float = 0.95) -> dict[str, Any]:
     :func:`mean_ci`), ``median``, ``iqm`` (:func:`iqm`), ``min``, ``max`` and ``level``.
     Values are scalars or arrays of the batch shape.  Needs ``n >= 2``.
     """
-    level = _check_level(level)
+    level = check_level("level", level)
     a = _prep(x, axis, "x", min_n=2)
     n = a.shape[-1]
     m, lo, hi = _t_ci_last(a, level)

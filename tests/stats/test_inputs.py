@@ -21,7 +21,7 @@ def test_bad_level(level):
 
 def test_validation_messages():
     x = np.arange(10.0)
-    with pytest.raises(ValueError, match="n_resamples=0"):
+    with pytest.raises(ValueError, match="n_resamples must be a positive integer, got 0"):
         stats.bootstrap_ci(x, n_resamples=0)
     with pytest.raises(ValueError, match="n_resamples"):
         stats.probability_of_improvement(x, x, ci=True, n_resamples=-5)

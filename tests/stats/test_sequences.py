@@ -310,7 +310,7 @@ def test_monotone_and_width_shrinks_like_sqrt_log_n_over_n():
         ({"level": True}, "level=True"),
         ({"method": "hoeffding"}, "method must be one of"),
         ({"truncation": 1.0}, "truncation=1.0"),
-        ({"grid": 1}, "grid must be >= 2"),
+        ({"grid": 1}, "grid must be an integer >= 2, got 1"),
         ({"axis": (0, 1)}, "axis must be one int"),
         ({"axis": 3}, "out of range"),
     ],
