@@ -110,6 +110,15 @@ class Plan:
         self.config = self._record(given["q_init"])
         self._settings = self.grid.setting_arrays()
 
+    # --- settings ---------------------------------------------------------------------
+    @property
+    def setting_arrays(self) -> dict[str, np.ndarray]:
+        """Every sweep setting's value per setting of the grid (flattened, C order):
+        ``setting_arrays[name][i]`` is setting ``i``'s ``name`` (``alpha``, ``gamma``, an
+        environment parameter, ...), as the lanes receive it
+        (:meth:`jaxgrid.grid.SweepGrid.setting_arrays`, computed once)."""
+        return self._settings
+
     # --- layout -----------------------------------------------------------------------
     @property
     def lane_unit(self) -> int:

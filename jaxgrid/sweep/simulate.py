@@ -4,7 +4,7 @@ naive peeked t-interval, by simulation through the real decision code (no traini
     python -m jaxgrid.sweep.simulate
     python -m jaxgrid.sweep.simulate --runs 5000 --halfwidth 0.05 --max-seeds 1000
 
-See :func:`jaxgrid.sweep.adaptive.simulate_coverage`.
+See :func:`jaxgrid.sweep.coverage.simulate_coverage`.
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from jaxgrid.sweep.adaptive import simulate_coverage
+from jaxgrid.sweep.coverage import simulate_coverage
 
 
 def main(argv: list[str] | None = None) -> int:
