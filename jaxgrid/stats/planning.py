@@ -306,25 +306,12 @@ def expected_seeds_cs(
     grid = check_int("grid", grid, minimum=2)
     gen = _as_generator(rng)
     a, ax = _seq_prep(pilot, axis, "pilot")
-    batch, m = a.shape[:-1], a.shape[-1]
+    batch = a.shape[:-1]
     lo_a, hi_a = _bounds(lo, hi, batch)
     z = _rescale(a, lo_a, hi_a, "pilot", ax)
     h_unit = h / (hi_a[..., 0] - lo_a[..., 0])
-    looks = np.arange(round_size, max_seeds + 1, round_size) - 1
-    used = np.empty(batch + (n_sim,))
-    reached = np.zeros(batch)
-    rows = max(1, int(chunk_bytes) // (8 * 8 * max_seeds * max(1, math.prod(batch))))
-    for s in range(0, n_sim, rows):
-        r = min(rows, n_sim - s)
-        idx = gen.integers(0, m, size=(r, max_seeds))
-        stream = z[..., idx]  # batch + (r, max_seeds)
-        one = np.zeros(batch + (1, 1))
-        lw, up = _cs_last(stream, one, one + 1.0, 1.0 - level, method, c, grid,
-                          chunk_bytes)
-        narrow = ((up - lw) / 2.0)[..., looks] <= h_unit[..., None, None]
-        first = np.argmax(narrow, axis=-1)
-        used[..., s : s + r] = np.where(narrow.any(axis=-1), (first + 1) * round_size, max_seeds)
-        reached += narrow.any(axis=-1).sum(axis=-1)
+    used, reached = _simulate_rule(z, h_unit, gen, 1.0 - level, method, c, grid, chunk_bytes,
+                                   round_size, max_seeds, n_sim)
     mean = used.mean(axis=-1)
     sem = used.std(axis=-1, ddof=1) / math.sqrt(n_sim) if n_sim > 1 else np.zeros(batch)
     return ExpectedSeeds(
@@ -334,3 +321,28 @@ def expected_seeds_cs(
         _scalar(np.quantile(used, 0.9, axis=-1)),
         _scalar(reached / n_sim),
     )
+
+
+def _simulate_rule(z: np.ndarray, h_unit: np.ndarray, gen: np.random.Generator, alpha: float,
+                   method: str, c: float, grid: int, chunk_bytes: int, round_size: int,
+                   max_seeds: int, n_sim: int) -> tuple[np.ndarray, np.ndarray]:
+    """Seeds used by each of ``n_sim`` runs of the rule on streams resampled from the pilot
+    ``z`` (on [0, 1], sample axis last), ``batch + (n_sim,)``, and the number of runs per
+    setting that reached ``h_unit``.  The runs go in chunks of rows within ``chunk_bytes``,
+    their resampling indices drawn from ``gen`` chunk after chunk, in order."""
+    batch, m = z.shape[:-1], z.shape[-1]
+    looks = np.arange(round_size, max_seeds + 1, round_size) - 1
+    used = np.empty(batch + (n_sim,))
+    reached = np.zeros(batch)
+    rows = max(1, int(chunk_bytes) // (8 * 8 * max_seeds * max(1, math.prod(batch))))
+    for s in range(0, n_sim, rows):
+        r = min(rows, n_sim - s)
+        idx = gen.integers(0, m, size=(r, max_seeds))
+        stream = z[..., idx]  # batch + (r, max_seeds)
+        one = np.zeros(batch + (1, 1))
+        lw, up = _cs_last(stream, one, one + 1.0, alpha, method, c, grid, chunk_bytes)
+        narrow = ((up - lw) / 2.0)[..., looks] <= h_unit[..., None, None]
+        first = np.argmax(narrow, axis=-1)
+        used[..., s : s + r] = np.where(narrow.any(axis=-1), (first + 1) * round_size, max_seeds)
+        reached += narrow.any(axis=-1).sum(axis=-1)
+    return used, reached
