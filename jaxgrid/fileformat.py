@@ -20,6 +20,7 @@ import jax
 import numpy as np
 
 from jaxgrid._version import __version__
+from jaxgrid.report.data import SweepHeader
 from jaxgrid.util import coord_array, require_extra
 
 if TYPE_CHECKING:
@@ -207,25 +208,17 @@ def check_result_attrs(ds, path: Path) -> None:
 
 
 @dataclasses.dataclass(frozen=True)
-class ResultHeader:
-    """Everything of a result but its arrays: what a streamed writer or reader needs first."""
+class ResultHeader(SweepHeader):
+    """Everything of a result but its arrays: what a streamed writer or reader needs first.
 
-    axes: tuple[str, ...]
-    coords: dict[str, list[Any]]
-    config: dict[str, Any]
-    n_seeds: int
-    n_episodes: int
+    The :class:`~jaxgrid.report.data.SweepHeader` fields (``axes``, ``coords``,
+    ``config``, ``n_seeds``, ``n_episodes``; ``sweep_shape``, ``n_settings``), then the
+    table sizes ``n_states``, ``n_actions`` and the ``wall_time`` of training.
+    """
+
     n_states: int
     n_actions: int
     wall_time: float = 0.0
-
-    @property
-    def sweep_shape(self) -> tuple[int, ...]:
-        return tuple(len(self.coords[a]) for a in self.axes)
-
-    @property
-    def n_settings(self) -> int:
-        return int(np.prod(self.sweep_shape, dtype=np.int64))
 
 
 class SeedBlock(NamedTuple):

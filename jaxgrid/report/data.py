@@ -33,7 +33,7 @@ from jaxgrid.stats.curves import LearningCurve
 from jaxgrid.util import coord_array, require_extra
 from jaxgrid.validation import check_int
 
-__all__ = ["LEVEL", "ReportData", "collect", "summary_columns", "summary_frame"]
+__all__ = ["LEVEL", "ReportData", "SweepHeader", "collect", "summary_columns", "summary_frame"]
 
 #: Confidence level of every interval of a report.
 LEVEL = 0.95
@@ -45,19 +45,13 @@ SEED_BYTES = 28
 BLOCK_COPIES = 2
 
 
-@dataclasses.dataclass
-class ReportData(SweepRecord):
-    """What the report of a result shows; arrays have one row per setting (C order of
-    the sweep axes).
+@dataclasses.dataclass(frozen=True)
+class SweepHeader:
+    """The fields a sweep's records start with: its axes, their coordinates, its config,
+    and the number of seeds and episodes per setting.
 
-    ``final``: each seed's mean return over the last ``last`` episodes (float32, as
-    :meth:`jaxgrid.Result.final_return`); ``length_last`` / ``length_first``: each
-    seed's mean episode length over the last ``last`` / first ``first`` episodes
-    (float64); ``explore``: exploration actions per seed (int64); ``curve``: the mean
-    return per block of ``window`` episodes with its pointwise 95% t-band across seeds
-    (``None`` if not collected; with one seed the band is the curve); ``policy_counts``:
-    ``(setting, state, action)`` number of seeds whose final greedy action (first
-    maximum) is that action (``None`` if not collected).
+    :class:`ReportData` and the header of a result file (:class:`jaxgrid.io.ResultHeader`,
+    which adds the table sizes and the wall time) are both made of these, in this order.
     """
 
     axes: tuple[str, ...]
@@ -65,6 +59,32 @@ class ReportData(SweepRecord):
     config: dict[str, Any]
     n_seeds: int
     n_episodes: int
+
+    @property
+    def sweep_shape(self) -> tuple[int, ...]:
+        return tuple(len(self.coords[a]) for a in self.axes)
+
+    @property
+    def n_settings(self) -> int:
+        return int(np.prod(self.sweep_shape, dtype=np.int64))
+
+
+@dataclasses.dataclass(frozen=True)
+class ReportData(SweepHeader, SweepRecord):
+    """What the report of a result shows; arrays have one row per setting (C order of
+    the sweep axes).
+
+    The :class:`SweepHeader` fields, then ``final``: each seed's mean return over the last
+    ``last`` episodes (float32, as :meth:`jaxgrid.Result.final_return`); ``length_last`` /
+    ``length_first``: each seed's mean episode length over the last ``last`` / first
+    ``first`` episodes (float64); ``explore``: exploration actions per seed (int64);
+    ``curve``: the mean return per block of ``window`` episodes with its pointwise 95%
+    t-band across seeds (``None`` if not collected; with one seed the band is the curve);
+    ``policy_counts``: ``(setting, state, action)`` number of seeds whose final greedy
+    action (first maximum) is that action (``None`` if not collected).  Frozen, like a
+    result file's header: a report's numbers are read, never changed.
+    """
+
     last: int
     first: int
     final: np.ndarray
@@ -74,10 +94,6 @@ class ReportData(SweepRecord):
     window: int | None = None
     curve: LearningCurve | None = None
     policy_counts: np.ndarray | None = None
-
-    @property
-    def sweep_shape(self) -> tuple[int, ...]:
-        return tuple(len(self.coords[a]) for a in self.axes)
 
     def summary_frame(self):
         """:meth:`jaxgrid.Result.summary_frame`'s rows (needs pandas)."""
@@ -113,9 +129,11 @@ def collect(result: Any, last: int = 100, window: int | None = None, *, curves: 
 
 
 def _header(result: Any, last: int, window: int | None) -> dict[str, Any]:
-    return dict(axes=tuple(result.axes), coords=result.coords, config=result.config,
-                n_seeds=result.n_seeds, n_episodes=result.n_episodes, last=last,
-                first=min(100, result.n_episodes), window=window)
+    """The :class:`SweepHeader` fields of ``result``, with the report's ``last``, ``first``
+    and ``window``."""
+    head = {f.name: getattr(result, f.name) for f in dataclasses.fields(SweepHeader)}
+    head["axes"] = tuple(head["axes"])
+    return dict(head, last=last, first=min(100, result.n_episodes), window=window)
 
 
 def seed_summaries(arrays: dict[str, np.ndarray], last: int, first: int) -> dict[str, np.ndarray]:
