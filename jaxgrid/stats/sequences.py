@@ -157,10 +157,18 @@ def confidence_sequence(
        \quad \lambda^+_i(m) = \min(|\dot\lambda_i|, c/m),\
        \lambda^-_i(m) = \min(|\dot\lambda_i|, c/(1-m)),
 
-    with :math:`\dot\lambda_i` the untruncated :math:`\lambda_i` above; it is tighter than
-    the EB sequence, computed over ``grid + 1`` equally spaced candidates in ``[lo, hi]``
-    (each bound is the grid point just outside the set, so the grid only widens it;
+    with :math:`\dot\lambda_i` the untruncated :math:`\lambda_i` above, computed over
+    ``grid + 1`` equally spaced candidates in ``[lo, hi]`` (each bound is the grid point
+    just outside the set, so the grid only widens it, by at most one step at each end;
     memory and time grow like ``n * grid`` per sequence, in chunks of ``chunk_bytes``).
+
+    Neither sequence is the narrower at every n.  On Bernoulli(1/2) observations, with
+    the defaults (level 0.95, ``truncation=0.5``, ``grid=1000``; 1000 streams), the betting
+    sequence is the narrower in all 1000 streams at n = 10 (mean half-widths 0.355 and
+    0.499 for EB) and in 994 at n = 100, the EB sequence in most streams from n of about
+    330 on (the mean half-widths cross at n = 375) and in 955 at n = 1000 (0.0613 and
+    0.0634 for betting; with ``grid=10000`` betting is still the wider), so betting pays
+    for few seeds, the closed form for many.
 
     Both are intersected over time (``lower`` is a running maximum, ``upper`` a running
     minimum), which keeps the guarantee.  If the intersection becomes empty (an event of

@@ -296,6 +296,34 @@ def test_monotone_and_width_shrinks_like_sqrt_log_n_over_n():
     assert c.lo <= 0.25 <= c.hi and c.hi - c.lo < 0.01
 
 
+def test_betting_is_the_narrower_for_few_observations_and_eb_for_many():
+    """The claim of confidence_sequence's docstring: on Bernoulli(1/2) observations, with
+    the defaults, the betting sequence is the narrower at n = 10 and n = 100, the EB
+    sequence at n = 1000, each in most of 32 streams.
+
+    Per-stream rates measured on 1000 other streams (seed 20261225): betting narrower in
+    1000/1000 at n = 10 and 994/1000 at n = 100, EB narrower in 955/1000 at n = 1000;
+    at the lower ends of their 99.9% intervals (0.992, 0.981, 0.929) the counts needed
+    (binom.ppf(1e-6 / 3, 32, p): 27, 25 and 20 of 32) are missed with probability
+    <= 1e-6 / 3 each (1.4e-7, 1.2e-7, 1.1e-7: 3.6e-7 in all).  Were the claim false at
+    n = 1000 (EB the narrower in at most half the streams), 20 of 32 would be reached
+    with probability < 0.11.
+    """
+    r, checks = 32, 3
+    x = (np.random.default_rng(7).random((r, 1000)) < 0.5).astype(float)
+    eb = stats.confidence_sequence(x, 0, 1)
+    bet = stats.confidence_sequence(x, 0, 1, method="betting")
+    half_eb, half_bet = (eb.upper - eb.lower) / 2, (bet.upper - bet.lower) / 2
+    for n, measured, betting_narrower in ((10, 1000, True), (100, 994, True),
+                                          (1000, 955, False)):
+        p = sst.beta.ppf(0.0005, measured, 1000 - measured + 1)
+        need = int(sst.binom.ppf(budget.ALPHA / checks, r, p))
+        assert sst.binom.cdf(need - 1, r, p) <= budget.ALPHA / checks and need > r / 2
+        narrower = half_bet[:, n - 1] < half_eb[:, n - 1]
+        count = int(narrower.sum() if betting_narrower else (~narrower).sum())
+        assert count >= need, (n, count, need)
+
+
 # --------------------------------------------------------------------------------------
 # validation
 # --------------------------------------------------------------------------------------
