@@ -22,6 +22,7 @@ import numpy as np
 from jaxgrid._version import __version__
 from jaxgrid.report.data import SweepHeader
 from jaxgrid.util import coord_array, require_extra
+from jaxgrid.validation import check_int
 
 if TYPE_CHECKING:
     from jaxgrid.result import Result
@@ -287,9 +288,7 @@ def to_dataframe(result: Result, what: str = "returns", last: int = 100,
             f"what must be one of {sorted(per_episode | per_seed)}, got {what!r}"
         )
     if what == "final":
-        if last < 1:
-            raise ValueError(f"last must be a positive integer, got {last}")
-        values = result.final_return(last)
+        values = result.final_return(check_int("last", last, minimum=1))
     else:
         values = getattr(result, what)
         if values is None:
