@@ -141,6 +141,31 @@ def test_validation_before_any_training(monkeypatch, kwargs, match):
         run_adaptive(env, **kw)
 
 
+def test_bounds_are_normalised_to_one_row_per_setting():
+    """Given bounds become ``[K, 2]``: one pair repeated, or one pair per setting, each
+    checked finite with lo < hi (the row named); a run with the same pair per setting
+    is the run with the pair."""
+    from jaxgrid.sweep.bounds import per_setting_bounds
+
+    np.testing.assert_array_equal(per_setting_bounds((0, 1), 3), [[0.0, 1.0]] * 3)
+    rows = [[0.0, 1.0], [-1.0, 2.0]]
+    np.testing.assert_array_equal(per_setting_bounds(rows, 2), rows)
+    with pytest.raises(ValueError, match=r"bounds must be a pair \(lo, hi\) of numbers or one "
+                                         r"pair per setting \(\[3, 2\]\), got bounds=\[0, 1, 2\]"):
+        per_setting_bounds([0, 1, 2], 3)
+    with pytest.raises(ValueError, match="bounds must be a pair"):
+        per_setting_bounds("ab", 2)
+    with pytest.raises(ValueError, match=r"finite with lo < hi, got bounds=.* \(setting 1\)"):
+        per_setting_bounds([[0.0, 1.0], [2.0, 2.0]], 2)
+    with pytest.raises(ValueError, match=r"finite with lo < hi, got bounds=\(0.0, nan\)"):
+        per_setting_bounds((0.0, float("nan")), 2)
+    pair = run_adaptive("stochastic", decide="best", max_seeds=16, bounds=(-1.0, 1.0), **GRID)
+    per = run_adaptive("stochastic", decide="best", max_seeds=16,
+                       bounds=[[-1.0, 1.0], [-1.0, 1.0]], **GRID)
+    assert per.history == pair.history and per.guarantee == pair.guarantee
+    np.testing.assert_array_equal(per.bounds, pair.bounds)
+
+
 def test_given_bounds_violated_names_the_seed():
     with pytest.raises(ValueError, match=r"seed 0 of setting p_success=0.6 has statistic .*"
                                          r"outside the bounds \[0.0, 0.5\]"):
