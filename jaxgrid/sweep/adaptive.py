@@ -299,6 +299,7 @@ def run_adaptive(
 
 
 def _check_choices(method: Any, statistic: Any) -> None:
+    """``method`` one of :data:`METHODS`, ``statistic`` one of :data:`STATISTICS`."""
     if method not in METHODS:
         raise ValueError(f"method must be 'eb' or 'betting', got method={method!r}")
     if statistic not in STATISTICS:
