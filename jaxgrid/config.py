@@ -46,6 +46,9 @@ class Setting:
     cli: str | None = None  # flag; default "--" + name with dashes; "" = none
     cli_type: type = str  # how one comma-separated item is read
     aliases: tuple[str, ...] = ()  # other TOML keys for it
+    #: the help of its flag where the command line differs from ``train()`` (another
+    #: default, values it cannot take); ``None``: ``help``
+    cli_help: str | None = None
 
     @property
     def flag(self) -> str:
@@ -86,11 +89,13 @@ def _optional_positive_int(label: str, v: Any) -> int | None:
 #: this order, then ``env_params`` keys, then the learner's hyperparameters).
 SETTINGS: tuple[Setting, ...] = (
     Setting("algo", "q_learning", "learner (a registered name, see jaxgrid.learners)"),
-    Setting("alpha", 0.1, "step size(s) in (0, 1]; for softmax learners the policy's",
-            SWEEP, _alpha, cli_type=float),
+    Setting("alpha", 0.1, "step size(s) in (0, 1]; for softmax-policy learners, that of the "
+            "policy (their value estimate has its own)", SWEEP, _alpha, cli_type=float),
     Setting("gamma", 0.99, "discount(s) in [0, 1]", SWEEP, _gamma, cli_type=float),
     Setting("epsilon", 0.1, "epsilon value(s) or schedule(s): 0.1, linear:START:END:EPISODES,"
-            " exp:START:RATE[:FLOOR], a per-episode array", SWEEP),
+            " exp:START:RATE[:FLOOR], a per-episode array", SWEEP,
+            cli_help="epsilon value(s) or schedule(s): 0.1, linear:START:END:EPISODES, "
+            "exp:START:RATE[:FLOOR]"),
     Setting("n_episodes", 1000, "episodes per seed", STATIC, _positive_int, "--episodes", int,
             ("episodes",)),
     Setting("max_steps", 100, "step limit per episode (truncation)", STATIC, _positive_int,
@@ -100,12 +105,13 @@ SETTINGS: tuple[Setting, ...] = (
     Setting("seed", 0, "root random seed", STATIC, _nonneg_int, cli_type=int),
     Setting("env_params", None, "environment parameters {name: value or list of values}",
             SWEEP, cli="", aliases=("params", "env_param")),
-    Setting("first_seed", 0, "index of the first seed (seeds first_seed .. +n_seeds-1)",
+    Setting("first_seed", 0, "index of the first seed (seeds first_seed .. first_seed + "
+            "n_seeds - 1)",
             STATIC, _nonneg_int, cli_type=int),
     Setting("tie_break", "first", "greedy ties: first (np.argmax, the tutorial's) or random",
             STATIC, _tie_break),
     Setting("q_init", 0.0, "initial value of every table entry, or an array of tables",
-            STATIC, cli_type=float),
+            STATIC, cli_type=float, cli_help="initial value of every table entry"),
     Setting("discounted", False, "also record each episode's discounted return", STATIC,
             _bool, cli_type=bool),
     Setting("learn", True, "update the tables (False: run the q_init tables frozen)",
@@ -114,7 +120,8 @@ SETTINGS: tuple[Setting, ...] = (
             RUN, cli=""),
     Setting("chunk_seeds", None, "lanes per compiled call (train) or seeds per chunk "
             "(sweep); default from memory_budget", RUN, _optional_positive_int, cli_type=int,
-            aliases=("chunk",)),
+            aliases=("chunk",), cli_help="seeds per chunk: each chunk trains every setting "
+            "for its seeds in one compiled call (default min(1024, --seeds))"),
     Setting("memory_budget", DEFAULT_MEMORY_BUDGET, "bytes one compiled call may hold on "
             "the device", RUN, _positive_int, cli=""),
     Setting("progress", None, "progress bar over compiled calls (default: when there are "

@@ -36,22 +36,25 @@ FLOORS: list[tuple[str, tuple[str, ...]]] = [
     ("store", ("jaxgrid.fileformat", "jaxgrid.result", "jaxgrid.lazy", "jaxgrid.io")),
     ("engine and training", ("jaxgrid.engine", "jaxgrid.training")),
     ("scores", ("jaxgrid.scores",)),
-    # cli_adaptive: the adaptive sweeps' part of the command line, beside cli
-    ("sweep, cli, launch", ("jaxgrid.sweep", "jaxgrid.cli", "jaxgrid.cli_adaptive",
-                            "jaxgrid.launch", "jaxgrid")),
+    # cli: a package, one module per subcommand
+    ("sweep, cli, launch", ("jaxgrid.sweep", "jaxgrid.cli", "jaxgrid.launch", "jaxgrid")),
 ]
 
 #: Imports of jaxgrid modules inside functions, each with its reason. Any other
 #: function-level import of a jaxgrid module fails :func:`test_function_level_imports`.
 ALLOWED_FUNCTION_IMPORTS: dict[tuple[str, str], str] = {
-    ("jaxgrid.cli", "jaxgrid.sweep"): "lazy subcommand load (sweep / merge / report)",
-    ("jaxgrid.cli", "jaxgrid.io"): "lazy subcommand load (report)",
-    ("jaxgrid.cli", "jaxgrid.report.data"): "lazy subcommand load (report)",
-    ("jaxgrid.cli", "jaxgrid.report.figures"): "lazy subcommand load (report)",
-    ("jaxgrid.cli", "jaxgrid.report.reference"): "lazy subcommand load (report)",
-    ("jaxgrid.cli", "jaxgrid.report.tables"): "lazy subcommand load (report)",
-    ("jaxgrid.cli", "jaxgrid.cli_adaptive"):
-        "lazy subcommand load (the adaptive flags of sweep / report, plan-seeds)",
+    ("jaxgrid.cli.sweep", "jaxgrid.sweep"): "lazy subcommand load (sweep)",
+    ("jaxgrid.cli.sweep", "jaxgrid.cli.adaptive"): "lazy subcommand load (adaptive sweep)",
+    ("jaxgrid.cli.merge", "jaxgrid.sweep"): "lazy subcommand load (merge)",
+    ("jaxgrid.cli.report", "jaxgrid.sweep"): "lazy subcommand load (report)",
+    ("jaxgrid.cli.report", "jaxgrid.io"): "lazy subcommand load (report)",
+    ("jaxgrid.cli.report", "jaxgrid.report.data"): "lazy subcommand load (report)",
+    ("jaxgrid.cli.report", "jaxgrid.report.figures"): "lazy subcommand load (report)",
+    ("jaxgrid.cli.report", "jaxgrid.report.reference"): "lazy subcommand load (report)",
+    ("jaxgrid.cli.report", "jaxgrid.report.tables"): "lazy subcommand load (report)",
+    ("jaxgrid.cli.report", "jaxgrid.cli.adaptive"):
+        "lazy subcommand load (report of an adaptive run, or a rule replayed)",
+    ("jaxgrid.cli.plan_seeds", "jaxgrid.cli.adaptive"): "lazy subcommand load (plan-seeds)",
 }
 
 #: Import cycles that remain, each as its sorted module list, with its reason (none: the
@@ -65,12 +68,13 @@ KNOWN_UPWARD: dict[tuple[str, str], str] = {}
 
 #: Function-level import statements of jaxgrid modules when the floors were first
 #: declared (result.py 11, report/data.py 9, report/reference.py 6, lazy.py 5, scores.py 5,
-#: report/tables.py 5, config.py 4, io.py 4, cli.py 4, ...), and now (cli.py 8: 4 of
-#: them load cli_adaptive, the adaptive sweeps' subcommands). The adaptive sweeps had
-#: brought the count from 6 to 31 (cli_adaptive.py 11, report/adaptive.py 5,
-#: sweep/adaptive.py 5, cli.py 4); all but cli.py's 4 are now at the top of their modules.
+#: report/tables.py 5, config.py 4, io.py 4, cli.py 4, ...), and now (the cli package's
+#: subcommands 7: report 3, sweep 2, merge 1, plan_seeds 1, each loading what it runs).
+#: The adaptive sweeps had brought the count from 6 to 31 (cli_adaptive.py 11,
+#: report/adaptive.py 5, sweep/adaptive.py 5, cli.py 4); all but the command line's are
+#: now at the top of their modules.
 FUNCTION_IMPORTS_BEFORE = 61
-FUNCTION_IMPORTS_NOW = 8
+FUNCTION_IMPORTS_NOW = 7
 
 #: The solvers' modules, each with the solvers' modules it may import: the backends never
 #: import each other and the NumPy backend imports no JAX.

@@ -1,6 +1,7 @@
-"""Command-line parts of adaptive sweeps: ``jaxgrid sweep --until-halfwidth/--decide``,
-``jaxgrid plan-seeds``, and ``jaxgrid report`` of an adaptive run (used by
-:mod:`jaxgrid.cli`)."""
+"""The adaptive sweeps' part of the command line that runs them: ``jaxgrid sweep`` with a
+stopping rule, ``jaxgrid plan-seeds`` and ``jaxgrid report`` of an adaptive run or with a
+rule to replay. Loaded by the commands that run it (its flags are
+:mod:`jaxgrid.cli.adaptive_flags`)."""
 
 from __future__ import annotations
 
@@ -12,6 +13,7 @@ from typing import Any
 import numpy as np
 
 from jaxgrid import io, stats
+from jaxgrid.cli.adaptive_flags import parse_bounds, wants_replay
 from jaxgrid.report.adaptive import adaptive_table
 from jaxgrid.sweep.adaptive import (
     STATE,
@@ -22,60 +24,6 @@ from jaxgrid.sweep.adaptive import (
     seed_statistics,
 )
 from jaxgrid.training import Plan
-
-PLAN_HELP = """\
-From a pilot sweep (a folder or result file of `jaxgrid sweep`), the seeds each setting
-needs: the fixed-n design (Student-t half-width, or Welch's t-test power to detect a
-difference D from the best setting, as in Colas et al. 2018) and the expected seeds of
-the adaptive rule (`jaxgrid sweep --until-halfwidth H`, anytime-valid), by resampling.
-
-  jaxgrid plan-seeds runs/pilot --halfwidth 0.02
-  jaxgrid plan-seeds runs/pilot --delta 0.05 --power 0.8
-"""
-
-
-def _add_rule(group: argparse._ArgumentGroup, what: str) -> None:
-    """The stopping rule's flags (one of them), in ``jaxgrid sweep`` and ``jaxgrid report``."""
-    rule = group.add_mutually_exclusive_group()
-    rule.add_argument("--until-halfwidth", type=float, metavar="H",
-                      help=f"{what} until every setting's interval is narrower than +/-H")
-    rule.add_argument("--decide", choices=("best", "ranking"),
-                      help=f"{what} until the best setting (or the full order) is decided")
-
-
-def add_sweep_arguments(s: argparse.ArgumentParser) -> None:
-    """The adaptive flags of ``jaxgrid sweep``."""
-    a = s.add_argument_group(
-        "adaptive sweep (seeds in rounds until decided; anytime-valid confidence sequences)")
-    _add_rule(a, "add seeds")
-    a.add_argument("--max-seeds", type=int, metavar="N", help="budget of seeds per setting")
-    a.add_argument("--round-seeds", type=int, metavar="N", help="seeds per round")
-    a.add_argument("--confidence", type=float, default=0.95, metavar="C",
-                   help="confidence of the guarantee (default 0.95)")
-    a.add_argument("--last", type=int, metavar="N",
-                   help="episodes averaged per seed (default min(100, episodes))")
-    a.add_argument("--bounds", metavar="LO,HI",
-                   help="range of a seed's statistic (default: from the environment)")
-    a.add_argument("--statistic", choices=("final_return", "greedy_value"),
-                   default="final_return",
-                   help="a seed's statistic: its mean return over the last episodes "
-                        "(default) or its greedy policy's exact value (exact models only)")
-
-
-def is_adaptive(args: argparse.Namespace) -> bool:
-    return (getattr(args, "until_halfwidth", None) is not None
-            or getattr(args, "decide", None) is not None
-            or getattr(args, "max_seeds", None) is not None)
-
-
-def _bounds(text: str | None) -> tuple[float, float] | None:
-    if text is None:
-        return None
-    try:
-        lo, hi = (float(v) for v in text.split(","))
-    except ValueError:
-        raise ValueError(f"--bounds must look like LO,HI (two numbers), got {text!r}") from None
-    return lo, hi
 
 
 def cmd_sweep(args: argparse.Namespace, kwargs: dict[str, Any], joined: Any) -> int:
@@ -103,34 +51,11 @@ def cmd_sweep(args: argparse.Namespace, kwargs: dict[str, Any], joined: Any) -> 
     result = run_adaptive(
         kwargs.pop("env"), out, until_halfwidth=args.until_halfwidth, decide=args.decide,
         max_seeds=args.max_seeds, round_seeds=args.round_seeds, level=args.confidence,
-        last=last, bounds=_bounds(args.bounds), statistic=args.statistic,
+        last=last, bounds=parse_bounds(args.bounds), statistic=args.statistic,
         progress=not args.no_progress, **kwargs)
     print(adaptive_table(result))
     print(f"wrote {Path(out) / STATE}")
     return 0
-
-
-def add_plan_parser(sub: Any) -> None:
-    """The ``jaxgrid plan-seeds`` command."""
-    p = sub.add_parser("plan-seeds", help="seeds needed per setting, from a pilot sweep",
-                       description=PLAN_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("dir", metavar="DIR", help="pilot sweep folder or result file")
-    target = p.add_mutually_exclusive_group(required=True)
-    target.add_argument("--halfwidth", type=float, metavar="H",
-                        help="target half-width of each setting's interval")
-    target.add_argument("--delta", type=float, metavar="D",
-                        help="difference from the best setting to detect")
-    p.add_argument("--power", type=float, default=0.8, help="power for --delta (default 0.8)")
-    p.add_argument("--confidence", type=float, default=0.95,
-                   help="confidence (1 - the test's level) (default 0.95)")
-    p.add_argument("--last", type=int, default=100,
-                   help="episodes averaged per seed (default 100, at most the episodes)")
-    p.add_argument("--bounds", metavar="LO,HI",
-                   help="range of a seed's statistic (default: from the environment)")
-    p.add_argument("--max-seeds", type=int, default=10_000, metavar="N",
-                   help="budget of the simulated adaptive rule (default 10000)")
-    p.add_argument("--round-seeds", type=int, default=10, metavar="N",
-                   help="seeds per round of the simulated adaptive rule (default 10)")
 
 
 def _pilot_bounds(result: Any, given: tuple[float, float] | None) -> tuple[float, float]:
@@ -214,34 +139,20 @@ def cmd_plan(args: argparse.Namespace) -> int:
     """``jaxgrid plan-seeds``: :func:`plan_table` of the pilot in ``args.dir``."""
     result = io.load(Path(args.dir))
     print(plan_table(result, halfwidth=args.halfwidth, delta=args.delta, power=args.power,
-                     level=args.confidence, last=args.last, bounds=_bounds(args.bounds),
+                     level=args.confidence, last=args.last, bounds=parse_bounds(args.bounds),
                      max_seeds=args.max_seeds, round_seeds=args.round_seeds))
     return 0
-
-
-def add_report_arguments(r: argparse.ArgumentParser) -> None:
-    """The flags of ``jaxgrid report`` that replay an adaptive rule on a fixed sweep."""
-    a = r.add_argument_group(
-        "how many seeds would have sufficed (replay an adaptive rule on a fixed-budget "
-        "sweep, its seeds in order, in rounds)")
-    _add_rule(a, "seeds")
-    a.add_argument("--round-seeds", type=int, default=10, metavar="N",
-                   help="seeds per round of the replay (default 10)")
-    a.add_argument("--confidence", type=float, default=0.95, metavar="C",
-                   help="confidence of the guarantee (default 0.95)")
-    a.add_argument("--bounds", metavar="LO,HI",
-                   help="range of a seed's statistic (default: from the environment)")
 
 
 def report_replay(args: argparse.Namespace, result: Any) -> bool:
     """With ``--until-halfwidth`` or ``--decide``: print the rule replayed on the fixed
     sweep ``result`` (:func:`~jaxgrid.sweep.adaptive.replay_adaptive`) and return True."""
-    if getattr(args, "until_halfwidth", None) is None and getattr(args, "decide", None) is None:
+    if not wants_replay(args):
         return False
     last = min(args.last, result.n_episodes)
     x = seed_statistics(result, last)
     x = x.reshape(-1, x.shape[-1])
-    lo, hi = _pilot_bounds(result, _bounds(args.bounds))
+    lo, hi = _pilot_bounds(result, parse_bounds(args.bounds))
     r = replay_adaptive(
         x, until_halfwidth=args.until_halfwidth, decide=args.decide, level=args.confidence,
         round_seeds=args.round_seeds, bounds=(lo, hi), labels=result_labels(result),

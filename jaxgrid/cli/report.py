@@ -1,0 +1,108 @@
+"""``jaxgrid report``: the statistics tables and figures of a sweep folder or result file,
+or of an adaptive run; with a stopping rule, the rule replayed on a fixed-budget sweep."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+from jaxgrid.cli import adaptive_flags
+from jaxgrid.cli.common import RAW, CLIError
+
+REPORT_EXAMPLES = """\
+examples:
+  jaxgrid report runs/stoch
+  jaxgrid report runs/stoch --last 50 --no-figures
+
+Prints, per setting, the mean final return (mean of the last LAST episodes per seed)
+with a 95% t-interval, the interquartile mean (IQM) and the mean episode length; where the
+environment has an exact model, the optimum (best expected undiscounted return within
+max_steps, by finite-horizon DP), the online gap (optimum - final return) and the greedy
+gap (optimum - exact return of each seed's greedy policy), means with 95% t-intervals.
+Writes figures into DIR/figures: learning_curves.png (mean with 95% band, the optimum
+dashed), final_performance.png (intervals per setting) and, for grid environments,
+policy.png (greedy action per state, majority over seeds).
+
+The result is read in one pass over blocks of seeds (about 64 MiB, one in memory at a
+time), keeping 28 bytes a seed and setting, and, for the greedy gap, a second pass over
+the Q-tables alone: sweeps larger than memory are reported too.
+A complete sweep folder without result.nc is merged first (chunk by chunk).
+"""
+
+
+
+def add_parser(sub: Any) -> argparse.ArgumentParser:
+    """The ``report`` subcommand."""
+    r = sub.add_parser("report", help="print statistics tables and write figures",
+                       formatter_class=RAW, epilog=REPORT_EXAMPLES,
+                       description="Summarise a finished sweep folder (or a result .nc file).")
+    r.add_argument("dir", metavar="DIR", help="sweep output folder or result file")
+    r.add_argument("--last", type=int, default=100,
+                   help="episodes averaged into the final return (default 100)")
+    r.add_argument("--window", type=int, default=None,
+                   help="episodes per point of the learning curves (default: about 100 points)")
+    r.add_argument("--no-figures", action="store_true", help="print the tables only")
+    r.add_argument("--no-progress", action="store_true", help="no progress bar")
+    adaptive_flags.add_report_arguments(r)
+    return r
+
+
+def _load_for_report(path: Path, progress: bool) -> tuple[Any, Path]:
+    """The result to report, lazily (its arrays stay on disk), and its folder."""
+    from jaxgrid import io, sweep
+
+    if path.is_file():
+        return io.load(path, lazy=True), path.parent
+    if (path / sweep.RESULT).exists():
+        return io.load(path / sweep.RESULT, lazy=True), path
+    if (path / sweep.SUMMARY).exists():
+        raise CLIError(f"{path} holds a summary-only sweep; report needs a full result "
+                       "(rerun without --summary-only)")
+    if (path / sweep.MANIFEST).exists():
+        status = sweep.sweep_status(path)
+        if status["missing"]:
+            raise CLIError(f"sweep in {path} is incomplete ({len(status['missing'])} of "
+                           f"{status['n_chunks']} chunks missing); rerun it to finish")
+        return sweep.merge(path, lazy=True, progress=progress), path
+    raise CLIError(f"{path} holds no jaxgrid result (no result.nc or manifest.json)")
+
+
+def run(args: argparse.Namespace) -> int:
+    """``jaxgrid report DIR``."""
+    from jaxgrid.report import data, figures, reference, tables
+
+    if args.last < 1:
+        raise CLIError(f"--last must be a positive integer, got {args.last}")
+    if args.window is not None and args.window < 1:
+        raise CLIError(f"--window must be a positive integer, got {args.window}")
+    progress = not args.no_progress
+    from jaxgrid.cli import adaptive
+
+    if adaptive.report_if_adaptive(Path(args.dir), figures=not args.no_figures):
+        return 0
+    result, folder = _load_for_report(Path(args.dir), progress)
+    if adaptive.report_replay(args, result):
+        return 0
+    # One streamed pass over the result's seed blocks gives the table and every figure.
+    numbers = data.collect(result, min(args.last, result.n_episodes), args.window,
+                           curves=not args.no_figures, policy=not args.no_figures,
+                           progress=progress)
+    cfg = result.config
+    print(f"{cfg.get('env')} {cfg.get('algo')}: {result.n_seeds} seeds x "
+          f"{result.n_episodes} episodes, max_steps={cfg.get('max_steps')}, "
+          f"seed={cfg.get('seed')}")
+    try:
+        ref = reference.exact_reference(result, progress=progress)
+    except reference.NoExactModel as err:
+        ref = None
+        print(f"(no exact optimum or gaps: {' '.join(str(err).split())})")
+    print(tables.result_table(numbers, reference=ref))
+    if ref is not None:
+        print(f"(optimum: the best expected undiscounted return within max_steps="
+              f"{ref.max_steps}, by finite-horizon DP;\n online gap = optimum - final return; "
+              "greedy gap = optimum - exact return of each seed's greedy policy)")
+    if not args.no_figures:
+        for p in figures.write_figures(numbers, folder / "figures", reference=ref):
+            print(f"wrote {p}")
+    return 0
