@@ -80,10 +80,10 @@ def import_module(spec: str) -> None:
     except CLIError:
         raise
     except ModuleNotFoundError as err:
-        hint = (f" (not in the current folder or on the module path; a file is given as "
-                f"--import ./{spec.replace('.', '/')}.py)"
-                if err.name is not None and (spec == err.name or spec.startswith(err.name + "."))
-                else "")
+        hint = ""
+        if err.name is not None and (spec == err.name or spec.startswith(err.name + ".")):
+            hint = " (not in the current folder or on the module path" + (
+                f"; a file elsewhere is --import PATH/{spec}.py)" if "." not in spec else ")")
         raise CLIError(f"--import {spec}: {err}{hint}") from None
     except Exception as err:  # the module's own error, as one line
         message = " ".join(str(err).split())
