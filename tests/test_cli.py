@@ -112,6 +112,7 @@ def test_a_file_registers_its_learner_for_the_flags(bare_path, capsys):
 @pytest.mark.parametrize(("name", "source", "message"), [
     ("cli_user_missing", None, "--import cli_user_missing: No module named 'cli_user_missing'"),
     ("./cli_user_missing.py", None, "--import ./cli_user_missing.py: no such file"),
+    ("./sub", None, "--import ./sub: a folder; give a .py file"),
     ("cli_user_raises", "raise RuntimeError('broken\\nconfig')",
      "--import cli_user_raises: RuntimeError: broken config"),
     ("./cli_user_raises.py", "raise RuntimeError('broken')",
@@ -121,6 +122,7 @@ def test_a_file_registers_its_learner_for_the_flags(bare_path, capsys):
      "--import cli_user_dep: No module named 'cli_user_not_there'"),
 ])
 def test_import_errors_are_one_line(bare_path, capsys, name, source, message):
+    (bare_path / "sub").mkdir()
     if source is not None:
         (bare_path / f"{name.removeprefix('./').removesuffix('.py')}.py").write_text(source)
     assert main(["sweep", "--import", name, "--out", "x"]) == 2

@@ -34,6 +34,9 @@ def _load_file(spec: str) -> None:
     """Execute the file ``spec`` as the module named by its stem (``./my_q.py``: ``my_q``),
     as ``import`` would: it is in ``sys.modules`` while it runs, and dropped if it raises."""
     path = Path(spec).expanduser().resolve()
+    if path.is_dir():
+        raise CLIError(f"--import {spec}: a folder; give a .py file, or a package by its "
+                       "module name from the folder above it")
     if not path.is_file():
         raise CLIError(f"--import {spec}: no such file")
     name = path.stem
