@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 from jaxgrid.envs.base import Environment, EnvState, TabularModel
+from jaxgrid.envs.blackjack import Blackjack
 from jaxgrid.envs.bridges import from_gymnasium, to_gymnasium
 from jaxgrid.envs.cliffwalking import CliffWalking
 from jaxgrid.envs.frozenlake import FrozenLake
+from jaxgrid.envs.maze import BlockingMaze, DynaMaze, Maze, ShortcutMaze
+from jaxgrid.envs.one_state import OneStateMDP
 from jaxgrid.envs.registry import REGISTRY, env_from_config, from_record, make
 from jaxgrid.envs.simple import SimpleGridWorld
 from jaxgrid.envs.spaces import Discrete
@@ -15,12 +18,18 @@ from jaxgrid.envs.windy import WindyGridWorld
 
 __all__ = [
     "REGISTRY",
+    "Blackjack",
+    "BlockingMaze",
     "CliffWalking",
     "Discrete",
+    "DynaMaze",
     "EnvState",
     "Environment",
     "ExplicitMDP",
     "FrozenLake",
+    "Maze",
+    "OneStateMDP",
+    "ShortcutMaze",
     "SimpleGridWorld",
     "StochasticGridWorld",
     "TabularMDP",

@@ -7,8 +7,11 @@ from collections.abc import Mapping
 from typing import Any
 
 from jaxgrid.envs.base import Environment
+from jaxgrid.envs.blackjack import Blackjack
 from jaxgrid.envs.cliffwalking import CliffWalking
 from jaxgrid.envs.frozenlake import FrozenLake
+from jaxgrid.envs.maze import BlockingMaze, DynaMaze, Maze, ShortcutMaze
+from jaxgrid.envs.one_state import OneStateMDP
 from jaxgrid.envs.simple import SimpleGridWorld
 from jaxgrid.envs.stochastic import StochasticGridWorld
 from jaxgrid.envs.tabular import ExplicitMDP
@@ -22,6 +25,12 @@ REGISTRY: dict[str, type[Environment]] = {
     "explicit": ExplicitMDP,
     "frozenlake": FrozenLake,
     "cliffwalking": CliffWalking,
+    "blackjack": Blackjack,
+    "one_state": OneStateMDP,
+    "maze": Maze,
+    "dyna_maze": DynaMaze,
+    "blocking_maze": BlockingMaze,
+    "shortcut_maze": ShortcutMaze,
 }
 
 
