@@ -191,7 +191,7 @@ class Blackjack(Environment):
             return super().initial_state(u, params)
         if self.start == "uniform":
             k = (u[0] * np.float32(1 << 24)).astype(jnp.int32)
-            return (k * N_DECISION) >> 24  # floor(200 u), exact in integers
+            return (k * 25) >> 21  # floor(200 u) = floor(25 k / 2**21), exact in int32
         d, c1, c2 = _card(u[0]), _card(u[1]), _card(u[2])
         hard, ace = c1 + c2, (c1 == 1) | (c2 == 1)
         for j in range(3, DEAL_DRAWS):  # always hit below 12
