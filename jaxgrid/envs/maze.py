@@ -2,7 +2,9 @@
 
 A map is a list of equal-length rows of ``.`` (free), ``#`` (wall), ``S`` (the start,
 exactly one), ``G`` (goal, one or more) and ``C`` (cliff). Cell ``(row, col)`` is state
-``row * cols + col``; row 0 is the top row.
+``row * cols + col``; row 0 is the top row. The book's three maps use the coordinates of
+ShangtongZhang's ``reinforcement-learning-an-introduction`` code (chapter 8), which match
+the figures.
 """
 
 from __future__ import annotations
@@ -211,8 +213,9 @@ class Maze(Environment):
 
 
 class DynaMaze(Maze):
-    """The Dyna maze of Sutton & Barto (2018), Figure 8.2 (:data:`DYNA_MAZE`): 6x9, the
-    shortest path from the start to the goal takes 14 steps."""
+    """The Dyna maze of Sutton & Barto (2018), Figure 8.2 (:data:`DYNA_MAZE`): 6x9, start
+    (2, 0), goal (0, 8), walls (1, 2), (2, 2), (3, 2), (4, 5), (0, 7), (1, 7), (2, 7) as
+    (row, column) from the top left; the shortest path takes 14 steps."""
 
     name = "dyna_maze"
 
@@ -224,9 +227,11 @@ class DynaMaze(Maze):
 
 
 class BlockingMaze(Maze):
-    """The blocking maze of Sutton & Barto (2018), Figure 8.4 (:data:`BLOCKING_MAZE`),
-    ``phase="before"`` or ``"after"`` the wall moves (the book moves it after 1000
-    steps; here each phase is its own environment)."""
+    """The blocking maze of Sutton & Barto (2018), Figure 8.4 (:data:`BLOCKING_MAZE`):
+    6x9, start (5, 3), goal (0, 8), a wall along row 3 over columns 0-7 ``phase="before"``
+    the change (shortest path 10 steps, right of the wall) and over columns 1-8
+    ``"after"`` (16 steps, on the left). The book moves the wall after 1000 steps; here
+    each phase is its own environment."""
 
     name = "blocking_maze"
 
@@ -239,9 +244,11 @@ class BlockingMaze(Maze):
 
 
 class ShortcutMaze(Maze):
-    """The shortcut maze of Sutton & Barto (2018), Figure 8.5 (:data:`SHORTCUT_MAZE`),
-    ``phase="before"`` or ``"after"`` the shortcut opens (the book opens it after 3000
-    steps; here each phase is its own environment)."""
+    """The shortcut maze of Sutton & Barto (2018), Figure 8.5 (:data:`SHORTCUT_MAZE`):
+    6x9, start (5, 3), goal (0, 8), a wall along row 3 over columns 1-8 ``phase="before"``
+    the change (shortest path 16 steps, on the left) and over columns 1-7 ``"after"``
+    (a shortcut on the right, 10 steps). The book opens it after 3000 steps; here each
+    phase is its own environment."""
 
     name = "shortcut_maze"
 

@@ -93,7 +93,9 @@ def test_optimal_policy_matches_figure_5_2():
 
     No usable ace: stick on 17 or more against every card, on 13-16 against 2-6, on 12
     against 4-6; hit otherwise. Usable ace: stick on 19 or more, on 18 against 2-8, hit
-    18 against 9 and 10, and hit 17 or less."""
+    18 against 9 and 10, and hit 17 or less. Soft 18 against an ace (the exact optimum
+    hits) is left out: the book's figure has a notch in that column that it notes is
+    not in Thorp's basic strategy."""
     m = ENV.model()
     V, _, pol = value_iteration(m.P, m.R, m.terminal, 1.0)
 
