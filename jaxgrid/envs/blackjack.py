@@ -92,6 +92,16 @@ def decode(s: int) -> tuple[int, int, bool]:
     return 12 + (s % 100) // 10, s % 10 + 1, s >= 100
 
 
+def decision_grid(x: Any) -> np.ndarray:
+    """Values (or actions) of the 200 decision states as the book's grids:
+    ``x[..., :200]`` reshaped to ``[..., 2, 10, 10]``, indexed ``[usable_ace, player_sum -
+    12, dealer_showing - 1]`` (the panels of Figures 5.1 and 5.2)."""
+    x = np.asarray(x)
+    if x.shape[-1:] != (N_STATES,):
+        raise ValueError(f"x must have a last axis of {N_STATES} states, got shape {x.shape}")
+    return x[..., :N_DECISION].reshape(*x.shape[:-1], 2, 10, 10)
+
+
 @cache
 def _player_dealt(hard: int, ace: bool) -> tuple[tuple[int, bool, float], ...]:
     """``(sum, usable, probability)`` of the player's hand after hitting from ``(hard,

@@ -113,6 +113,9 @@ def test_optimal_policy_matches_figure_5_2():
         for total in range(12, 18):
             assert act(total, d, True) == "H", (total, d)
     assert [act(18, d, True) for d in range(2, 11)] == ["S"] * 7 + ["H"] * 2
+    grid = bj.decision_grid(pol)  # [usable, sum - 12, dealer - 1], the figure's panels
+    assert grid[0, 0].tolist() == [1, 1, 1, 0, 0, 0, 1, 1, 1, 1]  # hard 12: hit vs A, 2, 3
+    assert grid[1, 6].tolist() == [1, 0, 0, 0, 0, 0, 0, 0, 1, 1]  # soft 18
     # the optimum is at least as good as the target policy everywhere
     Vpi = policy_evaluation(m.P, m.R, m.terminal, ENV.stick_policy(20), 1.0)
     assert np.all(V - Vpi >= -1e-12)
@@ -231,3 +234,5 @@ def test_bad_input_fails_fast():
         ENV.stick_policy(23)
     with pytest.raises(ValueError, match="player_sum must be in 12..21"):
         bj.state_index(11, 2, False)
+    with pytest.raises(ValueError, match="x must have a last axis of 213 states"):
+        bj.decision_grid(np.zeros(200))
