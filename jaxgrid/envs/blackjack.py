@@ -247,7 +247,7 @@ class Blackjack(Environment):
         dealer = _value(dhard, dace)
         stick = jnp.where((dealer > 21) | (dealer < total), WIN,
                           jnp.where(dealer == total, DRAW, LOSE))
-        hole = _card(u[0])  # the dealer's face-down card
+        hole = _card(u[0])  # the face-down card (hit and stick are exclusive: u[0] serves both)
         dealer_natural = ((d == 1) & (hole == 10)) | ((d == 10) & (hole == 1))
         s2 = jnp.where(a == HIT, hit, stick)
         s2 = jnp.where(natural, jnp.where(dealer_natural, DRAW, WIN), s2)
