@@ -211,42 +211,23 @@ def initialize(
     """
     if is_initialized():
         return _info()
-    given = {"coordinator_address": coordinator_address, "num_processes": num_processes,
-             "process_id": process_id}
-    explicit = {k for k, v in given.items() if v is not None}
-    if explicit and len(explicit) != 3:
-        missing = ", ".join(k for k in given if k not in explicit)
-        raise ValueError(f"give all of coordinator_address, num_processes and process_id, "
-                         f"or none of them (cluster detection); missing: {missing}")
     initialization_timeout = check_int("initialization_timeout", initialization_timeout,
                                        minimum=1)
     heartbeat_timeout = check_int("heartbeat_timeout", heartbeat_timeout, minimum=1)
     if local_device_count is not None:
         local_device_count = check_int("local_device_count", local_device_count, minimum=1)
-    kwargs: dict[str, Any] = {}
-    host = port = None
-    if explicit:
-        host, port = parse_address(coordinator_address)
-        num_processes = check_int("num_processes", num_processes, minimum=1)
-        process_id = check_int("process_id", process_id, minimum=0)
-        if process_id >= num_processes:
-            raise ValueError(f"process_id must be in [0, {num_processes}) (num_processes="
-                             f"{num_processes}), got {process_id}")
-        if coordinator_bind_address is None and _is_loopback(host):
-            coordinator_bind_address = coordinator_address
-        kwargs.update(given)
-    if coordinator_bind_address is not None:
-        parse_address(coordinator_bind_address)
-        kwargs["coordinator_bind_address"] = coordinator_bind_address
+    kwargs = _coordinator_kwargs(coordinator_address, num_processes, process_id,
+                                 coordinator_bind_address)
+    explicit = "coordinator_address" in kwargs
     if cluster_detection_method is not None:
         kwargs["cluster_detection_method"] = cluster_detection_method
     if _backend_started():
         raise RuntimeError("jaxgrid.distributed.initialize must run before any JAX "
                            "computation in the process (JAX's backend has started already)")
     _configure_cpu(local_device_count)
-    if explicit and process_id != 0:
-        _wait_for_coordinator(host, port, initialization_timeout,
-                              f"process {process_id} of {num_processes}")
+    if explicit and kwargs["process_id"] != 0:
+        _wait_for_coordinator(*parse_address(coordinator_address), initialization_timeout,
+                              f"process {kwargs['process_id']} of {kwargs['num_processes']}")
     import jax
 
     try:
@@ -263,6 +244,37 @@ def initialize(
                          ) from None
     return _info()
 
+
+
+def _coordinator_kwargs(coordinator_address: str | None, num_processes: int | None,
+                        process_id: int | None,
+                        coordinator_bind_address: str | None) -> dict[str, Any]:
+    """``jax.distributed.initialize``'s coordinator arguments, validated: all three of
+    address, count and id, or none (cluster detection); the bind address defaults to a
+    loopback coordinator's own address (see :func:`initialize`)."""
+    given = {"coordinator_address": coordinator_address, "num_processes": num_processes,
+             "process_id": process_id}
+    explicit = {k for k, v in given.items() if v is not None}
+    if explicit and len(explicit) != 3:
+        missing = ", ".join(k for k in given if k not in explicit)
+        raise ValueError(f"give all of coordinator_address, num_processes and process_id, "
+                         f"or none of them (cluster detection); missing: {missing}")
+    kwargs: dict[str, Any] = {}
+    if explicit:
+        host, _ = parse_address(coordinator_address)
+        num_processes = check_int("num_processes", num_processes, minimum=1)
+        process_id = check_int("process_id", process_id, minimum=0)
+        if process_id >= num_processes:
+            raise ValueError(f"process_id must be in [0, {num_processes}) (num_processes="
+                             f"{num_processes}), got {process_id}")
+        if coordinator_bind_address is None and _is_loopback(host):
+            coordinator_bind_address = coordinator_address
+        kwargs.update(coordinator_address=coordinator_address, num_processes=num_processes,
+                      process_id=process_id)
+    if coordinator_bind_address is not None:
+        parse_address(coordinator_bind_address)
+        kwargs["coordinator_bind_address"] = coordinator_bind_address
+    return kwargs
 
 def _configure_cpu(local_device_count: int | None) -> None:
     """XLA:CPU settings for collectives across processes, set before the backend starts."""

@@ -5,12 +5,13 @@ from __future__ import annotations
 from jaxgrid.envs.base import Environment, EnvState, TabularModel
 from jaxgrid.envs.bridges import from_gymnasium, to_gymnasium
 from jaxgrid.envs.cliffwalking import CliffWalking
+from jaxgrid.envs.explicit import ExplicitMDP
 from jaxgrid.envs.frozenlake import FrozenLake
 from jaxgrid.envs.registry import REGISTRY, env_from_config, from_record, make
 from jaxgrid.envs.simple import SimpleGridWorld
 from jaxgrid.envs.spaces import Discrete
 from jaxgrid.envs.stochastic import StochasticGridWorld
-from jaxgrid.envs.tabular import ExplicitMDP, TabularMDP
+from jaxgrid.envs.tabular import TabularMDP
 from jaxgrid.envs.windy import WindyGridWorld
 
 __all__ = [

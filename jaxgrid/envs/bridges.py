@@ -16,8 +16,9 @@ import jax
 import numpy as np
 
 from jaxgrid.envs.base import Environment
+from jaxgrid.envs.outcomes import SUM_ATOL
 from jaxgrid.envs.registry import make
-from jaxgrid.envs.tabular import SUM_ATOL, TabularMDP
+from jaxgrid.envs.tabular import TabularMDP
 from jaxgrid.validation import check_int
 
 # --------------------------------------------------------------------------------------

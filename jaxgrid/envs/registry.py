@@ -8,10 +8,10 @@ from typing import Any
 
 from jaxgrid.envs.base import Environment
 from jaxgrid.envs.cliffwalking import CliffWalking
+from jaxgrid.envs.explicit import ExplicitMDP
 from jaxgrid.envs.frozenlake import FrozenLake
 from jaxgrid.envs.simple import SimpleGridWorld
 from jaxgrid.envs.stochastic import StochasticGridWorld
-from jaxgrid.envs.tabular import ExplicitMDP
 from jaxgrid.envs.windy import WindyGridWorld
 from jaxgrid.validation import check_choice
 

@@ -1,16 +1,17 @@
-"""Finite MDPs given as arrays or outcome lists, and the tutorial's 3-state safe/risky MDP."""
+"""Finite MDPs given as arrays or outcome lists (:class:`TabularMDP`); outcome lists are
+read by :mod:`jaxgrid.envs.outcomes`."""
 
 from __future__ import annotations
 
 import hashlib
 from collections.abc import Mapping, Sequence
-from numbers import Integral, Real
 from typing import Any
 
 import jax.numpy as jnp
 import numpy as np
 
 from jaxgrid.envs.base import Environment, TabularModel
+from jaxgrid.envs.outcomes import SUM_ATOL, entry, expected_rewards, merge_outcomes
 from jaxgrid.validation import check_int
 
 #: Host tables of at most this many entries are read with a chain of selects (elementwise,
@@ -18,16 +19,12 @@ from jaxgrid.validation import check_int
 SELECT_MAX_ENTRIES = 64
 #: Terminal states tested one comparison each; more are read from a mask table.
 OR_MAX_TERMINALS = 16
-#: Distinct rewards one ``(s, a, s')`` may carry (the sampled step's ``event`` has 2 bits).
-MAX_EVENTS = 4
 #: Distinct rewards of all outcomes at most, for the sampled step to pay the drawn
 #: outcome's reward by its code: ``event`` is the code, read with the next state from one
 #: packed table, and the reward a choice among these few values, so that the step reads
 #: one table instead of two (more distinct rewards: ``event`` is the outcome's index and
 #: the reward one more table read).
 MAX_REWARD_CODES = 16
-#: Tolerance of the sums of probability rows and of the start distribution.
-SUM_ATOL = 1e-6
 
 
 def _index(arr: np.ndarray) -> str:
@@ -212,7 +209,7 @@ class TabularMDP(Environment):
         cdfs = [cdf[s, a, outcomes[s * A + a][0]] for s in range(S) for a in range(A)]
         self.P, self.R, self.terminal = P, R, terminal
         # The model's expected rewards: R itself, or sum_s' P R over each pair's outcomes.
-        expected = R.copy() if R.ndim == 2 else _expected(outcomes, S, A)
+        expected = R.copy() if R.ndim == 2 else expected_rewards(outcomes, S, A)
         legacy = R.ndim == 2 and np.count_nonzero(probs) == 1
         self._setup(S, A, outcomes, cdfs, terminal, probs, expected, action_glyphs, label,
                     legacy)
@@ -246,7 +243,7 @@ class TabularMDP(Environment):
         S = len(outcomes)
         if S == 0:
             raise ValueError("outcomes must list at least one state, got none")
-        rows = [_row(outcomes, s, "outcomes", S) for s in range(S)]
+        rows = [entry(outcomes, s, "outcomes", S) for s in range(S)]
         A = len(rows[0])
         if A == 0:
             raise ValueError("outcomes[0] must list at least one action, got none")
@@ -265,8 +262,8 @@ class TabularMDP(Environment):
         R = np.zeros((S, A, S))
         for s in range(S):
             for a in range(A):
-                entries = _row(rows[s], a, f"outcomes[{s}]", A)
-                out = _merge(entries, s, a, S, required=not terminal[s])
+                entries = entry(rows[s], a, f"outcomes[{s}]", A)
+                out = merge_outcomes(entries, s, a, S, required=not terminal[s])
                 nxt, ev, pr, rw = out
                 merged.append(out)
                 cdfs.append(np.cumsum(pr))
@@ -279,8 +276,8 @@ class TabularMDP(Environment):
             R[s] = 0.0
         env = cls.__new__(cls)
         env.P, env.R, env.terminal = P, R, terminal
-        env._setup(S, A, merged, cdfs, terminal, probs, _expected(merged, S, A), action_glyphs,
-                   label, False)
+        env._setup(S, A, merged, cdfs, terminal, probs, expected_rewards(merged, S, A),
+                   action_glyphs, label, False)
         return env
 
     # --- construction ------------------------------------------------------------------
@@ -473,95 +470,3 @@ class TabularMDP(Environment):
             return self.label
         return f"TabularMDP(n_states={self.n_states}, n_actions={self.n_actions})"
 
-
-def _expected(outcomes: list, S: int, A: int) -> np.ndarray:
-    """``R[s, a] = sum_j p_j r_j`` over each pair's outcome list ``(next, event, p, r)``."""
-    R = np.zeros((S, A))
-    for i, (_, _, p, r) in enumerate(outcomes):
-        R[i // A, i % A] = float(np.dot(p, r)) if len(p) else 0.0
-    return R
-
-
-def _row(table: Any, i: int, name: str, n: int) -> Any:
-    """``table[i]`` of a list or a dict keyed by ``0 .. n - 1``, with a clear error."""
-    try:
-        return table[i]
-    except (KeyError, IndexError, TypeError):
-        keys = list(table.keys()) if isinstance(table, Mapping) else None
-        extra = f" (its keys: {keys[:8]}{'...' if len(keys) > 8 else ''})" if keys else ""
-        raise ValueError(f"{name} must have an entry for every index 0..{n - 1}, "
-                         f"missing {i}{extra}") from None
-
-
-def _merge(entries: Any, s: int, a: int, S: int, required: bool):
-    """``(next, event, prob, reward)`` arrays of one pair's outcomes, merged and sorted by
-    ``(next, reward)``; events number the different rewards of one next state."""
-    where = f"outcomes[{s}][{a}]"
-    acc: dict[tuple[int, float], float] = {}
-    try:
-        items = list(entries)
-    except TypeError:
-        raise TypeError(f"{where} must be a list of (probability, next_state, reward), got "
-                        f"{entries!r}") from None
-    for j, item in enumerate(items):
-        if not isinstance(item, Sequence) or len(item) < 3:
-            raise ValueError(f"{where}[{j}] must be (probability, next_state, reward), got "
-                             f"{item!r}")
-        prob, nxt, rew = item[0], item[1], item[2]
-        if isinstance(prob, bool) or not isinstance(prob, Real) or not np.isfinite(prob) \
-                or prob < 0:
-            raise ValueError(f"{where}[{j}] probability must be a finite number >= 0, got "
-                             f"{prob!r}")
-        if isinstance(nxt, bool) or not isinstance(nxt, Integral) or not 0 <= int(nxt) < S:
-            raise ValueError(f"{where}[{j}] next state must be an integer in [0, {S - 1}], got "
-                             f"{nxt!r}")
-        if isinstance(rew, bool) or not isinstance(rew, Real) or not np.isfinite(rew):
-            raise ValueError(f"{where}[{j}] reward must be a finite number, got {rew!r}")
-        if prob > 0:
-            key = (int(nxt), float(rew))
-            acc[key] = acc.get(key, 0.0) + float(prob)
-    total = sum(float(item[0]) for item in items)
-    if not required:
-        if not acc:
-            return (np.array([s]), np.zeros(1, np.int32), np.ones(1), np.zeros(1))
-    elif abs(total - 1.0) > SUM_ATOL:
-        raise ValueError(f"the probabilities of {where} must sum to 1, got sum {total:.6g}")
-    keys = sorted(acc)
-    nxt = np.array([k[0] for k in keys], np.int64)
-    events = np.zeros(len(keys), np.int32)
-    for j in range(1, len(keys)):
-        if nxt[j] == nxt[j - 1]:
-            events[j] = events[j - 1] + 1
-            if events[j] >= MAX_EVENTS:
-                raise ValueError(
-                    f"{where} gives next state {nxt[j]} more than {MAX_EVENTS} different "
-                    "rewards; at most 4 are supported"
-                )
-    prob = np.array([acc[k] for k in keys])
-    return nxt, events, prob, np.array([k[1] for k in keys])
-
-
-class ExplicitMDP(TabularMDP):
-    """The tutorial's 3-state MDP: 0 start, 1 intermediate, 2 goal (terminal).
-
-    Action 0 "safe": 0 -> 1 (reward 1), 1 -> 2 (reward 2). Action 1 "risky": from 0,
-    reward 5 and the goal with probability 0.7, else back to 0; from 1, reward 10 and the
-    goal with probability 0.5, else back to 0. The tutorial discounts with gamma = 0.9
-    and simulates at most 20 steps; pass those to the trainer or the solvers.
-    """
-
-    name = "explicit"
-    SAFE, RISKY = 0, 1
-
-    def __init__(self) -> None:
-        P = np.zeros((3, 2, 3))
-        P[0, 0, 1] = 1.0
-        P[0, 1, 2], P[0, 1, 0] = 0.7, 0.3
-        P[1, 0, 2] = 1.0
-        P[1, 1, 2], P[1, 1, 0] = 0.5, 0.5
-        P[2, :, 2] = 1.0
-        R = np.array([[1.0, 5.0], [2.0, 10.0], [0.0, 0.0]])
-        super().__init__(P, R, terminal=[False, False, True], start=0, action_glyphs=("S", "R"))
-
-    def __repr__(self) -> str:
-        return "ExplicitMDP()"
