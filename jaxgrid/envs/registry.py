@@ -9,12 +9,12 @@ from typing import Any
 from jaxgrid.envs.base import Environment
 from jaxgrid.envs.blackjack import Blackjack
 from jaxgrid.envs.cliffwalking import CliffWalking
+from jaxgrid.envs.explicit import ExplicitMDP
 from jaxgrid.envs.frozenlake import FrozenLake
 from jaxgrid.envs.maze import BlockingMaze, DynaMaze, Maze, ShortcutMaze
 from jaxgrid.envs.one_state import OneStateMDP
 from jaxgrid.envs.simple import SimpleGridWorld
 from jaxgrid.envs.stochastic import StochasticGridWorld
-from jaxgrid.envs.tabular import ExplicitMDP
 from jaxgrid.envs.windy import WindyGridWorld
 from jaxgrid.validation import check_choice
 
