@@ -19,6 +19,7 @@ from jaxgrid.engine.step_loop import StepSpec
 from jaxgrid.engine.step_loop import run_block as run_steps
 from jaxgrid.envs import REGISTRY, Environment, make
 from jaxgrid.grid import SweepGrid, coordinate
+from jaxgrid.learners import checks
 from jaxgrid.result import Result
 from jaxgrid.validation import plural
 
@@ -97,12 +98,15 @@ class Plan:
         self.n_lanes = self.grid.n_settings * n_seeds
         self.q0_all = _initial_tables(given["q_init"], S, A, self.n_lanes)
         default = strategy.default_strategy()
+        # the loops call a checked copy of the learner: a hook that returns the wrong thing
+        # fails while tracing with the learner's and the hook's names (learners.checks)
+        hooks = checks.checked(self.learner)
         if self.learner.episodic:
-            self.spec: Any = EpisodeSpec(env, self.learner, n_episodes, max_steps,
+            self.spec: Any = EpisodeSpec(env, hooks, n_episodes, max_steps,
                                          given["tie_break"], self.learn, self.discounted,
                                          default)
         else:
-            self.spec = StepSpec(env, self.learner, n_episodes, given["tie_break"], self.learn,
+            self.spec = StepSpec(env, hooks, n_episodes, given["tie_break"], self.learn,
                                  self.discounted, default)
         self._tuned = False
         self.lane_bytes = _lane_bytes(n_episodes, S * A, self.discounted,

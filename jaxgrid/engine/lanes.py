@@ -22,6 +22,7 @@ from jax import lax
 
 from jaxgrid import rng
 from jaxgrid.layout.fusion import reads_tables
+from jaxgrid.learners.checks import HyperparamValues
 from jaxgrid.learners.protocol import Context
 from jaxgrid.rng import lane_keys
 
@@ -163,7 +164,7 @@ def context(spec: Any, x: LaneInputs, eps0: jax.Array, one: jax.Array) -> Any:
     return Context(
         n_states=env.n_states, n_actions=env.n_actions, n_lanes=x.k0.shape[0],
         start_state=env.start_state, s0=start_states(env, x, jnp.uint32(0), x.env_params),
-        hp=x.hp, q0=x.q0, k0=x.k0, k1=x.k1,
+        hp=HyperparamValues(x.hp, spec.learner.name), q0=x.q0, k0=x.k0, k1=x.k1,
         tie_break=spec.tie_break, learner_stream=rng.learner_stream(env.n_uniforms),
         one=one, eps0=eps0, select_max=spec.strategy.select_max,
         choices={h.name: h.choices for h in spec.learner.hyperparams if h.choices})

@@ -54,6 +54,13 @@ def additive_identity(T: jax.Array) -> jax.Array:
     return jnp.array(-0.0 if jnp.issubdtype(T.dtype, jnp.floating) else 0, T.dtype)
 
 
+def _what(x: Any) -> str:
+    """``x`` for an error message: its type and value, or its array shape and dtype."""
+    if hasattr(x, "shape") and hasattr(x, "dtype"):
+        return f"an array of shape {tuple(x.shape)} ({x.dtype})"
+    return f"the {type(x).__name__} {x!r:.40}"
+
+
 @dataclasses.dataclass(frozen=True)
 class Table:
     """Layout of a per-lane table of ``n`` entries in a block of ``B`` lanes.
@@ -75,7 +82,16 @@ class Table:
     layout (``T1 + T2``, ``T * 0.5``) is plain array arithmetic; per-lane values combine
     with a table through :meth:`scale`, :meth:`axpy` and :meth:`select`.
 
-    Shapes below: ``[B]`` a per-lane array, ``T`` a table of this layout.
+    Shapes below: ``[B]`` a per-lane array, ``T`` a table of this layout (its storage's
+    shape is never needed: ``[B, n]`` arrays go in through :meth:`from_lane_first` and
+    come out through :meth:`to_lane_first`). Every method checks its arguments' shapes
+    while it is traced and names the method and argument in its error.
+
+    Attributes:
+        n: the entries of each lane's table (``S * A`` for ``ctx.q_table``, entry
+            ``s * A + a``; ``S`` for ``ctx.state_table``).
+        B: the lanes of the block (``ctx.n_lanes``).
+        select_max: the largest table stored lane-minor (the run's strategy).
     """
 
     n: int
@@ -90,18 +106,55 @@ class Table:
 
     @property
     def gathers(self) -> bool:
-        """Whether :meth:`get` reads with a gather (else with selects). XLA:CPU compiles a
-        fusion that contains a gather into a loop over the lanes, one at a time, and pulls
-        the arithmetic of its index into it: a learner that computes an index (a draw
-        scaled to a count) materialises it first (``ctx.barrier``) where this is true."""
+        """Whether :meth:`get` reads with a gather, else with selects over the entries.
+
+        The CPU compiler turns a fusion that contains a gather into a loop over the lanes,
+        one at a time, and pulls the arithmetic of its index into that loop; so a learner
+        that computes an index (a draw scaled to a count) materialises it first
+        (``ctx.barrier``) where this is true.
+        """
         return self.lane_first or self.n > TAKE_SELECT_MAX_ENTRIES
 
     @property
     def stride(self) -> int:
-        """Entries stored per lane: ``n``, plus :data:`PAD_ENTRIES` (never read) for a
-        lane-first table of a multiple of :data:`PAD_EVERY_ENTRIES` entries."""
+        """The entries stored per lane, ``n`` or more.
+
+        ``n``, plus ``PAD_ENTRIES`` (16, never read) for a lane-first table of a multiple
+        of ``PAD_EVERY_ENTRIES`` (128) entries, against cache-set conflicts.
+        """
         pad = self.lane_first and self.n % PAD_EVERY_ENTRIES == 0
         return self.n + PAD_ENTRIES if pad else self.n
+
+    # --- argument checks (while tracing: static shapes only, nothing is computed) -------
+    @property
+    def _shape(self) -> tuple[int, int]:
+        return (self.B, self.stride) if self.lane_first else (self.n, self.B)
+
+    def _table(self, method: str, name: str, T: Any) -> None:
+        if not hasattr(T, "shape") or T.shape != self._shape:
+            raise ValueError(
+                f"Table.{method}: {name} must be a table of this layout ({self.n} entries "
+                f"x {self.B} lanes, stored as {self._shape}; made by full or "
+                f"from_lane_first), got {_what(T)}")
+
+    def _lanes_arg(self, method: str, name: str, x: Any, width: int | None = None) -> None:
+        want = (self.B,) if width is None else (self.B, width)
+        if hasattr(x, "shape") and x.shape == want:
+            return
+        shape = "[B]" if width is None else "[B, width]"
+        if not hasattr(x, "shape") or x.shape == ():
+            hint = (f"; for one value in every lane pass jnp.full({self.B}, value)"
+                    if width is None else "")
+            raise TypeError(f"Table.{method}: {name} must be an array {shape} = {want}, one "
+                            f"per lane (B = {self.B}), got {_what(x)}{hint}")
+        raise ValueError(f"Table.{method}: {name} must be an array {shape} = {want}, one "
+                         f"per lane (B = {self.B}), got {_what(x)}")
+
+    def _width(self, method: str, width: Any) -> None:
+        if not isinstance(width, int) or width < 1 or self.n % width:
+            raise ValueError(f"Table.{method}: width must be a Python int that divides the "
+                             f"table's {self.n} entries (the row length, e.g. ctx.n_actions), "
+                             f"got {width!r}")
 
     def _entry(self, idx: jax.Array) -> jax.Array:
         """``idx`` as the unsigned index of a single entry, masked to the bits of ``n - 1``:
@@ -129,6 +182,7 @@ class Table:
     def per_lane(self, x: jax.Array) -> jax.Array:
         """A per-lane value ``x`` ``[B]`` shaped to broadcast against a table
         (``[B, 1]`` or ``[1, B]``)."""
+        self._lanes_arg("per_lane", "x", x)
         return x[:, None] if self.lane_first else x[None]
 
     # --- whole tables -------------------------------------------------------------------
@@ -140,12 +194,14 @@ class Table:
         Returns:
             The table ``T`` holding those entries.
         """
+        self._lanes_arg("from_lane_first", "x", x, self.n)
         if not self.lane_first:
             return x.T
         return jnp.pad(x, ((0, 0), (0, self.stride - self.n))) if self.stride > self.n else x
 
     def to_lane_first(self, T: jax.Array) -> jax.Array:
         """The lane-first array ``[B, n]`` of table ``T`` (what ``values`` returns)."""
+        self._table("to_lane_first", "T", T)
         return T[:, :self.n] if self.lane_first else T.T
 
     def full(self, value: Any, dtype: Any) -> jax.Array:
@@ -155,11 +211,14 @@ class Table:
 
     def scale(self, T: jax.Array, x: jax.Array) -> jax.Array:
         """Every entry of lane ``l`` times ``x[l]``: ``T * x`` (``x`` ``[B]``)."""
+        self._table("scale", "T", T)
         return T * self.per_lane(x)
 
     def axpy(self, T: jax.Array, a: jax.Array, X: jax.Array) -> jax.Array:
         """``T + a * X`` per lane: ``T[i] + a[l] * X[i]`` for every entry ``i`` of lane
         ``l`` (``a`` ``[B]``; ``X`` a table of this layout)."""
+        self._table("axpy", "T", T)
+        self._table("axpy", "X", X)
         return T + self.per_lane(a) * X
 
     def select(self, cond: jax.Array, T: Any, other: Any) -> jax.Array:
@@ -169,6 +228,10 @@ class Table:
             cond: bool ``[B]``.
             T, other: tables of this layout, or scalars (``select(keep, E, 0.0)``).
         """
+        self._lanes_arg("select", "cond", cond)
+        for name, v in (("T", T), ("other", other)):
+            if jnp.ndim(v):
+                self._table("select", name, v)
         return jnp.where(self.per_lane(cond), T, other)
 
     # --- rows -------------------------------------------------------------------------
@@ -181,6 +244,9 @@ class Table:
         Returns:
             ``[B, width]``: lane ``l``'s row in ``out[l]``.
         """
+        self._table("row", "T", T)
+        self._lanes_arg("row", "s", s)
+        self._width("row", width)
         if self.lane_first:
             # one gather of B rows; one gather per entry ([B] each, so that the rows need no
             # transpose where the engine keeps them) ran 0.72-0.87x (AMD EPYC, Zen 3)
@@ -198,6 +264,11 @@ class Table:
 
     def fixed_row(self, T: jax.Array, s: int, width: int) -> jax.Array:
         """Row ``s`` (a Python int, the same for every lane) as ``[B, width]``."""
+        self._table("fixed_row", "T", T)
+        self._width("fixed_row", width)
+        if not isinstance(s, int) or not 0 <= s < self.n // width:
+            raise ValueError(f"Table.fixed_row: s must be a Python int in [0, "
+                             f"{self.n // width}), the row of every lane, got {s!r}")
         if self.lane_first:
             return jnp.stack([T[:, s * width + j] for j in range(width)]).T
         return jnp.stack([T[s * width + j] for j in range(width)]).T
@@ -211,6 +282,10 @@ class Table:
         Returns:
             The updated table: one pass over a small table, a loop over the lanes of a large one.
         """
+        self._table("row_add", "T", T)
+        self._lanes_arg("row_add", "s", s)
+        self._width("row_add", width)
+        self._lanes_arg("row_add", "delta", delta, width)
         if self.lane_first:
             return self._update_lanes(T, s * width, width, lambda l, old: old + delta[l][None])
         rows = jnp.arange(self.n, dtype=jnp.int32)[:, None]
@@ -229,6 +304,8 @@ class Table:
         Returns:
             ``[B]``, of ``T``'s dtype.
         """
+        self._table("get", "T", T)
+        self._lanes_arg("get", "idx", idx)
         if self.lane_first:
             return T[self._lanes(), self._entry(idx)]
         if self.n > TAKE_SELECT_MAX_ENTRIES:
@@ -241,6 +318,9 @@ class Table:
     def add(self, T: jax.Array, idx: jax.Array, delta: jax.Array) -> jax.Array:
         """``T[idx[l]] += delta[l]`` for every lane ``l`` (``idx``, ``delta`` ``[B]``);
         returns the updated table."""
+        self._table("add", "T", T)
+        self._lanes_arg("add", "idx", idx)
+        self._lanes_arg("add", "delta", delta)
         if self.lane_first:
             return self._update_lanes(T, idx, 1, lambda l, old: old + delta[l])
         # T + (delta or -0.0), not where(hit, T + delta, T): the same bits (x + -0.0 is x
@@ -260,6 +340,11 @@ class Table:
         Returns:
             The updated table.
         """
+        self._table("set", "T", T)
+        self._lanes_arg("set", "idx", idx)
+        self._lanes_arg("set", "value", value)
+        if mask is not None:
+            self._lanes_arg("set", "mask", mask)
         value = value.astype(T.dtype)
         if self.lane_first:
             if mask is None:

@@ -112,40 +112,112 @@ def choice(options: Sequence[str]):
 
 
 # --------------------------------------------------------------------------- per-step data
-class Action(NamedTuple):
-    """What ``act`` returns for every lane of a block."""
+def _document(cls: type, **fields: str) -> None:
+    """Give each field of the named tuple ``cls`` its documentation (``help()``, the API
+    pages); a first line ``type: text`` is shown as the field's type and description."""
+    assert set(fields) == set(cls._fields), cls  # every field, and only fields
+    for name, doc in fields.items():
+        getattr(cls, name).__doc__ = doc
 
-    a: Array  # int32 [B]: the action taken
-    explore: Array  # bool [B]: an exploration action (counted in Result.explore_counts)
-    extra: Any = ()  # pytree of [B] arrays carried to evaluate/apply through the barrier
+
+class Action(NamedTuple):
+    """What ``act`` returns for every lane of a block: the actions and whether they explore.
+
+    ``Action(a, explore)``, or ``Action(*ctx.epsilon_greedy(rows, t, eps))``; ``extra``
+    carries values from ``act`` to ``evaluate`` and ``apply`` of the same step.
+    """
+
+    a: Array
+    explore: Array
+    extra: Any = ()
+
+
+_document(
+    Action,
+    a="int32 ``[B]``: the action each lane takes, in ``0 .. A - 1``.",
+    explore="bool ``[B]``: whether it is an exploration action, counted in "
+            "``Result.explore_counts`` (epsilon-greedy: the coin came up, even where the "
+            "random action is the greedy one).",
+    extra="a pytree of arrays with a leading ``[B]`` axis (default ``()``): handed to "
+          "``evaluate`` and ``apply`` as ``tr.extra``, through the step's barrier "
+          "(Double Q-learning's coin).")
 
 
 class Transition(NamedTuple):
-    """One step of every lane of a block; ``[B]`` arrays unless noted."""
+    """One step of every lane of a block, as ``evaluate`` and ``apply`` see it.
 
-    t: Array  # uint32 [] or [B]: the step's index in the lanes' random streams
-    s: Array  # int32: the state the action was taken in
-    a: Array  # int32: the action taken
-    r: Array  # float32: the reward
-    s2: Array  # int32: the next state the environment returned
-    terminated: Array  # bool: s2 is terminal
-    discount: Array  # float32: gamma * (1 - terminated), the bootstrap factor
-    eps: Array  # float32: epsilon of this step's episode
-    learn: Array  # bool: the lane is learning (not padding, not finished, not frozen)
-    done: Array  # bool: the episode ends here (terminated or truncated at max_steps)
-    s_next: Array  # int32: the state the next step starts in (a start state after done)
-    eps_next: Array  # float32: epsilon of the next step's episode
-    extra: Any  # what act returned in Action.extra
+    ``[B]`` arrays unless noted. Every lane steps, including lanes that have finished
+    their episodes or are padding: those have ``learn`` False and must not change the
+    tables (multiply the update by ``learn`` or use ``jnp.where(tr.learn, ...)``; the
+    loop does not mask a learner's updates). An episode ends at the step with ``done``
+    (``terminated``, or truncated at ``max_steps`` steps: then ``terminated`` is False and
+    ``discount`` still bootstraps); the next step is the first of the next episode, in
+    ``s_next``.
+    """
+
+    t: Array
+    s: Array
+    a: Array
+    r: Array
+    s2: Array
+    terminated: Array
+    discount: Array
+    eps: Array
+    learn: Array
+    done: Array
+    s_next: Array
+    eps_next: Array
+    extra: Any
+
+
+_document(
+    Transition,
+    t="uint32 ``[]``: the step's index in the lanes' random streams, the same for every "
+      "lane: steps since the start of training, across episodes (draw with "
+      "``ctx.uniform(tr.t, stream)``; the next step's policy draw is at ``tr.t + 1``).",
+    s="int32 ``[B]``: the state the action was taken in.",
+    a="int32 ``[B]``: the action taken (``Action.a``).",
+    r="float32 ``[B]``: the reward of the step.",
+    s2="int32 ``[B]``: the state the environment moved to (terminal or not).",
+    terminated="bool ``[B]``: ``s2`` is terminal; False at a truncation.",
+    discount="float32 ``[B]``: ``gamma * (1 - terminated)``, the bootstrap factor of "
+             "``s2``.",
+    eps="float32 ``[B]``: epsilon of this step's episode (schedules change it per episode).",
+    learn="bool ``[B]``: the lane learns at this step: False for padding lanes, lanes that "
+          "have played their ``n_episodes`` and every lane of ``train(..., learn=False)``.",
+    done="bool ``[B]``: the episode ends at this step (terminated, or truncated at "
+         "``max_steps`` steps).",
+    s_next="int32 ``[B]``: the state the lane's next step starts in: ``s2``, or the next "
+           "episode's start state where ``done``.",
+    eps_next="float32 ``[B]``: epsilon of the next step's episode (``eps``, or the next "
+             "episode's where ``done``): SARSA chooses a new episode's first action with it.",
+    extra="what ``act`` returned in ``Action.extra`` (``()`` by default).")
 
 
 class Episode(NamedTuple):
-    """One episode of every lane of a block, for ``end_episode``; ``[T, B]`` buffers."""
+    """One episode of every lane of a block, for ``end_episode``; ``[T, B]`` buffers with
+    ``T = max_steps``.
 
-    states: Array  # int32 [T, B]: s_0 .. s_{n-1}
-    actions: Array  # int32 [T, B]
-    rewards: Array  # float32 [T, B]
-    length: Array  # int32 [B]: n, the lane's steps in this episode (rows n.. are unused)
-    max_length: Array  # int32 []: the longest length in the block
+    Lane ``l`` played ``length[l]`` steps: step ``k < length[l]`` took ``actions[k, l]``
+    in ``states[k, l]`` and got ``rewards[k, l]``. Rows ``k >= length[l]`` hold leftovers
+    and must be masked (``k < length``); loops over steps stop at ``max_length``.
+    """
+
+    states: Array
+    actions: Array
+    rewards: Array
+    length: Array
+    max_length: Array
+
+
+_document(
+    Episode,
+    states="int32 ``[T, B]``: ``s_0 .. s_{n-1}``, the state of each step.",
+    actions="int32 ``[T, B]``: the action of each step.",
+    rewards="float32 ``[T, B]``: the reward of each step (``rewards[k]`` follows "
+            "``actions[k]``).",
+    length="int32 ``[B]``: ``n``, the lane's steps in this episode (0 for padding lanes).",
+    max_length="int32 ``[]``: the largest ``length`` of the block.")
 
 
 # --------------------------------------------------------------------------- context
@@ -164,6 +236,35 @@ class Context:
     ``ctx.learner_stream + j`` for ``j = 0, 1, ...``, which no other draw uses. A draw is
     a pure function of the lane's key, the step ``t`` and the stream, so drawing again
     with the same arguments gives the same number.
+
+    Attributes:
+        n_states: ``S``, the environment's states.
+        n_actions: ``A``, its actions.
+        n_lanes: ``B``, the lanes of the block (64, whatever ``n_seeds``: the last block
+            is padded with lanes whose ``tr.learn`` is False).
+        start_state: the environment's fixed start state, or None where starts are drawn.
+        s0: int32 ``[B]``, the start state of each lane's first episode.
+        hp: the per-lane ``[B]`` values by name: ``alpha``, ``gamma`` and the learner's
+            declared hyperparameters (:class:`Hyperparam`; a choice as the int32 index of
+            its option, compared with :meth:`is_choice`). Epsilon is not in it: ``act``
+            gets it as ``eps``. Another name is a ``KeyError`` naming those it holds.
+        q0: float32 ``[B, S * A]``, the initial tables (``q_init``) lane-first; a learner
+            makes its Q-table with ``ctx.q_table.from_lane_first(ctx.q0)``.
+        k0: uint32 ``[B]``, the first word of the lanes' keys (draws go through
+            :meth:`uniform` or :meth:`word`).
+        k1: uint32 ``[B]``, the second word.
+        tie_break: ``"first"`` or ``"random"``, how :meth:`greedy` breaks ties.
+        learner_stream: the first random stream the learner may draw from for its own
+            purposes (``ctx.learner_stream + j``, ``j = 0, 1, ...``).
+        one: int32 ``[]``, a 1 the compiler cannot see, for the fusion barrier.
+        eps0: float32 ``[B]``, epsilon of each lane's first episode (SARSA's ``init``
+            chooses the first action with it).
+        select_max: the run's table strategy: tables of at most this many entries are
+            stored lane-minor (for :class:`~jaxgrid.layout.tables.Table`; a learner does
+            not need it).
+        choices: the options of each choice hyperparameter, by name.
+        drawn: for the engine: the policy's word of the current step, drawn ahead (see
+            :meth:`word`).
     """
 
     n_states: int
