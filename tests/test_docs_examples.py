@@ -1,6 +1,7 @@
 """Every example of the documentation runs: each ```python block of README.md and of the
 docs pages (docs/**/*.md) is executed, page by page, in one namespace and folder per page
-(a block may use the names of the blocks above it), all pages in one fresh Python process.
+(a block may use the names of the blocks above it), all pages in one fresh Python process;
+the pages of ``TWICE`` run their blocks a second time, as a notebook re-runs its cells.
 
 A block that cannot run here (a second host, a cluster) is marked by an HTML comment
 ``<!-- skip: reason -->`` on the line above its fence; those are the only blocks skipped.
@@ -30,6 +31,9 @@ FENCE = re.compile(r"^(?P<indent> *)```(?P<info>[^\n`]*)\n(?P<code>.*?)^(?P=inde
 SKIP = re.compile(r"<!--\s*skip:\s*(?P<reason>.+?)\s*-->\s*$")
 # a hang guard only: each page takes seconds
 TIMEOUT = 600
+#: Pages whose blocks run twice in one namespace, as a notebook's cells run again: the
+#: learners guide registers its learners again (the same definitions), which must work.
+TWICE = {"docs/guides/learners.md"}
 
 
 def blocks(text: str) -> tuple[list[tuple[int, str]], list[tuple[int, str]]]:
@@ -98,7 +102,8 @@ def run_pages(pages: list[tuple[str, list[tuple[int, str]]]], folder: Path) -> d
 def page_results(tmp_path_factory):
     """Every page with Python blocks, run once for the tests below."""
     pages = [(p.relative_to(ROOT).as_posix(), blocks(p.read_text())[0]) for p in PAGES]
-    return run_pages([(p, c) for p, c in pages if c], tmp_path_factory.mktemp("docs"))
+    return run_pages([(p, c + c if p in TWICE else c) for p, c in pages if c],
+                     tmp_path_factory.mktemp("docs"))
 
 
 def test_pages_found():

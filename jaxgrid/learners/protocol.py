@@ -1,40 +1,30 @@
 """The learner protocol: a tabular learner as a few pure functions over a block of lanes.
 
 In the spirit of optax's ``GradientTransformation(init, update)``, a learner is a named
-tuple of pure functions that jaxgrid's compiled loops call, on a block of ``B`` lanes (one
-lane: one seed of one setting). Per-lane values are ``[B]``; tables are opaque arrays
-made and accessed through :class:`~jaxgrid.layout.tables.Table` (``ctx.q_table`` for
-``[S * A]`` tables, ``ctx.state_table`` for ``[S]``), whose methods also combine them
-with per-lane values (``scale``, ``axpy``, ``select``), whatever their storage. Rows of a
-table (``ctx.row``, ``ctx.start_row``) and the policies' arguments are ``[B, A]``
-(actions last), as :mod:`jaxgrid.learners.td` takes them; the engine stores the rows it
-keeps between phases in the orientation it reads fastest, which a learner never sees.
-Per-lane hyperparameters are traced arrays ``[B]`` in ``ctx.hp``, so a sweep over them
-compiles once; a choice hyperparameter is compared by name with ``ctx.is_choice``.
+tuple of pure functions that jaxgrid's compiled loops call on a block of ``B`` lanes (one
+lane: one seed of one setting). Per-lane values are ``[B]``, rows of a table ``[B, A]``
+(actions last, as :mod:`jaxgrid.learners.td` takes them); tables are made and accessed
+through :class:`~jaxgrid.layout.tables.Table` (``ctx.q_table``, ``ctx.state_table``),
+whatever their storage. Per-lane hyperparameters are traced ``[B]`` arrays in ``ctx.hp``,
+so a sweep over them compiles once. ``docs/guides/learners.md`` writes four learners
+with it and is its reference.
 
-A :class:`StepLearner` (the TD family, Dyna-Q, actor-critic, the lambda learners) runs in
-the auto-resetting step loop and defines three phases per step, which the engine
-separates by fusion barriers:
+A :class:`StepLearner` runs in the auto-resetting step loop: ``act(ctx, state, s, t,
+eps) -> Action`` (the behaviour policy), the environment's step, ``evaluate(ctx, state,
+tr) -> ev`` (TD errors of the :class:`Transition` ``tr``; the engine materialises
+``ev``), ``apply(ctx, state, tr, ev) -> state`` (the updates). An
+:class:`EpisodeLearner` defines ``act`` and ``end_episode(ctx, state, episode) ->
+state``, which learns from a whole :class:`Episode`. ``init(ctx) -> state`` builds the
+state of a block, ``values(ctx, state)`` the ``[B, S * A]`` table reported as
+``Result.q``; :mod:`jaxgrid.learners.checks` checks what each returns while it is traced.
 
-* ``act(ctx, state, s, t, eps) -> Action``: the behaviour policy in states ``s``;
-* ``evaluate(ctx, state, tr) -> ev``: after the environment, the TD errors or targets
-  (``tr`` is a :class:`Transition`); the engine materialises ``ev``;
-* ``apply(ctx, state, tr, ev) -> state``: the table updates and the learner's own state
-  (Dyna-Q's model, eligibility traces, the next SARSA action).
+The barrier rule: the engine places a fusion barrier after ``act`` and the environment,
+and one around what ``evaluate`` returns (without the first, XLA recomputes the step's
+random numbers in the update of every table entry: ``tests/engine/test_fusion.py`` counts
+them). Inside a phase, a value read from a table and used by more than one computation
+(the next state's row: the TD target, and a SARSA learner's next action) goes through
+``ctx.barrier``, else XLA may read it once per consumer; the numbers do not change.
 
-An :class:`EpisodeLearner` (Monte Carlo control, REINFORCE) defines ``act`` and
-``end_episode(ctx, state, episode) -> state``, which learns from a whole
-:class:`Episode`; lanes then play their episodes in lockstep.
-
-The engine places a barrier after ``act`` and the environment, and one around what
-``evaluate`` returns (without the first, XLA recomputes the step's random numbers in the
-update of every table entry: ``tests/engine/test_fusion.py`` counts them in the compiled
-program). The rule for a learner: a value read from a table and used by more than one
-computation of a phase (the next state's row, read in ``evaluate`` for the TD target and
-returned to ``apply``) goes through ``ctx.barrier`` (``tabular.next_row`` does it).
-
-``init(ctx) -> state`` builds the learner's state for a block, ``values(ctx, state)`` the
-table reported as ``Result.q`` (lane-first ``[B, S * A]``, ``ctx.q_table.to_lane_first``).
 Hyperparameters beyond ``alpha``, ``gamma`` and ``epsilon`` are declared with
 :class:`Hyperparam` next to the learner; they become keyword arguments of
 :func:`jaxgrid.train`, flags of ``jaxgrid sweep``, TOML keys and sweep axes without any
@@ -62,6 +52,14 @@ Array = jax.Array
 
 
 # --------------------------------------------------------------------------- hyperparameters
+def _document(cls: type, **fields: str) -> None:
+    """Give each field of the named tuple ``cls`` its documentation (``help()``, the API
+    pages). No colon in them: the API pages would read the text before one as a type."""
+    assert set(fields) == set(cls._fields), cls  # every field, and only fields
+    for name, doc in fields.items():
+        getattr(cls, name).__doc__ = doc
+
+
 class Hyperparam(NamedTuple):
     """A learner's hyperparameter, declared next to its code.
 
@@ -81,14 +79,26 @@ class Hyperparam(NamedTuple):
 
     @property
     def lane_dtype(self) -> Any:
-        """The per-lane array type: ``dtype``, else int32 for a choice, float32 otherwise."""
+        """The type of the per-lane array in ``ctx.hp``, ``dtype`` if given, else int32 for
+        a choice and float32 otherwise."""
         if self.dtype is not None:
             return self.dtype
         return np.int32 if self.choices else np.float32
 
     @property
     def flag(self) -> str:
+        """The flag of ``jaxgrid sweep``, ``--name`` with dashes for underscores."""
         return "--" + self.name.replace("_", "-")
+
+
+_document(
+    Hyperparam,
+    name="its name, an identifier (a keyword of ``train``, a key of ``ctx.hp``).",
+    default="the value where a run does not give one.",
+    check="``check(label, value)``, validates one value on the host and returns it.",
+    help="one line for ``jaxgrid sweep --help``.",
+    dtype="the per-lane array type in ``ctx.hp`` (None, float32 or int32 for a choice).",
+    choices="the options of a choice hyperparameter (empty otherwise).")
 
 
 def real(lo: float, hi: float, *, lo_open: bool = False, hi_open: bool = False):
@@ -112,14 +122,6 @@ def choice(options: Sequence[str]):
 
 
 # --------------------------------------------------------------------------- per-step data
-def _document(cls: type, **fields: str) -> None:
-    """Give each field of the named tuple ``cls`` its documentation (``help()``, the API
-    pages); a first line ``type: text`` is shown as the field's type and description."""
-    assert set(fields) == set(cls._fields), cls  # every field, and only fields
-    for name, doc in fields.items():
-        getattr(cls, name).__doc__ = doc
-
-
 class Action(NamedTuple):
     """What ``act`` returns for every lane of a block: the actions and whether they explore.
 
@@ -134,11 +136,11 @@ class Action(NamedTuple):
 
 _document(
     Action,
-    a="int32 ``[B]``: the action each lane takes, in ``0 .. A - 1``.",
-    explore="bool ``[B]``: whether it is an exploration action, counted in "
-            "``Result.explore_counts`` (epsilon-greedy: the coin came up, even where the "
+    a="int32 ``[B]``, the action each lane takes, in ``0 .. A - 1``.",
+    explore="bool ``[B]``, whether it is an exploration action, counted in "
+            "``Result.explore_counts`` (for epsilon-greedy, the coin came up, even where the "
             "random action is the greedy one).",
-    extra="a pytree of arrays with a leading ``[B]`` axis (default ``()``): handed to "
+    extra="a pytree of arrays with a leading ``[B]`` axis (default ``()``), handed to "
           "``evaluate`` and ``apply`` as ``tr.extra``, through the step's barrier "
           "(Double Q-learning's coin).")
 
@@ -172,25 +174,26 @@ class Transition(NamedTuple):
 
 _document(
     Transition,
-    t="uint32 ``[]``: the step's index in the lanes' random streams, the same for every "
-      "lane: steps since the start of training, across episodes (draw with "
-      "``ctx.uniform(tr.t, stream)``; the next step's policy draw is at ``tr.t + 1``).",
-    s="int32 ``[B]``: the state the action was taken in.",
-    a="int32 ``[B]``: the action taken (``Action.a``).",
-    r="float32 ``[B]``: the reward of the step.",
-    s2="int32 ``[B]``: the state the environment moved to (terminal or not).",
-    terminated="bool ``[B]``: ``s2`` is terminal; False at a truncation.",
-    discount="float32 ``[B]``: ``gamma * (1 - terminated)``, the bootstrap factor of "
+    t="uint32 ``[]``, the step's index in the lanes' random streams, the same for every "
+      "lane (steps since the start of training, across episodes); draw with "
+      "``ctx.uniform(tr.t, stream)``, the next step's policy draw is at ``tr.t + 1``.",
+    s="int32 ``[B]``, the state the action was taken in.",
+    a="int32 ``[B]``, the action taken (``Action.a``).",
+    r="float32 ``[B]``, the reward of the step.",
+    s2="int32 ``[B]``, the state the environment moved to (terminal or not).",
+    terminated="bool ``[B]``, ``s2`` is terminal; False at a truncation.",
+    discount="float32 ``[B]``, ``gamma * (1 - terminated)``, the bootstrap factor of "
              "``s2``.",
-    eps="float32 ``[B]``: epsilon of this step's episode (schedules change it per episode).",
-    learn="bool ``[B]``: the lane learns at this step: False for padding lanes, lanes that "
-          "have played their ``n_episodes`` and every lane of ``train(..., learn=False)``.",
-    done="bool ``[B]``: the episode ends at this step (terminated, or truncated at "
+    eps="float32 ``[B]``, epsilon of this step's episode (schedules change it per episode).",
+    learn="bool ``[B]``, whether the lane learns at this step (False for padding lanes, "
+          "lanes that have played their ``n_episodes``, every lane of "
+          "``train(..., learn=False)``).",
+    done="bool ``[B]``, the episode ends at this step (terminated, or truncated at "
          "``max_steps`` steps).",
-    s_next="int32 ``[B]``: the state the lane's next step starts in: ``s2``, or the next "
+    s_next="int32 ``[B]``, the state the lane's next step starts in, ``s2`` or the next "
            "episode's start state where ``done``.",
-    eps_next="float32 ``[B]``: epsilon of the next step's episode (``eps``, or the next "
-             "episode's where ``done``): SARSA chooses a new episode's first action with it.",
+    eps_next="float32 ``[B]``, epsilon of the next step's episode (``eps``, or the next "
+             "episode's where ``done``); SARSA chooses a new episode's first action with it.",
     extra="what ``act`` returned in ``Action.extra`` (``()`` by default).")
 
 
@@ -212,12 +215,12 @@ class Episode(NamedTuple):
 
 _document(
     Episode,
-    states="int32 ``[T, B]``: ``s_0 .. s_{n-1}``, the state of each step.",
-    actions="int32 ``[T, B]``: the action of each step.",
-    rewards="float32 ``[T, B]``: the reward of each step (``rewards[k]`` follows "
+    states="int32 ``[T, B]``, ``s_0 .. s_{n-1}``, the state of each step.",
+    actions="int32 ``[T, B]``, the action of each step.",
+    rewards="float32 ``[T, B]``, the reward of each step (``rewards[k]`` follows "
             "``actions[k]``).",
-    length="int32 ``[B]``: ``n``, the lane's steps in this episode (0 for padding lanes).",
-    max_length="int32 ``[]``: the largest ``length`` of the block.")
+    length="int32 ``[B]``, ``n``, the lane's steps in this episode (0 for padding lanes).",
+    max_length="int32 ``[]``, the largest ``length`` of the block.")
 
 
 # --------------------------------------------------------------------------- context

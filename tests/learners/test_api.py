@@ -4,6 +4,8 @@ eligibility traces, which give the numbers of the update they replace."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -75,3 +77,17 @@ def test_traces_update_is_the_inline_update_bitwise(select_max):
         np.testing.assert_array_equal(qt.to_lane_first(g), qt.to_lane_first(w))
     np.testing.assert_array_equal(qt.to_lane_first(qt.set(e, idx, step)),
                                   qt.to_lane_first(qt.set(e, idx, step, jnp.ones(B, bool))))
+
+
+def test_every_field_is_documented_where_it_is_defined():
+    """Each field of the named tuples a learner meets has its own documentation (not
+    Python's "Alias for field number N"), without a colon (the API pages would take the
+    text before it for a type); the dataclasses list every field under Attributes."""
+    for cls in (learners.Action, learners.Transition, learners.Episode, learners.Hyperparam):
+        for name in cls._fields:
+            doc = getattr(cls, name).__doc__
+            assert doc and not doc.startswith("Alias for field") and ":" not in doc, (cls, name)
+    for cls in (Context, Table):
+        attributes = cls.__doc__.split("Attributes:\n", 1)[1]
+        for field in dataclasses.fields(cls):
+            assert f"\n        {field.name}: " in "\n" + attributes, (cls, field.name)
