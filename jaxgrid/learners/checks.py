@@ -25,6 +25,7 @@ What is checked (``B`` lanes, ``S`` states, ``A`` actions):
 from __future__ import annotations
 
 import functools
+import inspect
 from collections.abc import Callable
 from typing import Any
 
@@ -140,10 +141,37 @@ def _hook(name: str, hook: str, fn: Callable, check: Callable) -> Callable:
     return wrapped
 
 
+#: The positional arguments the loops pass each hook.
+HOOK_ARGUMENTS = {"init": ("ctx",), "act": ("ctx", "state", "s", "t", "eps"),
+                  "values": ("ctx", "state"), "evaluate": ("ctx", "state", "tr"),
+                  "apply": ("ctx", "state", "tr", "ev"),
+                  "end_episode": ("ctx", "state", "episode")}
+
+
+def check_arguments(learner: Learner) -> None:
+    """Raise ``TypeError`` naming the learner and the hook if a hook cannot take the
+    arguments the loops pass it (checked by its signature, before anything is traced)."""
+    for hook, params in HOOK_ARGUMENTS.items():
+        fn = getattr(learner, hook)
+        if fn is None:
+            continue
+        try:
+            signature = inspect.signature(fn)
+        except (TypeError, ValueError):  # a callable without a signature: called as it is
+            continue
+        try:
+            signature.bind(*params)
+        except TypeError:
+            raise TypeError(f"learner {learner.name!r}: {hook} must take "
+                            f"({', '.join(params)}), got {hook}{signature}") from None
+
+
 def checked(learner: Learner) -> Learner:
     """``learner`` with every hook checked when traced (see the module docstring).
 
-    The same learner (the same object) always gets the same checked copy, so a second
+    Raises ``TypeError`` first if a hook cannot take its arguments
+    (:func:`check_arguments`). The same learner (the same object) always gets the same
+    checked copy, so a second
     :func:`jaxgrid.train` call finds its compiled loop again; a checked copy is returned
     as it is. Its name, fields and numbers are the learner's.
     """
@@ -152,6 +180,7 @@ def checked(learner: Learner) -> Learner:
     hit = _CHECKED.get(id(learner))
     if hit is not None and hit[0] is learner:
         return hit[1]
+    check_arguments(learner)
     n = learner.name
     hooks: dict[str, Callable] = {
         "init": lambda ctx, args, out: _check_arrays(n, "init", out, ctx, lanes=False),

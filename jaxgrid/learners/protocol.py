@@ -233,12 +233,9 @@ class Context:
     are made and accessed through :attr:`q_table` and :attr:`state_table`
     (:class:`~jaxgrid.layout.tables.Table`), whose storage the learner never sees.
 
-    Random numbers: every draw names its stream (:mod:`jaxgrid.rng`): ``rng.AGENT`` and
-    ``rng.ACTION`` are the policy's (``epsilon_greedy`` and ``softmax`` use them by
-    default), ``rng.TIE`` random tie-breaking's; a learner's own draws use
-    ``ctx.learner_stream + j`` for ``j = 0, 1, ...``, which no other draw uses. A draw is
-    a pure function of the lane's key, the step ``t`` and the stream, so drawing again
-    with the same arguments gives the same number.
+    Random numbers: a draw is a pure function of the lane's key, the step ``t`` and its
+    stream (:mod:`jaxgrid.rng`): ``rng.AGENT`` and ``rng.ACTION`` are the policy's,
+    ``rng.TIE`` random tie-breaking's, ``ctx.learner_stream + j`` the learner's own.
 
     Attributes:
         n_states: ``S``, the environment's states.
@@ -437,12 +434,11 @@ class Learner(_LearnerFields):
     of ``evaluate``/``apply``, a name that is not an identifier, a hyperparameter declared
     twice). ``_replace`` checks its result the same way.
 
-    Fields: ``name`` (unique, an identifier), ``init(ctx) -> state``, ``act(ctx, state, s,
-    t, eps) -> Action``, ``values(ctx, state) -> [B, S * A]``, ``evaluate``/``apply`` (step
-    learners) or ``end_episode`` (episode learners), ``hyperparams`` (its
-    :class:`Hyperparam` s), ``uses_epsilon`` (False for softmax policies: epsilon may not
-    be swept), ``doc``. Give it a unique ``name`` and :func:`jaxgrid.learners.register`
-    it; ``jaxgrid.train(..., algo=name)`` then trains it.
+    Fields: ``name`` (an identifier), ``init(ctx) -> state``, ``act(ctx, state, s, t,
+    eps) -> Action``, ``values(ctx, state) -> [B, S * A]``, ``evaluate``/``apply`` or
+    ``end_episode``, ``hyperparams`` (:class:`Hyperparam` s), ``uses_epsilon`` (False for
+    softmax policies: epsilon may not be swept), ``doc``; :func:`jaxgrid.learners.register`
+    it and ``jaxgrid.train(..., algo=name)`` trains it.
     """
 
     __slots__ = ()
@@ -509,8 +505,9 @@ class EpisodeLearner(Learner):
 
 
 def check_learner(learner: Learner) -> Learner:
-    """Raise ``TypeError``/``ValueError`` for a malformed learner (before it is traced);
-    returns it."""
+    """Raise ``TypeError``/``ValueError`` for a malformed learner (before it is traced):
+    not a learner, a name that is not an identifier, a hook that is not callable, both or
+    neither of the loops' hooks, a hyperparameter declared twice; returns it."""
     if not isinstance(learner, Learner):
         raise TypeError(f"a learner must be a jaxgrid.learners.Learner, got {learner!r}")
     if not isinstance(learner.name, str) or not learner.name.isidentifier():
@@ -539,6 +536,7 @@ def check_learner(learner: Learner) -> Learner:
     if len(set(names)) != len(names):
         raise ValueError(f"learner {learner.name!r} declares a hyperparameter twice: {names}")
     return learner
+
 
 
 def cond_update(pred: Array, update: Callable[[Any], Any], tables: Any) -> Any:

@@ -244,3 +244,17 @@ def test_checked_errors_name_episode_learners_too(register):
                                          r"float32\[64\]"):
         jaxgrid.train("simple", algo=bad.name, **TINY)
     assert isinstance(bad, EpisodeLearner) and not isinstance(bad, StepLearner)
+
+
+def test_a_hook_that_cannot_take_its_arguments_is_refused_before_tracing(register):
+    three = register(Q._replace(name="bad_three", act=lambda ctx, st, s: None))
+    compiled = len(L._COMPILED)
+    with pytest.raises(TypeError, match=r"learner 'bad_three': act must take \(ctx, state, s, "
+                                        r"t, eps\), got act\(ctx, st, s\)"):
+        jaxgrid.train("simple", algo=three.name, **TINY)
+    assert len(L._COMPILED) == compiled
+    with pytest.raises(TypeError, match=r"learner 'e': end_episode must take \(ctx, state, "
+                                        r"episode\)"):
+        checks.check_arguments(EpisodeLearner("e", MC.init, MC.act, lambda ctx, q: q,
+                                              MC.values))
+    checks.check_arguments(Q._replace(apply=lambda *args: None))  # *args takes them
