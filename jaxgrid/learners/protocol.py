@@ -1,40 +1,30 @@
 """The learner protocol: a tabular learner as a few pure functions over a block of lanes.
 
 In the spirit of optax's ``GradientTransformation(init, update)``, a learner is a named
-tuple of pure functions that jaxgrid's compiled loops call, on a block of ``B`` lanes (one
-lane: one seed of one setting). Per-lane values are ``[B]``; tables are opaque arrays
-made and accessed through :class:`~jaxgrid.layout.tables.Table` (``ctx.q_table`` for
-``[S * A]`` tables, ``ctx.state_table`` for ``[S]``), whose methods also combine them
-with per-lane values (``scale``, ``axpy``, ``select``), whatever their storage. Rows of a
-table (``ctx.row``, ``ctx.start_row``) and the policies' arguments are ``[B, A]``
-(actions last), as :mod:`jaxgrid.learners.td` takes them; the engine stores the rows it
-keeps between phases in the orientation it reads fastest, which a learner never sees.
-Per-lane hyperparameters are traced arrays ``[B]`` in ``ctx.hp``, so a sweep over them
-compiles once; a choice hyperparameter is compared by name with ``ctx.is_choice``.
+tuple of pure functions that jaxgrid's compiled loops call on a block of ``B`` lanes (one
+lane: one seed of one setting). Per-lane values are ``[B]``, rows of a table ``[B, A]``
+(actions last, as :mod:`jaxgrid.learners.td` takes them); tables are made and accessed
+through :class:`~jaxgrid.layout.tables.Table` (``ctx.q_table``, ``ctx.state_table``),
+whatever their storage. Per-lane hyperparameters are traced ``[B]`` arrays in ``ctx.hp``,
+so a sweep over them compiles once. ``docs/guides/learners.md`` writes four learners
+with it and is its reference.
 
-A :class:`StepLearner` (the TD family, Dyna-Q, actor-critic, the lambda learners) runs in
-the auto-resetting step loop and defines three phases per step, which the engine
-separates by fusion barriers:
+A :class:`StepLearner` runs in the auto-resetting step loop: ``act(ctx, state, s, t,
+eps) -> Action`` (the behaviour policy), the environment's step, ``evaluate(ctx, state,
+tr) -> ev`` (TD errors of the :class:`Transition` ``tr``; the engine materialises
+``ev``), ``apply(ctx, state, tr, ev) -> state`` (the updates). An
+:class:`EpisodeLearner` defines ``act`` and ``end_episode(ctx, state, episode) ->
+state``, which learns from a whole :class:`Episode`. ``init(ctx) -> state`` builds the
+state of a block, ``values(ctx, state)`` the ``[B, S * A]`` table reported as
+``Result.q``; :mod:`jaxgrid.learners.checks` checks what each returns while it is traced.
 
-* ``act(ctx, state, s, t, eps) -> Action``: the behaviour policy in states ``s``;
-* ``evaluate(ctx, state, tr) -> ev``: after the environment, the TD errors or targets
-  (``tr`` is a :class:`Transition`); the engine materialises ``ev``;
-* ``apply(ctx, state, tr, ev) -> state``: the table updates and the learner's own state
-  (Dyna-Q's model, eligibility traces, the next SARSA action).
+The barrier rule: the engine places a fusion barrier after ``act`` and the environment,
+and one around what ``evaluate`` returns (without the first, XLA recomputes the step's
+random numbers in the update of every table entry: ``tests/engine/test_fusion.py`` counts
+them). Inside a phase, a value read from a table and used by more than one computation
+(the next state's row: the TD target, and a SARSA learner's next action) goes through
+``ctx.barrier``, else XLA may read it once per consumer; the numbers do not change.
 
-An :class:`EpisodeLearner` (Monte Carlo control, REINFORCE) defines ``act`` and
-``end_episode(ctx, state, episode) -> state``, which learns from a whole
-:class:`Episode`; lanes then play their episodes in lockstep.
-
-The engine places a barrier after ``act`` and the environment, and one around what
-``evaluate`` returns (without the first, XLA recomputes the step's random numbers in the
-update of every table entry: ``tests/engine/test_fusion.py`` counts them in the compiled
-program). The rule for a learner: a value read from a table and used by more than one
-computation of a phase (the next state's row, read in ``evaluate`` for the TD target and
-returned to ``apply``) goes through ``ctx.barrier`` (``tabular.next_row`` does it).
-
-``init(ctx) -> state`` builds the learner's state for a block, ``values(ctx, state)`` the
-table reported as ``Result.q`` (lane-first ``[B, S * A]``, ``ctx.q_table.to_lane_first``).
 Hyperparameters beyond ``alpha``, ``gamma`` and ``epsilon`` are declared with
 :class:`Hyperparam` next to the learner; they become keyword arguments of
 :func:`jaxgrid.train`, flags of ``jaxgrid sweep``, TOML keys and sweep axes without any
@@ -62,6 +52,14 @@ Array = jax.Array
 
 
 # --------------------------------------------------------------------------- hyperparameters
+def _document(cls: type, **fields: str) -> None:
+    """Give each field of the named tuple ``cls`` its documentation (``help()``, the API
+    pages). No colon in them: the API pages would read the text before one as a type."""
+    assert set(fields) == set(cls._fields), cls  # every field, and only fields
+    for name, doc in fields.items():
+        getattr(cls, name).__doc__ = doc
+
+
 class Hyperparam(NamedTuple):
     """A learner's hyperparameter, declared next to its code.
 
@@ -81,14 +79,26 @@ class Hyperparam(NamedTuple):
 
     @property
     def lane_dtype(self) -> Any:
-        """The per-lane array type: ``dtype``, else int32 for a choice, float32 otherwise."""
+        """The type of the per-lane array in ``ctx.hp``, ``dtype`` if given, else int32 for
+        a choice and float32 otherwise."""
         if self.dtype is not None:
             return self.dtype
         return np.int32 if self.choices else np.float32
 
     @property
     def flag(self) -> str:
+        """The flag of ``jaxgrid sweep``, ``--name`` with dashes for underscores."""
         return "--" + self.name.replace("_", "-")
+
+
+_document(
+    Hyperparam,
+    name="its name, an identifier (a keyword of ``train``, a key of ``ctx.hp``).",
+    default="the value where a run does not give one.",
+    check="``check(label, value)``, validates one value on the host and returns it.",
+    help="one line for ``jaxgrid sweep --help``.",
+    dtype="the per-lane array type in ``ctx.hp`` (None, float32 or int32 for a choice).",
+    choices="the options of a choice hyperparameter (empty otherwise).")
 
 
 def real(lo: float, hi: float, *, lo_open: bool = False, hi_open: bool = False):
@@ -113,39 +123,104 @@ def choice(options: Sequence[str]):
 
 # --------------------------------------------------------------------------- per-step data
 class Action(NamedTuple):
-    """What ``act`` returns for every lane of a block."""
+    """What ``act`` returns for every lane of a block: the actions and whether they explore.
 
-    a: Array  # int32 [B]: the action taken
-    explore: Array  # bool [B]: an exploration action (counted in Result.explore_counts)
-    extra: Any = ()  # pytree of [B] arrays carried to evaluate/apply through the barrier
+    ``Action(a, explore)``, or ``Action(*ctx.epsilon_greedy(rows, t, eps))``; ``extra``
+    carries values from ``act`` to ``evaluate`` and ``apply`` of the same step.
+    """
+
+    a: Array
+    explore: Array
+    extra: Any = ()
+
+
+_document(
+    Action,
+    a="int32 ``[B]``, the action each lane takes, in ``0 .. A - 1``.",
+    explore="bool ``[B]``, whether it is an exploration action, counted in "
+            "``Result.explore_counts`` (for epsilon-greedy, the coin came up, even where the "
+            "random action is the greedy one).",
+    extra="a pytree of arrays with a leading ``[B]`` axis (default ``()``), handed to "
+          "``evaluate`` and ``apply`` as ``tr.extra``, through the step's barrier "
+          "(Double Q-learning's coin).")
 
 
 class Transition(NamedTuple):
-    """One step of every lane of a block; ``[B]`` arrays unless noted."""
+    """One step of every lane of a block, as ``evaluate`` and ``apply`` see it.
 
-    t: Array  # uint32 [] or [B]: the step's index in the lanes' random streams
-    s: Array  # int32: the state the action was taken in
-    a: Array  # int32: the action taken
-    r: Array  # float32: the reward
-    s2: Array  # int32: the next state the environment returned
-    terminated: Array  # bool: s2 is terminal
-    discount: Array  # float32: gamma * (1 - terminated), the bootstrap factor
-    eps: Array  # float32: epsilon of this step's episode
-    learn: Array  # bool: the lane is learning (not padding, not finished, not frozen)
-    done: Array  # bool: the episode ends here (terminated or truncated at max_steps)
-    s_next: Array  # int32: the state the next step starts in (a start state after done)
-    eps_next: Array  # float32: epsilon of the next step's episode
-    extra: Any  # what act returned in Action.extra
+    ``[B]`` arrays unless noted. Every lane steps, including lanes that have finished
+    their episodes or are padding: those have ``learn`` False and must not change the
+    tables (multiply the update by ``learn`` or use ``jnp.where(tr.learn, ...)``; the
+    loop does not mask a learner's updates). An episode ends at the step with ``done``
+    (``terminated``, or truncated at ``max_steps`` steps: then ``terminated`` is False and
+    ``discount`` still bootstraps); the next step is the first of the next episode, in
+    ``s_next``.
+    """
+
+    t: Array
+    s: Array
+    a: Array
+    r: Array
+    s2: Array
+    terminated: Array
+    discount: Array
+    eps: Array
+    learn: Array
+    done: Array
+    s_next: Array
+    eps_next: Array
+    extra: Any
+
+
+_document(
+    Transition,
+    t="uint32 ``[]``, the step's index in the lanes' random streams, the same for every "
+      "lane (steps since the start of training, across episodes); draw with "
+      "``ctx.uniform(tr.t, stream)``, the next step's policy draw is at ``tr.t + 1``.",
+    s="int32 ``[B]``, the state the action was taken in.",
+    a="int32 ``[B]``, the action taken (``Action.a``).",
+    r="float32 ``[B]``, the reward of the step.",
+    s2="int32 ``[B]``, the state the environment moved to (terminal or not).",
+    terminated="bool ``[B]``, ``s2`` is terminal; False at a truncation.",
+    discount="float32 ``[B]``, ``gamma * (1 - terminated)``, the bootstrap factor of "
+             "``s2``.",
+    eps="float32 ``[B]``, epsilon of this step's episode (schedules change it per episode).",
+    learn="bool ``[B]``, whether the lane learns at this step (False for padding lanes, "
+          "lanes that have played their ``n_episodes``, every lane of "
+          "``train(..., learn=False)``).",
+    done="bool ``[B]``, the episode ends at this step (terminated, or truncated at "
+         "``max_steps`` steps).",
+    s_next="int32 ``[B]``, the state the lane's next step starts in, ``s2`` or the next "
+           "episode's start state where ``done``.",
+    eps_next="float32 ``[B]``, epsilon of the next step's episode (``eps``, or the next "
+             "episode's where ``done``); SARSA chooses a new episode's first action with it.",
+    extra="what ``act`` returned in ``Action.extra`` (``()`` by default).")
 
 
 class Episode(NamedTuple):
-    """One episode of every lane of a block, for ``end_episode``; ``[T, B]`` buffers."""
+    """One episode of every lane of a block, for ``end_episode``; ``[T, B]`` buffers with
+    ``T = max_steps``.
 
-    states: Array  # int32 [T, B]: s_0 .. s_{n-1}
-    actions: Array  # int32 [T, B]
-    rewards: Array  # float32 [T, B]
-    length: Array  # int32 [B]: n, the lane's steps in this episode (rows n.. are unused)
-    max_length: Array  # int32 []: the longest length in the block
+    Lane ``l`` played ``length[l]`` steps: step ``k < length[l]`` took ``actions[k, l]``
+    in ``states[k, l]`` and got ``rewards[k, l]``. Rows ``k >= length[l]`` hold leftovers
+    and must be masked (``k < length``); loops over steps stop at ``max_length``.
+    """
+
+    states: Array
+    actions: Array
+    rewards: Array
+    length: Array
+    max_length: Array
+
+
+_document(
+    Episode,
+    states="int32 ``[T, B]``, ``s_0 .. s_{n-1}``, the state of each step.",
+    actions="int32 ``[T, B]``, the action of each step.",
+    rewards="float32 ``[T, B]``, the reward of each step (``rewards[k]`` follows "
+            "``actions[k]``).",
+    length="int32 ``[B]``, ``n``, the lane's steps in this episode (0 for padding lanes).",
+    max_length="int32 ``[]``, the largest ``length`` of the block.")
 
 
 # --------------------------------------------------------------------------- context
@@ -158,12 +233,38 @@ class Context:
     are made and accessed through :attr:`q_table` and :attr:`state_table`
     (:class:`~jaxgrid.layout.tables.Table`), whose storage the learner never sees.
 
-    Random numbers: every draw names its stream (:mod:`jaxgrid.rng`): ``rng.AGENT`` and
-    ``rng.ACTION`` are the policy's (``epsilon_greedy`` and ``softmax`` use them by
-    default), ``rng.TIE`` random tie-breaking's; a learner's own draws use
-    ``ctx.learner_stream + j`` for ``j = 0, 1, ...``, which no other draw uses. A draw is
-    a pure function of the lane's key, the step ``t`` and the stream, so drawing again
-    with the same arguments gives the same number.
+    Random numbers: a draw is a pure function of the lane's key, the step ``t`` and its
+    stream (:mod:`jaxgrid.rng`): ``rng.AGENT`` and ``rng.ACTION`` are the policy's,
+    ``rng.TIE`` random tie-breaking's, ``ctx.learner_stream + j`` the learner's own.
+
+    Attributes:
+        n_states: ``S``, the environment's states.
+        n_actions: ``A``, its actions.
+        n_lanes: ``B``, the lanes of the block (64, whatever ``n_seeds``: the last block
+            is padded with lanes whose ``tr.learn`` is False).
+        start_state: the environment's fixed start state, or None where starts are drawn.
+        s0: int32 ``[B]``, the start state of each lane's first episode.
+        hp: the per-lane ``[B]`` values by name: ``alpha``, ``gamma`` and the learner's
+            declared hyperparameters (:class:`Hyperparam`; a choice as the int32 index of
+            its option, compared with :meth:`is_choice`). Epsilon is not in it: ``act``
+            gets it as ``eps``. Another name is a ``KeyError`` naming those it holds.
+        q0: float32 ``[B, S * A]``, the initial tables (``q_init``) lane-first; a learner
+            makes its Q-table with ``ctx.q_table.from_lane_first(ctx.q0)``.
+        k0: uint32 ``[B]``, the first word of the lanes' keys (draws go through
+            :meth:`uniform` or :meth:`word`).
+        k1: uint32 ``[B]``, the second word.
+        tie_break: ``"first"`` or ``"random"``, how :meth:`greedy` breaks ties.
+        learner_stream: the first random stream the learner may draw from for its own
+            purposes (``ctx.learner_stream + j``, ``j = 0, 1, ...``).
+        one: int32 ``[]``, a 1 the compiler cannot see, for the fusion barrier.
+        eps0: float32 ``[B]``, epsilon of each lane's first episode (SARSA's ``init``
+            chooses the first action with it).
+        select_max: the run's table strategy: tables of at most this many entries are
+            stored lane-minor (for :class:`~jaxgrid.layout.tables.Table`; a learner does
+            not need it).
+        choices: the options of each choice hyperparameter, by name.
+        drawn: for the engine: the policy's word of the current step, drawn ahead (see
+            :meth:`word`).
     """
 
     n_states: int
@@ -333,12 +434,11 @@ class Learner(_LearnerFields):
     of ``evaluate``/``apply``, a name that is not an identifier, a hyperparameter declared
     twice). ``_replace`` checks its result the same way.
 
-    Fields: ``name`` (unique, an identifier), ``init(ctx) -> state``, ``act(ctx, state, s,
-    t, eps) -> Action``, ``values(ctx, state) -> [B, S * A]``, ``evaluate``/``apply`` (step
-    learners) or ``end_episode`` (episode learners), ``hyperparams`` (its
-    :class:`Hyperparam` s), ``uses_epsilon`` (False for softmax policies: epsilon may not
-    be swept), ``doc``. Give it a unique ``name`` and :func:`jaxgrid.learners.register`
-    it; ``jaxgrid.train(..., algo=name)`` then trains it.
+    Fields: ``name`` (an identifier), ``init(ctx) -> state``, ``act(ctx, state, s, t,
+    eps) -> Action``, ``values(ctx, state) -> [B, S * A]``, ``evaluate``/``apply`` or
+    ``end_episode``, ``hyperparams`` (:class:`Hyperparam` s), ``uses_epsilon`` (False for
+    softmax policies: epsilon may not be swept), ``doc``; :func:`jaxgrid.learners.register`
+    it and ``jaxgrid.train(..., algo=name)`` trains it.
     """
 
     __slots__ = ()
@@ -405,8 +505,9 @@ class EpisodeLearner(Learner):
 
 
 def check_learner(learner: Learner) -> Learner:
-    """Raise ``TypeError``/``ValueError`` for a malformed learner (before it is traced);
-    returns it."""
+    """Raise ``TypeError``/``ValueError`` for a malformed learner (before it is traced):
+    not a learner, a name that is not an identifier, a hook that is not callable, both or
+    neither of the loops' hooks, a hyperparameter declared twice; returns it."""
     if not isinstance(learner, Learner):
         raise TypeError(f"a learner must be a jaxgrid.learners.Learner, got {learner!r}")
     if not isinstance(learner.name, str) or not learner.name.isidentifier():
@@ -435,6 +536,7 @@ def check_learner(learner: Learner) -> Learner:
     if len(set(names)) != len(names):
         raise ValueError(f"learner {learner.name!r} declares a hyperparameter twice: {names}")
     return learner
+
 
 
 def cond_update(pred: Array, update: Callable[[Any], Any], tables: Any) -> Any:
