@@ -18,6 +18,7 @@ from jaxgrid.host import configure_host, enable_compilation_cache
 configure_host()
 
 from jaxgrid import (  # noqa: E402
+    bandits,
     distributed,
     envs,
     learners,
@@ -55,6 +56,7 @@ __all__ = [
     "StochasticGridWorld",
     "TabularMDP",
     "WindyGridWorld",
+    "bandits",
     "devices",
     "distributed",
     "enable_compilation_cache",

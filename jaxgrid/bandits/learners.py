@@ -35,7 +35,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxgrid.rng import uniform24
-from jaxgrid.validation import check_choice, check_finite_scalar, check_in_range
+from jaxgrid.validation import check_choice, check_finite_scalar, check_in_range, suggest
 
 __all__ = [
     "EPSILON_GREEDY",
@@ -291,8 +291,6 @@ def get(name: Any) -> BanditLearner:
     if isinstance(name, BanditLearner):
         return name
     if not isinstance(name, str) or name not in LEARNERS:
-        from jaxgrid.validation import suggest
-
         hint = suggest(name, LEARNERS) if isinstance(name, str) else ""
         raise ValueError(f"unknown learner {name!r}{hint}; known: "
                          f"{', '.join(map(repr, LEARNERS))}")

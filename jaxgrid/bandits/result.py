@@ -25,6 +25,7 @@ import numpy as np
 
 from jaxgrid import stats
 from jaxgrid.bandits.testbed import Testbed
+from jaxgrid.util import require_extra
 from jaxgrid.validation import suggest
 
 QUANTITIES = ("reward", "optimal", "regret")
@@ -201,8 +202,6 @@ class BanditResult:
 
     def plot(self, quantity: str = "reward", ax: Any = None, level: float = 0.95) -> Any:
         """Per-step curves with their CI bands, one per setting (needs matplotlib)."""
-        from jaxgrid.util import require_extra
-
         plt = require_extra("matplotlib.pyplot", "plot")
         if ax is None:
             ax = plt.subplots()[1]
