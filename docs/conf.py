@@ -47,7 +47,7 @@ exclude_patterns = [
     "build.sh",
     "experiments/README.md",
     "experiments/_*.py",
-    "experiments/benchmark.py",
+    "experiments/benchmark*.py",
     "experiments/runs",
     "**/__pycache__",
     "**/.ipynb_checkpoints",

@@ -89,11 +89,8 @@ def run_block(spec: Spec, x: Inputs, one: jax.Array) -> dict[str, jax.Array]:
             q_star = q_star + np.float32(bed.walk_sd) * normals(x.k0, x.k1, t, WALK, k)
         totals = (totals[0] + reward, totals[1] + optimal.astype(jnp.int32),
                   totals[2] + regret)
-        if spec.mode == FULL:
-            out: Any = (reward, optimal, regret, action)
-        else:
-            out = (*_moments(reward, valid, n_valid), jnp.sum(optimal & x.valid),
-                   *_moments(regret, valid, n_valid))
+        out = (reward, optimal, regret, action) if spec.mode == FULL else (
+            reward, optimal, regret)
         return (state, q_star, totals), out
 
     zeros = jnp.zeros(x.k0.shape, jnp.float32)
@@ -108,17 +105,23 @@ def run_block(spec: Spec, x: Inputs, one: jax.Array) -> dict[str, jax.Array]:
         per_run["q_star"] = q_star0.T
         per_run["values"] = learner.values(state).T
         return per_run
-    names = ("reward_sum", "reward_m2", "optimal_count_step", "regret_sum", "regret_m2")
-    per_block = {n: v[None] for n, v in zip(names, out, strict=True)}  # [1, T]
-    per_block["count"] = n_valid[None].astype(jnp.int32)
+    # [T, B] records of the block, reduced over its runs once after the scan (vectorised
+    # along the steps; a reduction inside the step measured 2x slower)
+    reward, optimal, regret = out
+    per_block = {"count": n_valid[None].astype(jnp.int32),
+                 "optimal_count_step": jnp.sum(optimal & x.valid, axis=1)[None]}
+    for name, v in (("reward", reward), ("regret", regret)):
+        total, m2 = _moments(v, valid, n_valid)
+        per_block[f"{name}_sum"], per_block[f"{name}_m2"] = total[None], m2[None]
     return per_run | per_block
 
 
 def _moments(x: jax.Array, valid: jax.Array, n_valid: jax.Array) -> tuple[jax.Array, ...]:
-    """Sum of the valid runs' ``x`` and the sum of squared deviations around their mean."""
-    total = jnp.sum(x * valid)
+    """Per step (``x`` is ``[T, B]``), the sum of the valid runs' ``x`` and the sum of
+    squared deviations around their mean."""
+    total = jnp.sum(x * valid, axis=1)
     mean = total / jnp.maximum(n_valid, 1.0)
-    return total, jnp.sum(valid * (x - mean) ** 2)
+    return total, jnp.sum(valid * (x - mean[:, None]) ** 2, axis=1)
 
 
 _COMPILED: dict[Any, Any] = {}
