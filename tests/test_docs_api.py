@@ -12,8 +12,9 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 API = ROOT / "docs" / "api"
-PACKAGES = ["jaxgrid", "jaxgrid.envs", "jaxgrid.learners", "jaxgrid.stats", "jaxgrid.solvers",
-            "jaxgrid.report", "jaxgrid.sweep", "jaxgrid.scores", "jaxgrid.distributed"]
+PACKAGES = ["jaxgrid", "jaxgrid.bandits", "jaxgrid.envs", "jaxgrid.learners", "jaxgrid.stats",
+            "jaxgrid.solvers", "jaxgrid.report", "jaxgrid.sweep", "jaxgrid.scores",
+            "jaxgrid.distributed"]
 
 
 def documented(page: str) -> set[str]:

@@ -111,9 +111,7 @@ def run(learner: str | bl.BanditLearner, *, testbed: Testbed | None = None,
         chunk_runs = check_int("chunk_runs", chunk_runs, minimum=1)
     grid = Grid(learner, hyperparams)
     devs = resolve_devices(devices)
-    run_steps = grid.n_settings * n_runs * n_steps
-    mode = records if records != "auto" else (
-        loop.FULL if run_steps <= AUTO_FULL_LIMIT else loop.AGGREGATE)
+    mode = records_mode(records, grid.n_settings, n_runs, n_steps)
     spec = loop.Spec(testbed, learner, n_steps, mode)
     k = testbed.k
     if mode == loop.FULL:
@@ -139,6 +137,14 @@ def run(learner: str | bl.BanditLearner, *, testbed: Testbed | None = None,
         arrays = runner.aggregate(grid.n_settings, n_runs, first_run, chunk)
     return BanditResult.from_arrays(arrays, grid.axes, grid.coords, grid.shape, cfg, testbed,
                                     time.perf_counter() - t_start)
+
+
+def records_mode(records: str, n_settings: int, n_runs: int, n_steps: int) -> str:
+    """``records`` itself, or for ``"auto"``: ``"full"`` up to :data:`AUTO_FULL_LIMIT`
+    run-steps (settings x runs x steps), ``"aggregate"`` above."""
+    if records != "auto":
+        return records
+    return loop.FULL if n_settings * n_runs * n_steps <= AUTO_FULL_LIMIT else loop.AGGREGATE
 
 
 def _testbed_record(t: Testbed) -> dict[str, Any]:

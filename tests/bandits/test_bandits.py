@@ -206,6 +206,17 @@ def test_study_and_summary_and_sel(big):
         big.sel(alpha=0.1)
 
 
+def test_records_auto_and_memory_planned_before_running():
+    from jaxgrid.bandits.experiment import records_mode
+
+    assert records_mode("auto", 3, 2000, 1000) == "full"  # Figure 2.2
+    assert records_mode("auto", 1, 100_000, 1000) == "aggregate"
+    assert records_mode("full", 1, 100_000, 1000) == "full"
+    # 10^9 runs of full records: refused on the host, before anything is compiled
+    with pytest.raises(MemoryError, match="bandits.run.* needs about"):
+        bandits.run(EG, n_runs=10**9, n_steps=1000, records="full")
+
+
 @pytest.mark.parametrize("call, message", [
     (lambda: bandits.Testbed(k=1), "k must be an integer >= 2"),
     (lambda: bandits.Testbed(reward_sd=-1.0), "reward_sd must be >= 0, got -1.0"),
