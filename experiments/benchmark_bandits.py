@@ -31,6 +31,7 @@ import numpy as np
 from numba import njit, prange
 
 from jaxgrid import bandits
+from jaxgrid.bandits.experiment import records_mode
 
 K, STEPS = 10, 1000
 LEARNERS = ("epsilon_greedy", "ucb", "gradient")
@@ -170,15 +171,20 @@ def numba_testbed(learner, n_runs, n_steps, k, param, seed):
 
 
 def time_jaxgrid(learner: str, n_runs: int) -> tuple[float, float, float, dict]:
-    """(compile and first run, a second run's wall and CPU time, per-step means)."""
+    """(compile and a first call, a timed run's wall and CPU time, per-step means): the
+    first run is one call of the timed run's calls (at most 10^5 runs each), so the timed
+    run reuses its compilation."""
+    chunk = min(n_runs, 100_000)
+    records = records_mode("auto", 1, n_runs, STEPS)
+    settings = dict(n_steps=STEPS, chunk_runs=chunk, records=records, **HP[learner])
     t = time.perf_counter()
-    bandits.run(learner, n_runs=n_runs, n_steps=STEPS, seed=1, **HP[learner])
+    bandits.run(learner, n_runs=chunk, seed=1, **settings)
     first = time.perf_counter() - t
     t, c = time.perf_counter(), time.process_time()
-    res = bandits.run(learner, n_runs=n_runs, n_steps=STEPS, seed=2, **HP[learner])
+    res = bandits.run(learner, n_runs=n_runs, seed=2, **settings)
     wall, cpu = time.perf_counter() - t, time.process_time() - c
     means = {q: res.curve(q).mean for q in ("reward", "optimal")}
-    return first, wall, cpu, means
+    return first - wall * chunk / n_runs, wall, cpu, means
 
 
 def time_numba(learner: str, n_runs: int) -> tuple[float, float, dict]:
@@ -238,7 +244,7 @@ def main(argv: list[str] | None = None) -> dict:
             steps = n_runs * STEPS
             row = {"learner": learner, "runs": n_runs, "jaxgrid_steps_s": steps / jx_wall,
                    "numba_steps_s": steps / nb_wall, "ratio": nb_wall / jx_wall,
-                   "cpu_ratio": nb_cpu / jx_cpu, "compile_s": first - jx_wall,
+                   "cpu_ratio": nb_cpu / jx_cpu, "compile_s": first,
                    "max_abs_z": agreement(jx, nb, n_runs)}
             rows.append(row)
             # On a shared machine the CPU-time ratio (steps per CPU second) is the steadier

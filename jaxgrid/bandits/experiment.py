@@ -170,7 +170,10 @@ class _Runner:
         return self.fn(x, np.int32(1))
 
     def _calls(self, lanes: np.ndarray, n_runs: int, first_run: int, chunk: int):
-        size = loop.call_size(min(chunk, len(lanes)), self.spec.block, len(self.devices))
+        # the fewest calls of at most `chunk` runs, of equal size (one compilation, and the
+        # last call not mostly padding)
+        n_calls = -(-len(lanes) // chunk)
+        size = loop.call_size(-(-len(lanes) // n_calls), self.spec.block, len(self.devices))
         starts = range(0, len(lanes), size)
         pending = None
         for start in [*starts, None]:
