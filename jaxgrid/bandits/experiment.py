@@ -191,10 +191,15 @@ class _Runner:
         lanes = np.arange(n_settings * n_runs, dtype=np.int64)
         out: dict[str, np.ndarray] = {}
         for start, n, got in self._calls(lanes, n_runs, first_run, chunk):
+            if n == len(lanes):  # one call: its host arrays are the result (no copy)
+                out = {name: v[:n] for name, v in got.items()}
+                break
             for name, v in got.items():
                 if name not in out:
                     out[name] = np.empty((len(lanes), *v.shape[1:]), v.dtype)
                 out[name][start:start + n] = v[:n]
+        for v in out.values():  # read-only either way (one call's are the device buffers)
+            v.flags.writeable = False
         _check_finite(out["reward_total"])
         return out
 

@@ -8,7 +8,8 @@ learner's order), then ``run``, then ``step`` (or ``arm``):
 * ``records="full"``: ``reward``, ``regret`` float32 and ``optimal`` bool ``(*sweep, run,
   step)``, ``action`` int32 ``(*sweep, run, step)``, ``values`` float32 ``(*sweep, run,
   arm)`` (the final ``Q`` or ``H``) and ``q_star`` float32 ``(run, arm)``: each run's
-  instance ``q*_0`` (the same for every setting);
+  instance ``q*_0`` (the same for every setting); these arrays are read-only (with one
+  compiled call they are its output buffers, not copied);
 * ``records="aggregate"``: per step across runs, ``step_mean[q]`` and ``step_var[q]``
   (ddof 1) float64 ``(*sweep, step)`` for ``q`` in ``reward``, ``optimal``, ``regret``.
 
