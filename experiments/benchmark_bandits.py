@@ -48,7 +48,7 @@ _TWO_PI = np.float32(2.0 * np.pi)
 
 
 @njit(inline="always")
-def _next(state):
+def _next(state: np.uint64) -> tuple[np.uint64, np.uint64]:
     state = state + _GOLDEN
     z = (state ^ (state >> np.uint64(30))) * _MIX1
     z = (z ^ (z >> np.uint64(27))) * _MIX2
@@ -56,7 +56,7 @@ def _next(state):
 
 
 @njit(inline="always")
-def _uniforms(z):
+def _uniforms(z: np.uint64) -> tuple[np.float32, np.float32]:
     """Two float32 uniforms in [0, 1) from the two 24-bit fields of 64 random bits."""
     u0 = np.float32(z >> np.uint64(40)) * _INV_2_24
     u1 = np.float32((z >> np.uint64(8)) & np.uint64(0xFFFFFF)) * _INV_2_24
@@ -64,7 +64,7 @@ def _uniforms(z):
 
 
 @njit(inline="always")
-def _normal(state):
+def _normal(state: np.uint64) -> tuple[np.uint64, np.float32]:
     state, z = _next(state)
     u0, u1 = _uniforms(z)
     radius = np.sqrt(np.float32(-2.0) * np.log(np.float32(1.0) - u0))
@@ -72,7 +72,7 @@ def _normal(state):
 
 
 @njit(inline="always")
-def _argmax_random(v, u, k):
+def _argmax_random(v: np.ndarray, u: np.float32, k: int) -> int:
     best = v[0]
     for j in range(1, k):
         if v[j] > best:
@@ -92,7 +92,8 @@ def _argmax_random(v, u, k):
 
 
 @njit(parallel=True, fastmath=False)
-def numba_testbed(learner, n_runs, n_steps, k, param, seed):
+def numba_testbed(learner: int, n_runs: int, n_steps: int, k: int, param: np.float32,
+                  seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Per-step sums over runs of the reward, its square and the optimal actions, and the
     per-run mean reward; ``learner`` 0 (epsilon-greedy, sample averages), 1 (UCB), 2
     (gradient bandit with the baseline including the current reward)."""

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import itertools
 import time
+from collections.abc import Iterator
 from typing import Any
 
 import jax
@@ -169,7 +170,8 @@ class _Runner:
         x = loop.Inputs(keys[:, 0], keys[:, 1], hp, np.arange(size) < n)
         return self.fn(x, np.int32(1))
 
-    def _calls(self, lanes: np.ndarray, n_runs: int, first_run: int, chunk: int):
+    def _calls(self, lanes: np.ndarray, n_runs: int, first_run: int,
+               chunk: int) -> Iterator[tuple[int, int, dict[str, np.ndarray]]]:
         # the fewest calls of at most `chunk` runs, of equal size (one compilation, and the
         # last call not mostly padding)
         n_calls = -(-len(lanes) // chunk)

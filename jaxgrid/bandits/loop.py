@@ -73,7 +73,7 @@ def run_block(spec: Spec, x: Inputs, one: jax.Array) -> dict[str, jax.Array]:
     valid = x.valid.astype(jnp.float32)
     n_valid = jnp.sum(valid)
 
-    def step(carry, t):
+    def step(carry: tuple, t: jax.Array) -> tuple[tuple, tuple]:
         state, q_star, totals = carry
         x0, x1 = rng.random_words(x.k0, x.k1, t, rng.AGENT)
         z, _ = normal_pair(*rng.random_words(x.k0, x.k1, t, rng.ENV))
