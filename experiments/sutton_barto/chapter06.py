@@ -1,0 +1,151 @@
+# %% [markdown]
+# # Sutton & Barto, chapter 6: temporal-difference learning
+#
+# Figure 6.3: interim and asymptotic performance of Sarsa, Expected Sarsa and Q-learning on
+# the cliff-walking task (Example 6.6) against the step size, at the book's run counts:
+# 50,000 runs of 100 episodes (interim) and 10 runs of 100,000 episodes (asymptotic), the
+# study the reference code cut to 10 runs of 1,000 episodes "due to limited capacity". The
+# asymptotic half is run at 10x the book's count as well, so that the CI bands show how much
+# a 10-run curve can move.
+#
+# Settings (binding, as the book): epsilon = 0.1, gamma = 1, Q0 = 0, greedy ties broken at
+# random (also inside Expected Sarsa's expectation, as the reference code does), Expected
+# Sarsa's next action chosen after the update (the book's order; the reference code chooses
+# it before). Interim: the mean return of the first 100 episodes; asymptotic: the mean
+# return of all 100,000 episodes, the first 100 included. No step cap in the book: the
+# interim runs cap episodes at 10^6 steps and the asymptotic ones at 20,000 (jaxgrid's
+# n_episodes x max_steps < 2^31 per run); the script counts the episodes that hit the cap.
+#
+# Run: `python experiments/sutton_barto/run_all.py --figures 6.3 --out DIR`.
+
+# %%
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+HERE = Path(__file__).resolve().parent if "__file__" in globals() else Path.cwd()
+sys.path.insert(0, str(HERE))
+
+import _book as B  # noqa: E402
+
+import jaxgrid  # noqa: E402
+
+METHODS = ("sarsa", "expected_sarsa", "q_learning")
+ALPHAS = [round(0.1 * k, 1) for k in range(1, 11)]
+
+
+def cliff_returns(algo: str, runs: int, episodes: int, max_steps: int, seed: int):
+    """``(returns [alpha, run, episode], capped episodes, steps)`` of one method."""
+    res = jaxgrid.train("cliffwalking", algo=algo, alpha=ALPHAS, gamma=1.0, epsilon=0.1,
+                        q_init=0.0, tie_break="random", n_episodes=episodes,
+                        max_steps=max_steps, n_seeds=runs, seed=seed, progress=False)
+    return res.returns, int((res.lengths >= max_steps).sum()), res.total_steps
+
+
+# %% [markdown]
+# ## Figure 6.3
+
+# %%
+@B.figure("6.3", 6, "cliff walking: interim and asymptotic performance against alpha",
+          book_runs=50_000)
+def figure_6_3(size: B.Size) -> B.Figure:
+    interim_runs = size.runs(50_000, quick=64)
+    episodes = size.pick(100_000, 100)
+    # at quick size the asymptotic runs take the interim runs' shapes (one compilation)
+    asym_runs = {"book": size.runs(10, quick=8), "10x": size.runs(100, quick=64)}
+    curves, steps, capped, notes = B.Curves("6.3"), 0, 0, []
+    interim, asym = {}, {}
+    for i, algo in enumerate(METHODS):
+        ret, cap, n = cliff_returns(algo, interim_runs, 100, 1_000_000, seed=10 + i)
+        steps, capped = steps + n, capped + cap
+        interim[algo] = ret.mean(-1)  # [alpha, run]
+        curves.runs("interim", B.series_label(method=algo), ALPHAS, interim[algo].T)
+        # one run of the 10x count; the book's 10 runs are its first 10 seeds
+        ret, cap, n = cliff_returns(algo, asym_runs["10x"], episodes, 20_000, seed=20 + i)
+        steps, capped = steps + n, capped + cap
+        asym[algo, "10x"] = ret.mean(-1)
+        asym[algo, "book"] = asym[algo, "10x"][:, :asym_runs["book"]]
+        curves.runs("asymptotic", B.series_label(method=algo), ALPHAS, asym[algo, "book"].T)
+        curves.runs("asymptotic", B.series_label(method=algo, runs=asym_runs["10x"]), ALPHAS,
+                    asym[algo, "10x"].T)
+    notes.append(f"{capped} episodes hit the step cap")
+    verdicts = _verdicts_6_3(interim, asym, episodes)
+    fig = _plot_6_3(curves, asym_runs)
+    return B.Figure(curves, verdicts, fig, runs=interim_runs, steps=steps, notes=notes)
+
+
+def _verdicts_6_3(interim, asym, episodes) -> list[dict]:
+    from scipy import stats as sst
+
+    # Expected Sarsa above Sarsa at every alpha: one-sided Welch tests, Holm over alphas
+    p = [sst.ttest_ind(interim["expected_sarsa"][j], interim["sarsa"][j], equal_var=False,
+                       alternative="greater").pvalue for j in range(len(ALPHAS))]
+    p_max = float(max(p))
+    above = all(interim["expected_sarsa"][j].mean() > interim["sarsa"][j].mean()
+                for j in range(len(ALPHAS)))
+    gaps = [interim["expected_sarsa"][j].mean() - interim["sarsa"][j].mean()
+            for j in range(len(ALPHAS))]
+    out = [B.verdict("interim: Expected Sarsa outperforms Sarsa at every step size",
+                     above and p_max < 0.05 / len(ALPHAS), f"gap {min(gaps):.2f} .. "
+                     f"{max(gaps):.2f} per episode", p=p_max)]
+    es = interim["expected_sarsa"].mean(-1)
+    out.append(B.verdict("interim: Expected Sarsa's performance holds up to alpha = 1 "
+                         "(within 5% of its best), where Sarsa's falls off",
+                         es[-1] >= es.max() - 0.05 * abs(es.max())
+                         and interim["sarsa"].mean(-1)[-1] < interim["sarsa"].mean(-1).max()
+                         - 0.05 * abs(interim["sarsa"].mean(-1).max()),
+                         f"Expected Sarsa at alpha=1: {es[-1]:.2f} (best {es.max():.2f}); "
+                         f"Sarsa at 1: {interim['sarsa'].mean(-1)[-1]:.2f} (best "
+                         f"{interim['sarsa'].mean(-1).max():.2f})"))
+    # asymptotic claims, on the 10x runs (the tighter curve)
+    es_a, sa_a = asym["expected_sarsa", "10x"].mean(-1), asym["sarsa", "10x"].mean(-1)
+    ql_a = asym["q_learning", "10x"].mean(-1)
+    out.append(B.verdict(
+        f"asymptotic ({episodes} episodes): Expected Sarsa can set alpha = 1 without "
+        "degrading its asymptotic performance (within 2% of its best)",
+        es_a[-1] >= es_a.max() - 0.02 * abs(es_a.max()),
+        f"Expected Sarsa at alpha=1: {es_a[-1]:.2f}, best {es_a.max():.2f}"))
+    out.append(B.verdict(
+        "asymptotic: Sarsa performs well in the long run only at a small alpha (at "
+        "alpha = 1 at least 5% below its alpha = 0.1 value)",
+        sa_a[-1] < sa_a[0] - 0.05 * abs(sa_a[0]),
+        f"Sarsa at alpha=0.1: {sa_a[0]:.2f}, at alpha=1: {sa_a[-1]:.2f}"))
+    out.append(B.verdict(
+        "asymptotic: Expected Sarsa retains the advantage of an on-policy method over "
+        "Q-learning at every alpha", bool(np.all(es_a > ql_a)),
+        f"Expected Sarsa - Q-learning {np.min(es_a - ql_a):.2f} .. "
+        f"{np.max(es_a - ql_a):.2f} per episode"))
+    return out
+
+
+def _plot_6_3(curves: B.Curves, asym_runs: dict) -> plt.Figure:
+    fig, ax = plt.subplots(figsize=(7, 5), constrained_layout=True)
+    colors = dict(zip(METHODS, ("tab:blue", "tab:red", "k"), strict=True))
+    rows = curves.rows
+    for algo in METHODS:
+        for measure, style in (("interim", "--"), ("asymptotic", "-")):
+            series = B.series_label(method=algo)
+            sel = [r for r in rows if r[1] == measure and r[2] == series]
+            x = [float(r[3]) for r in sel]
+            ax.plot(x, [r[4] for r in sel], style, color=colors[algo],
+                    label=f"{algo} ({measure})", marker="o" if measure == "interim" else "v")
+            ax.fill_between(x, [r[5] for r in sel], [r[6] for r in sel], color=colors[algo],
+                            alpha=0.2)
+    ax.set_xlabel("alpha")
+    ax.set_ylabel("Sum of rewards per episode")
+    ax.set_ylim(-160, 0)
+    ax.legend(fontsize=8)
+    ax.set_title("Figure 6.3 (bands: 95% CI over runs)")
+    return fig
+
+
+# %% tags=["parameters"]
+QUICK = False
+
+# %%
+if __name__ == "__main__":
+    B.run(B.REGISTRY["6.3"], B.Size(quick=QUICK), None)
