@@ -1,11 +1,8 @@
 """Expected SARSA (Sutton & Barto 2018, Sec. 6.6).
 
 ``Q(s, a) += alpha * (r + gamma * (1 - terminated) * sum_a' pi(a'|s') Q(s', a') - Q(s, a))``
-with ``pi`` the epsilon-greedy policy of the current episode's epsilon, acting with the
-same policy. Its greedy part is the policy's own: the first maximum with
-``tie_break="first"``, and the tied maximisers in equal shares with
-``tie_break="random"`` (the policy then picks each of them with probability
-``(1 - epsilon) / n_tied``), so the expectation is over the actions the agent takes.
+with ``pi`` the epsilon-greedy policy of the current episode's epsilon (greedy part: the
+first maximum), acting with the same policy.
 """
 
 from __future__ import annotations
@@ -17,10 +14,7 @@ from jaxgrid.learners.registry import register
 
 def evaluate(ctx: Context, st: tabular.QState, tr: Transition) -> tuple:
     q_next = tabular.next_row(ctx, st.q, tr.s2)
-    if ctx.tie_break == "random":
-        probs = td.epsilon_greedy_probs_split(q_next, tr.eps)
-    else:
-        probs = td.epsilon_greedy_probs(q_next, tr.eps)
+    probs = td.epsilon_greedy_probs(q_next, tr.eps)
     error = td.expected_sarsa(st.row, tr.a, tr.r, tr.discount, q_next, probs)
     return tabular.step_size(ctx, tr, error), q_next
 

@@ -86,18 +86,6 @@ def epsilon_greedy_probs(q: Array, epsilon: Array) -> Array:
     return eps / n + (1.0 - eps) * onehot
 
 
-def epsilon_greedy_probs_split(q: Array, epsilon: Array) -> Array:
-    """Action probabilities of epsilon-greedy w.r.t. ``q`` with random tie-breaking.
-
-    ``pi(a) = epsilon / |A| + (1 - epsilon) * [q[a] == max q] / |{a': q[a'] == max q}|``
-    (the policy of :func:`argmax_random` with probability ``1 - epsilon``).
-    """
-    n = q.shape[-1]
-    tied = (q == jnp.max(q, axis=-1, keepdims=True)).astype(q.dtype)
-    eps = jnp.asarray(epsilon, q.dtype)[..., None]
-    return eps / n + (1.0 - eps) * tied / jnp.sum(tied, axis=-1, keepdims=True)
-
-
 def q_learning_target(r_t: Array, discount_t: Array, q_t: Array) -> Array:
     """Q-learning's TD target ``r_t + discount_t * max_a q_t[a]``."""
     return r_t + discount_t * max_value(q_t)
