@@ -9,7 +9,8 @@
 # a 10-run curve can move.
 #
 # Settings (binding, as the book): epsilon = 0.1, gamma = 1, Q0 = 0, greedy ties broken at
-# random (also inside Expected Sarsa's expectation, as the reference code does), Expected
+# random (Expected Sarsa's expectation is the same whichever tied maximiser gets the
+# greedy share: they have equal values), Expected
 # Sarsa's next action chosen after the update (the book's order; the reference code chooses
 # it before). Interim: the mean return of the first 100 episodes; asymptotic: the mean
 # return of all 100,000 episodes, the first 100 included. No step cap in the book: the

@@ -1,0 +1,104 @@
+"""The Sutton & Barto gallery at quick size: ``run_all.py``'s outputs follow the schema of
+``docs/experiments/sutton-barto.md``, the exact figures agree with the book's printed
+numbers, and every verdict is computed.
+
+The sampled figures are run at quick size only (the findings are the full-size run's);
+these tests check the machinery and the exact references, not the quick-size verdicts.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+BOOK = Path(__file__).resolve().parents[1] / "experiments" / "sutton_barto"
+sys.path.insert(0, str(BOOK))
+
+import run_all  # noqa: E402
+
+FIGURES = ("4.1", "4.2", "4.3", "6.3")
+
+
+@pytest.fixture(scope="module")
+def gallery(tmp_path_factory):
+    out = tmp_path_factory.mktemp("sutton_barto")
+    report = run_all.main(["--quick", "--no-cache", "--out", str(out), "--figures",
+                           ",".join(FIGURES)])
+    with open(out / "curves.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    return out, report, rows
+
+
+def curve(rows, figure, measure, series):
+    sel = [r for r in rows if (r["figure"], r["measure"], r["series"]) == (figure, measure,
+                                                                         series)]
+    return [r["x"] for r in sel], np.array([float(r["mean"]) for r in sel]), sel
+
+
+def test_curves_follow_the_schema(gallery):
+    out, _, rows = gallery
+    assert list(rows[0]) == ["figure", "measure", "series", "x", "mean", "lo", "hi", "n_runs"]
+    assert {r["figure"] for r in rows} == set(FIGURES)
+    for r in rows:
+        mean, lo, hi, n = float(r["mean"]), float(r["lo"]), float(r["hi"]), int(r["n_runs"])
+        assert lo <= mean <= hi and n >= 1, r
+        if n == 1:
+            assert lo == mean == hi, r
+    # 6.3: the schema's series, measures and alpha grid, written without float artefacts
+    for method in ("sarsa", "expected_sarsa", "q_learning"):
+        for measure in ("interim", "asymptotic"):
+            xs, _, sel = curve(rows, "6.3", measure, f"method={method}")
+            assert xs == ["0.1", "0.2", "0.3", "0.4", "0.5", "0.6", "0.7", "0.8", "0.9", "1.0"]
+            assert all(int(r["n_runs"]) > 1 and float(r["lo"]) < float(r["hi"]) for r in sel)
+    # 4.3: the optimal values at capital 1..99, deterministic
+    xs, _, sel = curve(rows, "4.3", "value", "p_h=0.4")
+    assert xs == [str(c) for c in range(1, 100)] and all(r["n_runs"] == "1" for r in sel)
+    # 4.2: the final policy (net cars moved, -5..5) and its value over the 441 states
+    xs, policy, _ = curve(rows, "4.2", "policy", "poisson=exact")
+    assert xs == [str(s) for s in range(441)] and set(policy) <= set(range(-5, 6))
+    xs, value, _ = curve(rows, "4.2", "value", "poisson=exact")
+    assert len(xs) == 441 and np.all(value > 0)
+
+
+def test_timings_and_verdicts_are_written(gallery):
+    out, report, _ = gallery
+    timings = json.loads((out / "timings.json").read_text())
+    assert [t["figure"] for t in timings["figures"]] == list(FIGURES)
+    assert timings["meta"]["quick"] is True and timings["meta"]["cpu"]
+    for t in timings["figures"]:
+        assert t["wall_s"] >= t["compile_s"] >= 0 and t["runs"] >= 1
+    verdicts = json.loads((out / "verdicts.json").read_text())
+    assert {v["figure"] for v in verdicts} == set(FIGURES)
+    assert all(isinstance(v["supported"], bool) for v in verdicts)
+    for fid in FIGURES:
+        assert (out / f"figure_{fid.replace('.', '_')}.png").stat().st_size > 10_000
+
+
+def test_exact_figures_agree_with_the_book(gallery):
+    """Chapter 4 is exact: the book's printed numbers hold, and its verdicts say so."""
+    _, report, rows = gallery
+    _, v_inf, _ = curve(rows, "4.1", "value", "k=inf")
+    book = [0, -14, -20, -22, -14, -18, -20, -20, -20, -20, -18, -14, -22, -20, -14, 0]
+    np.testing.assert_allclose(v_inf, book, atol=0.5)
+    _, v3, _ = curve(rows, "4.1", "value", "k=3")
+    np.testing.assert_allclose(v3[:4], [0.0, -2.4375, -2.9375, -3.0], atol=1e-12)
+    _, v_star, _ = curve(rows, "4.3", "value", "p_h=0.4")
+    assert abs(v_star[49] - 0.4) < 1e-12  # capital 50: bet everything once
+    assert np.all(np.diff(v_star) > 0)  # more capital is always better
+    for v in report["verdicts"]:
+        if v["figure"].startswith("4."):
+            assert v["supported"], v
+
+
+def test_bad_arguments_fail_before_running(capsys):
+    with pytest.raises(SystemExit):
+        run_all.main(["--figures", "4.3,9.9", "--out", "unused"])
+    assert "unknown figure(s) 9.9" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        run_all.main(["--runs-scale", "0", "--out", "unused"])
+    assert not Path("unused").exists()
