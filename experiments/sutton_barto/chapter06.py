@@ -144,9 +144,127 @@ def _plot_6_3(curves: B.Curves, asym_runs: dict) -> plt.Figure:
     return fig
 
 
+# %% [markdown]
+# ## Example 6.5: the windy gridworld
+#
+# Sarsa with epsilon = 0.1, alpha = 0.5, Q0 = 0 (the book's settings), gamma = 1, 170
+# episodes; greedy ties at random. The book plots one run (episodes completed against time
+# steps); here x is the episode and y the time step at which it ended, the mean over runs
+# with its band (and run 0 alone, the book's single curve). jaxgrid's windy grid gives 0
+# on the step that enters the goal (the tutorial's reward) where the book gives -1: the
+# episode lengths, which the figure plots, are the same.
+
+# %%
+from jaxgrid.report import grids  # noqa: E402
+
+WINDY_EPISODES, WINDY_OPTIMAL = 170, 15
+
+
+@B.figure("6.5ex", 6, "windy gridworld: Sarsa, episodes against time steps", book_runs=1)
+def example_6_5(size: B.Size) -> B.Figure:
+    runs = size.runs(1_000, quick=64)
+    env = jaxgrid.make("windy")
+    res = jaxgrid.train(env, algo="sarsa", alpha=0.5, gamma=1.0, epsilon=0.1,
+                        tie_break="random", n_episodes=WINDY_EPISODES, max_steps=100_000,
+                        n_seeds=runs, seed=65, progress=False)
+    ends = np.cumsum(res.lengths, axis=-1)  # [run, episode]: the step each episode ends
+    episodes = list(range(1, WINDY_EPISODES + 1))
+    curves = B.Curves("6.5ex")
+    curves.runs("time_steps", B.series_label(method="sarsa"), episodes, ends)
+    curves.exact("time_steps", B.series_label(method="sarsa", run=0), episodes, ends[0])
+    paths = grids.greedy_path_lengths(env.model(), res.greedy_policy(), env.start_state)
+    late = res.lengths[:, -20:].mean(-1)
+    ci = B.stats.mean_ci(late)
+    by_8000 = (ends <= 8000).sum(-1)
+    verdicts = [
+        B.verdict("by the end (the book: by 8000 time steps) the greedy policy is optimal "
+                  f"({WINDY_OPTIMAL} steps) in at least 95% of runs",
+                  (paths == WINDY_OPTIMAL).mean() >= 0.95,
+                  f"{(paths == WINDY_OPTIMAL).mean():.1%} of {runs} runs; episodes done by "
+                  f"step 8000: median {np.median(by_8000):.0f}"),
+        B.verdict("continued exploration keeps the average episode at about 17 steps, two "
+                  "more than the minimum of 15 (the last 20 episodes: 16-18.5)",
+                  16 <= ci.estimate <= 18.5,
+                  f"mean length {B.ci_text(ci.estimate, ci.lo, ci.hi)} steps"),
+    ]
+    fig, ax = plt.subplots(figsize=(6, 4.5), constrained_layout=True)
+    x, m = curves.lookup("time_steps", B.series_label(method="sarsa"))
+    lo = np.array([r[5] for r in curves.rows if r[2] == B.series_label(method="sarsa")])
+    hi = np.array([r[6] for r in curves.rows if r[2] == B.series_label(method="sarsa")])
+    ax.plot(m, x, label=f"mean of {runs} runs")
+    ax.fill_betweenx(x, lo, hi, alpha=0.3)
+    ax.plot(ends[0], episodes, "k", lw=0.8, label="run 0 (the book plots one)")
+    ax.set_xlabel("Time steps")
+    ax.set_ylabel("Episodes")
+    ax.legend()
+    ax.set_title("Example 6.5: windy gridworld, Sarsa")
+    notes = ["the reference code's Sarsa (chapter06/windy_grid_world.py, 200 runs of its "
+             "episode function) also averages 22.8 steps over episodes 151-170"]
+    return B.Figure(curves, verdicts, fig, runs=runs, steps=res.total_steps, notes=notes)
+
+
+# %% [markdown]
+# ## Example 6.6: cliff walking, Sarsa against Q-learning
+#
+# epsilon = 0.1 (the book), alpha = 0.5 and 500 episodes (the reference code's choice; the
+# book gives neither), gamma = 1, Q0 = 0, random ties. The sum of rewards per episode,
+# averaged over runs (the book smooths its curves; the CI bands here are over runs).
+
+# %%
+CLIFF_OPTIMAL, CLIFF_SAFE = 13, 17
+
+
+@B.figure("6.6ex", 6, "cliff walking: Sarsa and Q-learning online", book_runs=1)
+def example_6_6(size: B.Size) -> B.Figure:
+    runs, episodes = size.runs(1_000, quick=64), 500
+    env = jaxgrid.make("cliffwalking")
+    curves, verdicts, total, paths, online = B.Curves("6.6ex"), [], 0, {}, {}
+    for i, algo in enumerate(("sarsa", "q_learning")):
+        res = jaxgrid.train(env, algo=algo, alpha=0.5, gamma=1.0, epsilon=0.1,
+                            tie_break="random", n_episodes=episodes, max_steps=100_000,
+                            n_seeds=runs, seed=66 + i, progress=False)
+        total += res.total_steps
+        curves.runs("sum_of_rewards", B.series_label(method=algo), range(1, episodes + 1),
+                    res.returns)
+        paths[algo] = grids.greedy_path_lengths(env.model(), res.greedy_policy(),
+                                                env.start_state)
+        online[algo] = res.returns[:, 100:].mean(-1)
+    from scipy import stats as sst
+
+    p = sst.ttest_ind(online["sarsa"], online["q_learning"], equal_var=False,
+                      alternative="greater").pvalue
+    verdicts.append(B.verdict(
+        "Q-learning's online performance is worse than Sarsa's (episodes 101-500)",
+        online["sarsa"].mean() > online["q_learning"].mean() and p < 0.05,
+        f"Sarsa {online['sarsa'].mean():.1f}, Q-learning {online['q_learning'].mean():.1f} "
+        "per episode", p=float(p)))
+    verdicts.append(B.verdict(
+        f"Q-learning learns the optimal path along the cliff ({CLIFF_OPTIMAL} steps), Sarsa "
+        "the longer but safer path (in most runs)",
+        (paths["q_learning"] == CLIFF_OPTIMAL).mean() > 0.5
+        and (paths["sarsa"] > CLIFF_OPTIMAL).mean() > 0.5,
+        f"Q-learning optimal in {(paths['q_learning'] == CLIFF_OPTIMAL).mean():.0%} of runs; "
+        f"Sarsa's greedy path longer in {(paths['sarsa'] > CLIFF_OPTIMAL).mean():.0%} "
+        f"(median {np.median(paths['sarsa']):.0f} steps)"))
+    fig, ax = plt.subplots(figsize=(6, 4.5), constrained_layout=True)
+    for algo, color in (("sarsa", "tab:blue"), ("q_learning", "tab:red")):
+        series = B.series_label(method=algo)
+        sel = [r for r in curves.rows if r[2] == series]
+        x = [float(r[3]) for r in sel]
+        ax.plot(x, [r[4] for r in sel], color=color, label=algo)
+        ax.fill_between(x, [r[5] for r in sel], [r[6] for r in sel], color=color, alpha=0.25)
+    ax.set_ylim(-100, 0)
+    ax.set_xlabel("Episodes")
+    ax.set_ylabel("Sum of rewards during episode")
+    ax.legend()
+    ax.set_title(f"Example 6.6: cliff walking ({runs} runs)")
+    return B.Figure(curves, verdicts, fig, runs=runs, steps=total)
+
+
 # %% tags=["parameters"]
 QUICK = False
 
 # %%
 if __name__ == "__main__":
-    B.run(B.REGISTRY["6.3"], B.Size(quick=QUICK), None)
+    for fid in ("6.3", "6.5ex", "6.6ex"):
+        B.run(B.REGISTRY[fid], B.Size(quick=QUICK), None)
