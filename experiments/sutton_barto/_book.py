@@ -139,6 +139,8 @@ class Figure:
     plot: Any  # a matplotlib Figure, or None
     runs: int  # independent runs behind the sampled curves (1: exact)
     steps: int = 0  # environment steps (or updates) computed
+    units: float = 1.0  # the work, in the unit reference_timings.py times the reference
+    # code in (episodes x settings for the sampled figures, 1 for an exact solve)
     notes: list[str] = dataclasses.field(default_factory=list)  # settings, choices
 
 
@@ -203,7 +205,7 @@ def run(spec: Spec, size: Size, out: Path | None) -> tuple[Figure, dict[str, Any
         C.save_figure(fig.plot, out, f"figure_{spec.id.replace('.', '_')}")
     timing = {"figure": spec.id, "title": spec.title, "wall_s": round(wall, 3),
               "compile_s": round(clock.seconds, 3), "runs": fig.runs,
-              "book_runs": spec.book_runs, "steps": int(fig.steps)}
+              "book_runs": spec.book_runs, "steps": int(fig.steps), "units": fig.units}
     print(f"  {spec.id}: {wall:.1f} s ({clock.seconds:.1f} s compiling), {fig.runs} runs, "
           f"{fig.steps:.3g} steps")
     return fig, timing

@@ -76,7 +76,9 @@ def figure_6_3(size: B.Size) -> B.Figure:
     notes.append(f"{capped} episodes hit the step cap")
     verdicts = _verdicts_6_3(interim, asym, episodes)
     fig = _plot_6_3(curves, asym_runs)
-    return B.Figure(curves, verdicts, fig, runs=interim_runs, steps=steps, notes=notes)
+    units = len(METHODS) * len(ALPHAS) * (interim_runs * 100 + asym_runs["10x"] * episodes)
+    return B.Figure(curves, verdicts, fig, runs=interim_runs, steps=steps, notes=notes,
+                    units=units)
 
 
 def _verdicts_6_3(interim, asym, episodes) -> list[dict]:
@@ -200,7 +202,8 @@ def example_6_5(size: B.Size) -> B.Figure:
     ax.set_title("Example 6.5: windy gridworld, Sarsa")
     notes = ["the reference code's Sarsa (chapter06/windy_grid_world.py, 200 runs of its "
              "episode function) also averages 22.8 steps over episodes 151-170"]
-    return B.Figure(curves, verdicts, fig, runs=runs, steps=res.total_steps, notes=notes)
+    return B.Figure(curves, verdicts, fig, runs=runs, steps=res.total_steps, notes=notes,
+                    units=runs * WINDY_EPISODES)
 
 
 # %% [markdown]
@@ -258,7 +261,7 @@ def example_6_6(size: B.Size) -> B.Figure:
     ax.set_ylabel("Sum of rewards during episode")
     ax.legend()
     ax.set_title(f"Example 6.6: cliff walking ({runs} runs)")
-    return B.Figure(curves, verdicts, fig, runs=runs, steps=total)
+    return B.Figure(curves, verdicts, fig, runs=runs, steps=total, units=2 * runs * episodes)
 
 
 # %% tags=["parameters"]
