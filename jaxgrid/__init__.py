@@ -41,6 +41,7 @@ from jaxgrid.envs import (  # noqa: E402
 )
 from jaxgrid.io import load, save  # noqa: E402
 from jaxgrid.lazy import LazyResult  # noqa: E402
+from jaxgrid.prediction import PredictionResult, predict  # noqa: E402
 from jaxgrid.result import Result  # noqa: E402
 from jaxgrid.training import train  # noqa: E402
 
@@ -50,6 +51,7 @@ __all__ = [
     "ExplicitMDP",
     "FrozenLake",
     "LazyResult",
+    "PredictionResult",
     "Result",
     "SimpleGridWorld",
     "StochasticGridWorld",
@@ -62,6 +64,7 @@ __all__ = [
     "learners",
     "load",
     "make",
+    "predict",
     "save",
     "schedules",
     "scores",

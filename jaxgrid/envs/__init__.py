@@ -6,6 +6,7 @@ from jaxgrid.envs.base import Environment, EnvState, TabularModel
 from jaxgrid.envs.bridges import from_gymnasium, to_gymnasium
 from jaxgrid.envs.cliffwalking import CliffWalking
 from jaxgrid.envs.frozenlake import FrozenLake
+from jaxgrid.envs.random_walk import RandomWalk
 from jaxgrid.envs.registry import REGISTRY, env_from_config, from_record, make
 from jaxgrid.envs.simple import SimpleGridWorld
 from jaxgrid.envs.spaces import Discrete
@@ -21,6 +22,7 @@ __all__ = [
     "Environment",
     "ExplicitMDP",
     "FrozenLake",
+    "RandomWalk",
     "SimpleGridWorld",
     "StochasticGridWorld",
     "TabularMDP",

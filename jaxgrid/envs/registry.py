@@ -9,6 +9,7 @@ from typing import Any
 from jaxgrid.envs.base import Environment
 from jaxgrid.envs.cliffwalking import CliffWalking
 from jaxgrid.envs.frozenlake import FrozenLake
+from jaxgrid.envs.random_walk import RandomWalk
 from jaxgrid.envs.simple import SimpleGridWorld
 from jaxgrid.envs.stochastic import StochasticGridWorld
 from jaxgrid.envs.tabular import ExplicitMDP
@@ -22,6 +23,7 @@ REGISTRY: dict[str, type[Environment]] = {
     "explicit": ExplicitMDP,
     "frozenlake": FrozenLake,
     "cliffwalking": CliffWalking,
+    "random_walk": RandomWalk,
 }
 
 

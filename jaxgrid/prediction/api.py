@@ -1,0 +1,318 @@
+"""``jaxgrid.predict``: value learners of a fixed policy against the exact ``v_pi``."""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Sequence
+from typing import Any
+
+import jax
+import numpy as np
+
+from jaxgrid import rng, solvers
+from jaxgrid.envs import Environment, make
+from jaxgrid.learners.protocol import real
+from jaxgrid.prediction import loop, policies
+from jaxgrid.prediction.mc import LEARNERS as _MC
+from jaxgrid.prediction.protocol import ValueLearner
+from jaxgrid.prediction.result import PredictionResult
+from jaxgrid.prediction.td import LEARNERS as _TD
+from jaxgrid.validation import as_sweep_list, check_choice, check_int
+
+#: The built-in value learners by name.
+LEARNERS: dict[str, ValueLearner] = {**_TD, **_MC}
+WEIGHTINGS = ("uniform", "on_policy")
+_ALPHA = real(0.0, 1.0, lo_open=True)
+_GAMMA = real(0.0, 1.0)
+
+
+def _learner(learner: str | ValueLearner) -> ValueLearner:
+    if isinstance(learner, ValueLearner):
+        return learner
+    return LEARNERS[check_choice("learner", learner, tuple(LEARNERS))]
+
+
+def _env(env: Environment | str) -> Environment:
+    if isinstance(env, Environment):
+        return env
+    if isinstance(env, str):
+        return make(env)
+    raise TypeError(f"env must be an Environment or a registered name, got {env!r}")
+
+
+def _model(env: Environment, params: Any) -> Any:
+    try:
+        return env.model(params)
+    except NotImplementedError:
+        raise ValueError(f"env {env!r} has no finite model (Environment.outcomes), so the "
+                         "exact v_pi the errors are measured against cannot be computed"
+                         ) from None
+
+
+def _axis(name: str, value: Any, check: Any) -> tuple[list[Any], bool]:
+    values, sweep = as_sweep_list(name, value)
+    return [check(name, v) for v in values], sweep
+
+
+def _weights(weighting: Any, terminal: np.ndarray, model: Any, table: np.ndarray) -> np.ndarray:
+    """float64 ``[S]``: the state weighting of the error, normalised (0 at terminals)."""
+    S = len(terminal)
+    if isinstance(weighting, str):
+        check_choice("weighting", weighting, WEIGHTINGS)
+        if weighting == "on_policy":
+            return policies.on_policy_distribution(model.P, table, terminal, model.start_probs)
+        w = (~terminal).astype(np.float64)
+    else:
+        w = np.asarray(weighting, np.float64)
+        if w.shape != (S,) or not np.isfinite(w).all() or (w < 0).any():
+            raise ValueError(f"weighting must be 'uniform', 'on_policy' or non-negative finite "
+                             f"weights of shape [S] = [{S}], got {np.shape(weighting)}")
+        w = np.where(terminal, 0.0, w)
+    if w.sum() <= 0:
+        raise ValueError("weighting sums to 0 over the non-terminal states; give some "
+                         "non-terminal state a positive weight")
+    return w / w.sum()
+
+
+def _v_init(v_init: Any, S: int) -> np.ndarray:
+    arr = np.asarray(v_init, np.float64)
+    if arr.shape not in ((), (S,)) or not np.isfinite(arr).all():
+        raise ValueError(f"v_init must be a finite number or an array of shape [S] = [{S}], "
+                         f"got shape {arr.shape}")
+    return np.broadcast_to(arr, (S,)).astype(np.float32)
+
+
+def _states(states: Sequence[int] | None, S: int) -> tuple[int, ...]:
+    if states is None:
+        return ()
+    out = tuple(check_int("states", s, minimum=0) for s in states)
+    for s in out:
+        if s >= S:
+            raise ValueError(f"states: state {s} is not in [0, {S})")
+    return out
+
+
+def predict(env: Environment | str = "random_walk", learner: str | ValueLearner = "td0", *,
+            policy: Any = "uniform", target_policy: Any = None, alpha: Any = None,
+            gamma: Any = 1.0, v_init: Any = 0.0, n_episodes: int = 100, n_runs: int = 100,
+            seed: int = 0, first_run: int = 0, max_steps: int = 1000,
+            weighting: Any = "uniform", states: Sequence[int] | None = None,
+            env_params: dict[str, Any] | None = None, record: bool = True,
+            chunk: int | None = None, devices: int | None = None,
+            **hyperparams: Any) -> PredictionResult:
+    r"""Estimate ``v_pi`` of a fixed policy with a value learner, for every run of a sweep.
+
+    Each run plays ``n_episodes`` episodes under the behaviour ``policy`` and learns
+    from each as it ends (:mod:`jaxgrid.prediction.loop`); after every episode the RMS
+    error of its values against the exact ``v_pi``, computed once per setting in float64
+    by :func:`jaxgrid.solvers.policy_evaluation`, is recorded, with episode 0 the error
+    before any update:
+
+    .. math:: \mathrm{RMS} = \sqrt{\textstyle\sum_s w(s)\,(V(s) - v_\pi(s))^2},
+              \quad \textstyle\sum_s w(s) = 1,
+
+    ``w`` uniform over the non-terminal states (``weighting="uniform"``), the on-policy
+    distribution ``mu_pi`` (``"on_policy"``, section 9.2) or the given ``[S]`` weights.
+
+    Args:
+      env: an :class:`~jaxgrid.Environment` with a finite model, or a registered name.
+      learner: a name of :data:`LEARNERS` or a :class:`ValueLearner`.
+      policy: the behaviour policy: ``"uniform"``, action probabilities ``[S, A]`` or
+        actions ``[S]``; a list of policies (strings or arrays) is a sweep axis.
+      target_policy: for the off-policy learners, the policy whose values are learned
+        (default: ``policy``); it must take only actions the behaviour takes.
+      alpha, gamma: step size in (0, 1] (default 0.1; not taken by the sample-average
+        learners) and discount in [0, 1]; a list is a sweep axis.
+      v_init: initial values, a number or ``[S]`` (terminal entries are ignored).
+      n_episodes, n_runs, max_steps: episodes per run, runs per setting, and the step
+        limit of an episode (a truncated episode is not terminated: TD bootstraps from
+        its last state, Monte Carlo uses the rewards seen).
+      seed, first_run: run ``i`` (``first_run <= i < first_run + n_runs``) uses the key
+        ``fold_in(PRNGKey(seed), i)``: its numbers depend only on ``(seed, setting, i)``,
+        and settings share runs' random numbers (paired comparisons).
+      weighting: the error's state weighting (above).
+      states: states whose estimates are recorded after every episode.
+      env_params: the environment's parameters (one value each).
+      record: record the error after every episode (False: before and after only).
+      chunk: runs per compiled call at most (all lanes in one call by default).
+      devices: how many local devices to split lanes over (default: all).
+      hyperparams: the learner's own, e.g. ``n`` (n-step TD), ``lam``, ``trace``; a list
+        is a sweep axis.
+
+    Every argument is checked before anything compiles; a bad one raises a one-line
+    ``ValueError``/``TypeError`` naming it.
+    """
+    env, vl = _env(env), _learner(learner)
+    n_episodes = check_int("n_episodes", n_episodes, minimum=1)
+    n_runs = check_int("n_runs", n_runs, minimum=1)
+    max_steps = check_int("max_steps", max_steps, minimum=1)
+    first_run = check_int("first_run", first_run, minimum=0)
+    if first_run + n_runs > 2**32:
+        raise ValueError(f"first_run + n_runs must be at most 2**32, got {first_run + n_runs}")
+    if n_episodes * max_steps >= 2**31:
+        raise ValueError(f"n_episodes * max_steps must be below 2**31, got {n_episodes} * "
+                         f"{max_steps}")
+    own = {h.name: h for h in vl.hyperparams}
+    unknown = sorted(set(hyperparams) - set(own))
+    if unknown:
+        raise TypeError(f"predict() got {unknown[0]!r}, which learner {vl.name!r} does not "
+                        f"take; its hyperparameters: {sorted(own) or 'none'}")
+    if target_policy is not None and not vl.off_policy:
+        raise ValueError(f"target_policy is used by the off-policy learners only "
+                         f"({', '.join(n for n, v in LEARNERS.items() if v.off_policy)}), "
+                         f"not by {vl.name!r}")
+    params = env.make_params(**(env_params or {}))
+    model = _model(env, params)
+    S, A, term = env.n_states, env.n_actions, np.asarray(model.terminal, bool)
+    sweep_policy = policies.is_policy_sweep(policy)
+    tables = [policies.as_table("policy", p, S, A, term)
+              for p in (policy if sweep_policy else [policy])]
+    target = None
+    if vl.off_policy:
+        target = policies.as_table("target_policy",
+                                   policy if target_policy is None else target_policy, S, A,
+                                   term)
+        if sweep_policy:
+            raise ValueError("policy: a sweep over behaviour policies is not supported with "
+                             "an off-policy learner; give one behaviour policy")
+        policies.check_coverage(target, tables[0], term)
+    axes: list[tuple[str, list[Any], bool]] = [("policy", list(range(len(tables))),
+                                                sweep_policy)]
+    if vl.uses_alpha:
+        axes.append(("alpha", *_axis("alpha", 0.1 if alpha is None else alpha, _ALPHA)))
+    elif alpha is not None:
+        raise ValueError(f"alpha is not used by {vl.name!r} (sample averages); leave it out")
+    axes.append(("gamma", *_axis("gamma", gamma, _GAMMA)))
+    for h in vl.hyperparams:
+        axes.append((h.name, *_axis(h.name, hyperparams.get(h.name, h.default), h.check)))
+    v0 = _v_init(v_init, S)
+    named = _states(states, S)
+    settings = list(itertools.product(*(values for _, values, _ in axes)))
+    v_true, weights = _exact(model, tables, target, axes, settings, weighting, term)
+    spec = loop.Spec(env, vl, n_episodes, max_steps,
+                     all(policies.state_free(t, term) for t in tables), bool(record), named,
+                     tuple((h.name, h.choices) for h in vl.hyperparams if h.choices))
+    devs = tuple(jax.local_devices()[:devices]) if devices else tuple(jax.local_devices())
+    hp = _hp_arrays(vl, axes, settings)
+    lane_in = _LaneBuilder(spec, seed, first_run, n_runs, tables, target, hp, v0, v_true,
+                           weights)
+    out = _run(spec, devs, lane_in, len(settings) * n_runs, chunk, params)
+    shape = tuple(len(values) for _, values, sweep in axes if sweep)
+    dims = tuple(name for name, _, sweep in axes if sweep)
+    coords = {name: values for name, values, sweep in axes if sweep}
+    if "policy" in coords:
+        coords["policy"] = [p if isinstance(p, str) else f"policy {i}"
+                            for i, p in enumerate(policy)]
+    keep = [i for i, (_, _, sweep) in enumerate(axes) if sweep]
+    vt = v_true.reshape(*[len(v) for _, v, _ in axes], S)
+    vt = vt[tuple(slice(None) if i in keep else 0 for i in range(len(axes)))]
+    config = dict(env=repr(env), learner=vl.name, n_episodes=n_episodes, n_runs=n_runs,
+                  seed=seed, first_run=first_run, max_steps=max_steps, record=bool(record),
+                  weighting=weighting if isinstance(weighting, str) else "given",
+                  **{name: values[0] for name, values, sweep in axes
+                     if not sweep and name != "policy"})
+    return PredictionResult(
+        rms=out["rms"].reshape(*shape, n_runs, -1), dims=(*dims, "run", "episode"),
+        coords=coords, v_true=vt, values=out["values"].reshape(*shape, n_runs, S),
+        named=out["named"].reshape(*shape, n_runs, out["rms"].shape[-1], len(named)),
+        states=named, steps=out["steps"].reshape(*shape, n_runs), config=config,
+        runs=np.arange(first_run, first_run + n_runs))
+
+
+def _exact(model: Any, tables: list[np.ndarray], target: np.ndarray | None, axes: list,
+           settings: list[tuple], weighting: Any, term: np.ndarray
+           ) -> tuple[np.ndarray, np.ndarray]:
+    """``(v_true, weights)``, float64 ``[n_settings, S]`` each: the exact values of each
+    setting's (target) policy and discount, and its error weighting."""
+    gi = [name for name, _, _ in axes].index("gamma")
+    cache: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
+    vt, ws = [], []
+    for s in settings:
+        key = (s[0], s[gi])
+        if key not in cache:
+            pi = tables[s[0]] if target is None else target
+            V = np.asarray(solvers.policy_evaluation(model.P, model.R, term, pi, s[gi]))
+            cache[key] = (V, _weights(weighting, term, model, tables[s[0]]))
+        vt.append(cache[key][0])
+        ws.append(cache[key][1])
+    return np.asarray(vt), np.asarray(ws)
+
+
+def _hp_arrays(vl: ValueLearner, axes: list, settings: list[tuple]) -> dict[str, np.ndarray]:
+    """Per-setting hyperparameter arrays (choices as their index)."""
+    names = [name for name, _, _ in axes]
+    dtypes = {h.name: h for h in vl.hyperparams}
+    out = {}
+    for i, name in enumerate(names):
+        if name == "policy":
+            continue
+        h = dtypes.get(name)
+        col = [s[i] for s in settings]
+        if h is not None and h.choices:
+            out[name] = np.asarray([h.choices.index(v) for v in col], np.int32)
+        else:
+            out[name] = np.asarray(col, h.lane_dtype if h is not None else np.float32)
+    if "alpha" not in out:
+        out["alpha"] = np.ones(len(settings), np.float32)
+    return out
+
+
+class _LaneBuilder:
+    """The per-lane inputs of any set of global lanes (``k``: setting ``k // n_runs``,
+    run ``first_run + k % n_runs``)."""
+
+    def __init__(self, spec: loop.Spec, seed: int, first_run: int, n_runs: int,
+                 tables: list[np.ndarray], target: np.ndarray | None, hp: dict, v0: np.ndarray,
+                 v_true: np.ndarray, weights: np.ndarray) -> None:
+        self.seed, self.first_run, self.n_runs = seed, first_run, n_runs
+        self.hp, self.v0 = hp, v0
+        self.v_true, self.weights = v_true.astype(np.float32), weights.astype(np.float32)
+        S, A = spec.env.n_states, spec.env.n_actions
+        self.policy_index = np.zeros(len(v_true), np.int64)
+        cums = [policies.thresholds(t) for t in tables]
+        if spec.state_free:
+            live = ~spec.env.terminal_mask()
+            self.cum = np.stack([c[np.argmax(live)] for c in cums])
+        else:
+            self.cum = np.stack([c.reshape(S * (A - 1)) for c in cums])
+        self.rho = (policies.ratios(target, tables[0]).reshape(1, S * A) if target is not None
+                    else np.zeros((1, 0), np.float32))
+
+    def inputs(self, lanes: np.ndarray, live: np.ndarray, policy_of: np.ndarray) -> loop.Inputs:
+        setting, run = lanes // self.n_runs, self.first_run + lanes % self.n_runs
+        keys = rng.lane_keys(self.seed, run)
+        n = len(lanes)
+        return loop.Inputs(
+            k0=keys[:, 0], k1=keys[:, 1], hp={k: v[setting] for k, v in self.hp.items()},
+            v0=np.broadcast_to(self.v0, (n, len(self.v0))).copy(),
+            v_true=self.v_true[setting], weights=self.weights[setting],
+            cum=self.cum[policy_of[setting]], rho=np.repeat(self.rho, n, axis=0),
+            live=live)
+
+
+def _run(spec: loop.Spec, devices: tuple, lanes: _LaneBuilder, n_lanes: int,
+         chunk: int | None, params: Any) -> dict[str, np.ndarray]:
+    """Every lane, in calls of one padded size (one compilation)."""
+    unit = loop.lane_unit(devices)
+    per_call = n_lanes if chunk is None else check_int("chunk", chunk, minimum=1)
+    size = loop.pad_to(min(per_call, n_lanes), unit)
+    policy_of = _policy_of(lanes, n_lanes)
+    fn = loop.compiled(spec, devices)
+    parts: dict[str, list[np.ndarray]] = {"rms": [], "named": [], "values": [], "steps": []}
+    for lo in range(0, n_lanes, min(per_call, size)):
+        ids = np.arange(lo, min(lo + min(per_call, size), n_lanes))
+        pad = np.concatenate([ids, np.full(size - len(ids), ids[-1])])
+        out = fn(lanes.inputs(pad, np.arange(size) < len(ids), policy_of), params)
+        for name in parts:
+            parts[name].append(np.asarray(getattr(out, name))[:len(ids)])
+    result = {k: np.concatenate(v) for k, v in parts.items()}
+    if not np.isfinite(result["values"]).all():
+        raise FloatingPointError("non-finite values; check alpha, the rewards and v_init")
+    return result
+
+
+def _policy_of(lanes: _LaneBuilder, n_lanes: int) -> np.ndarray:
+    """The policy index of each setting (the first sweep axis, C order)."""
+    n_settings = n_lanes // lanes.n_runs
+    n_pol = len(lanes.cum)
+    return np.arange(n_settings) // (n_settings // n_pol)

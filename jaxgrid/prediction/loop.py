@@ -1,0 +1,209 @@
+"""The compiled prediction loop: lanes = settings x runs, episode after episode.
+
+Per episode, every lane of a block of :data:`LANES` lanes plays its episode under the
+fixed behaviour policy, in lockstep, into ``[T, B]`` buffers (the environment's own
+``transition``/``reward``/``is_terminal`` and jaxgrid's random streams); then the value
+learner's ``update_episode`` learns from it, and the error of the new values against the
+exact ``v_pi`` is recorded. Blocks run one after the other (``lax.map``), lanes split
+over the CPU devices, as the control loops do (:mod:`jaxgrid.engine.lanes`).
+
+Random numbers (:mod:`jaxgrid.rng`): lane ``l`` has the key of its run index; its action
+at its ``t``-th step (counted over all its episodes) is the inversion of the uniform of
+stream ``rng.AGENT`` at ``t``, the environment's uniforms are ``rng.env_uniforms`` at
+``t``, a random start of episode ``e`` is drawn from the streams ``rng.START + j`` at
+``e``. A lane's numbers therefore depend only on its key and setting: not on the lanes
+beside it, the block size, chunking or the device count.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax import lax
+
+from jaxgrid import rng
+from jaxgrid.engine.lanes import shard_lanes, start_states
+from jaxgrid.envs.base import Environment
+from jaxgrid.layout.tables import Table
+from jaxgrid.prediction.protocol import Context, Episode, ValueLearner
+
+Array = jax.Array
+#: Lanes per block: the episode buffers and tables of a block stay in cache.
+LANES = 64
+
+
+@dataclasses.dataclass(frozen=True)
+class Spec:
+    """The static structure of a compiled prediction loop (its cache key)."""
+
+    env: Environment
+    learner: ValueLearner
+    n_episodes: int
+    max_steps: int
+    state_free: bool  # the behaviour policy is the same in every state (e.g. uniform)
+    record: bool = True  # record the error after every episode (else only at the end)
+    states: tuple[int, ...] = ()  # states whose estimates are recorded per episode
+    choices: tuple[tuple[str, tuple[str, ...]], ...] = ()
+    select_max: int = 64
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class Inputs:
+    """Per-lane inputs, lane axis first."""
+
+    k0: Array  # uint32 [L]
+    k1: Array  # uint32 [L]
+    hp: dict[str, Array]  # [L] each
+    v0: Array  # float32 [L, S]
+    v_true: Array  # float32 [L, S]: exact v_pi of the lane's setting
+    weights: Array  # float32 [L, S]: the error's state weighting (sums to 1)
+    cum: Array  # float32 [L, A-1] (state_free) or [L, S*(A-1)]: behaviour thresholds
+    rho: Array  # float32 [L, S*A] (off-policy) or [L, 0]
+    live: Array  # bool [L]
+
+
+class Outputs(NamedTuple):
+    rms: Array  # float32 [L, E+1] (or [L, 2] without per-episode records: first, last)
+    named: Array  # float32 [L, E+1, k]
+    values: Array  # float32 [L, S]
+    steps: Array  # uint32 [L]
+
+
+class Play(NamedTuple):
+    s: Array
+    i: Array
+    done: Array
+    length: Array
+    terminated: Array
+    t: Array
+    states: Array
+    actions: Array
+    rewards: Array
+    rho: Array
+
+
+def error(tab: Table, V: Array, v_true: Array, w: Array) -> Array:
+    r"""float32 ``[B]``: :math:`\sqrt{\sum_s w(s) (V(s) - v_\pi(s))^2}` per lane (``w``
+    normalised on the host; tables of ``tab``'s layout)."""
+    d = V - v_true
+    return jnp.sqrt(tab.to_lane_first(w * d * d).sum(axis=1))
+
+
+def _policy(spec: Spec, x: Inputs, B: int):
+    """``act(s, u) -> a``: the behaviour's action by inversion of the uniforms ``u``."""
+    A = spec.env.n_actions
+    if spec.state_free:
+        cum = x.cum.T  # [A-1, B]
+        return lambda s, u: sum((u >= cum[j]).astype(jnp.int32) for j in range(A - 1))
+    ptab = Table(spec.env.n_states * (A - 1), B, spec.select_max)
+    P = ptab.from_lane_first(x.cum)
+
+    def act(s: Array, u: Array) -> Array:
+        cum = ptab.row(P, s, A - 1)
+        return jnp.sum(u[:, None] >= cum, axis=1).astype(jnp.int32)
+
+    return act
+
+
+def run_block(spec: Spec, x: Inputs, params: Any) -> Outputs:
+    """Play and learn ``n_episodes`` episodes on every lane of one block."""
+    env, learner = spec.env, spec.learner
+    S, A, E, T = env.n_states, env.n_actions, spec.n_episodes, spec.max_steps
+    B = x.k0.shape[0]
+    tab = Table(S, B, spec.select_max)
+    ctx = Context(S, B, x.hp, tab.from_lane_first(x.v0), jnp.asarray(env.terminal_mask()),
+                  spec.select_max, dict(spec.choices))
+    v_true, w = tab.from_lane_first(x.v_true), tab.from_lane_first(x.weights)
+    act = _policy(spec, x, B)
+    if learner.off_policy:
+        rtab = Table(S * A, B, spec.select_max)
+        R = rtab.from_lane_first(x.rho)
+
+    def step(c: Play) -> Play:
+        active = ~c.done
+        a = act(c.s, rng.uniform24(rng.random_word(x.k0, x.k1, c.t, rng.AGENT)))
+        u = rng.env_uniforms(x.k0, x.k1, c.t, env.n_uniforms)
+        s2, event = env.transition(c.s, a, u, params)
+        r = env.reward(c.s, a, s2, event, params).astype(jnp.float32)
+        term = env.is_terminal(s2, params)
+        length = c.length + active.astype(jnp.int32)
+        rho = c.rho
+        if learner.off_policy:
+            rho = rho.at[c.i].set(rtab.get(R, c.s * A + a))
+        return Play(
+            s=jnp.where(active, s2, c.s), i=c.i + 1,
+            done=c.done | (active & (term | (length >= T))), length=length,
+            terminated=c.terminated | (active & term), t=c.t + active.astype(jnp.uint32),
+            states=c.states.at[c.i + 1].set(jnp.where(active, s2, c.s)),
+            actions=c.actions.at[c.i].set(a),
+            rewards=c.rewards.at[c.i].set(jnp.where(active, r, 0.0)), rho=rho)
+
+    def record(recs: tuple[Array, Array], e: Array, V: Array) -> tuple[Array, Array]:
+        rms, named = recs
+        rms = lax.dynamic_update_index_in_dim(rms, error(tab, V, v_true, w), e, 0)
+        if spec.states:
+            vals = jnp.stack([tab.get(V, jnp.full((B,), s, jnp.int32)) for s in spec.states])
+            named = lax.dynamic_update_index_in_dim(named, vals.T, e, 0)
+        return rms, named
+
+    def episode(e: Array, c: tuple) -> tuple:
+        state, t, recs = c
+        s0 = start_states(env, x, e.astype(jnp.uint32), params)
+        play = Play(
+            s=s0, i=jnp.int32(0), done=~x.live, length=jnp.zeros((B,), jnp.int32),
+            terminated=jnp.zeros((B,), bool), t=t,
+            states=jnp.zeros((T + 1, B), jnp.int32).at[0].set(s0),
+            actions=jnp.zeros((T, B), jnp.int32), rewards=jnp.zeros((T, B), jnp.float32),
+            rho=jnp.ones((T if learner.off_policy else 1, B), jnp.float32))
+        play = lax.while_loop(lambda p: jnp.any(~p.done), step, play)
+        rho = play.rho if learner.off_policy else jnp.ones((T, B), jnp.float32)
+        ep = Episode(play.states, play.actions, play.rewards, play.length, play.terminated,
+                     play.i, rho)
+        state = learner.update_episode(ctx, state, ep)
+        if spec.record:
+            recs = record(recs, e + 1, learner.values(ctx, state))
+        return state, play.t, recs
+
+    n_rec = E + 1 if spec.record else 2
+    recs = (jnp.zeros((n_rec, B), jnp.float32),
+            jnp.zeros((n_rec, B, len(spec.states)), jnp.float32))
+    state0 = learner.init(ctx)
+    recs = record(recs, jnp.int32(0), learner.values(ctx, state0))
+    state, t, recs = lax.fori_loop(0, E, episode, (state0, jnp.zeros((B,), jnp.uint32), recs))
+    V = learner.values(ctx, state)
+    if not spec.record:
+        recs = record(recs, jnp.int32(1), V)
+    return Outputs(rms=recs[0].T, named=jnp.moveaxis(recs[1], 0, 1),
+                   values=tab.to_lane_first(V), steps=t)
+
+
+_COMPILED: dict[tuple, Any] = {}
+
+
+def compiled(spec: Spec, devices: tuple[jax.Device, ...]) -> Any:
+    """A jitted ``f(inputs, params) -> Outputs`` over blocks of :data:`LANES` lanes, lanes
+    sharded over ``devices`` (cached by ``spec`` and the devices)."""
+    key = (spec, devices)
+    if key not in _COMPILED:
+        def local(x: Inputs, params: Any) -> Outputs:
+            n = x.k0.shape[0] // LANES
+            blocks = jax.tree.map(lambda a: a.reshape(n, LANES, *a.shape[1:]), x)
+            out = lax.map(lambda xb: run_block(spec, xb, params), blocks)
+            return jax.tree.map(lambda a: a.reshape(n * LANES, *a.shape[2:]), out)
+
+        _COMPILED[key] = jax.jit(shard_lanes(local, devices))
+    return _COMPILED[key]
+
+
+def lane_unit(devices: tuple[jax.Device, ...]) -> int:
+    """Lanes per call are a multiple of this."""
+    return LANES * len(devices)
+
+
+def pad_to(n: int, unit: int) -> int:
+    return int(np.ceil(max(n, 1) / unit)) * unit

@@ -1,0 +1,155 @@
+"""The result of a prediction study: error curves as labelled arrays."""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from jaxgrid import stats
+from jaxgrid.result import _label_positions, _merge_indexers, _positions
+
+
+@dataclasses.dataclass(frozen=True)
+class PredictionResult:
+    """Error curves of every run of every setting of :func:`jaxgrid.predict`.
+
+    ``rms[*settings, run, episode]``: the RMS error against the exact ``v_pi`` after
+    ``episode`` episodes (episode 0: the initial values; ``E + 1`` records, or 2, before
+    and after, when the run did not record per episode). The sweep axes are those given
+    as lists (``dims[:-2]``, values in ``coords``), in the order policy, alpha, gamma,
+    then the learner's hyperparameters. ``values[*settings, run, S]`` are the final
+    tables, ``v_true[*settings, S]`` the exact values (float64),
+    ``named[*settings, run, episode, k]`` the estimates of ``states[k]`` after each
+    episode, ``steps[*settings, run]`` the environment steps each run took.
+    """
+
+    rms: np.ndarray
+    dims: tuple[str, ...]
+    coords: dict[str, list[Any]]
+    v_true: np.ndarray
+    values: np.ndarray
+    named: np.ndarray
+    states: tuple[int, ...]
+    steps: np.ndarray
+    config: dict[str, Any]
+    runs: np.ndarray
+
+    @property
+    def sweep_dims(self) -> tuple[str, ...]:
+        return self.dims[:-2]
+
+    @property
+    def n_runs(self) -> int:
+        return self.rms.shape[-2]
+
+    # --- selection ----------------------------------------------------------------------
+    def isel(self, indexers: Mapping[str, Any] | None = None, **kw: Any) -> PredictionResult:
+        """The sub-result at positions along sweep axes (as :meth:`jaxgrid.Result.isel`)."""
+        sel = {}
+        for name, value in _merge_indexers(indexers, kw, "isel").items():
+            self._check_axis(name)
+            sel[name] = _positions(name, value, len(self.coords[name]))
+        return self._take(sel)
+
+    def sel(self, indexers: Mapping[str, Any] | None = None, **kw: Any) -> PredictionResult:
+        """The sub-result at sweep-axis values, e.g. ``result.sel(alpha=0.1)`` (numbers
+        match within a relative 1e-6; a list keeps the axis)."""
+        sel = {}
+        for name, value in _merge_indexers(indexers, kw, "sel").items():
+            self._check_axis(name)
+            sel[name] = _label_positions(name, value, self.coords[name], None, None)
+        return self._take(sel)
+
+    def _check_axis(self, name: str) -> None:
+        if name not in self.sweep_dims:
+            raise ValueError(f"{name!r} is not a sweep axis of this result; its axes are "
+                             f"{list(self.sweep_dims)}")
+
+    def _take(self, sel: dict[str, Any]) -> PredictionResult:
+        dims, coords = list(self.dims), dict(self.coords)
+        arrays = {k: getattr(self, k) for k in ("rms", "v_true", "values", "named", "steps")}
+        for name, pos in sel.items():
+            ax = dims.index(name)
+            arrays = {k: np.take(a, pos, axis=ax) for k, a in arrays.items()}
+            if np.ndim(pos) == 0:
+                dims.pop(ax)
+                config_value = coords.pop(name)[int(pos)]
+                cfg = dict(self.config, **{name: config_value})
+            else:
+                coords[name] = [coords[name][int(i)] for i in pos]
+                cfg = self.config
+        else:
+            cfg = self.config if not sel else cfg
+        return dataclasses.replace(self, dims=tuple(dims), coords=coords, config=cfg,
+                                   **arrays)
+
+    # --- statistics -------------------------------------------------------------------
+    def curve(self, level: float = 0.95) -> stats.CI:
+        """The mean error curve across runs with its t interval: ``[*settings, episode]``."""
+        return stats.mean_ci(self.rms, axis=-2, level=level)
+
+    def area(self) -> np.ndarray:
+        """``[*settings, run]``: each run's area under the error curve per episode, the
+        mean of its errors after episodes ``1 .. E`` (Sutton & Barto's "average RMS error
+        over the first E episodes", Figures 7.2 and 12.3)."""
+        return self.rms[..., 1:].mean(axis=-1)
+
+    def area_ci(self, level: float = 0.95) -> stats.CI:
+        """The mean of :meth:`area` across runs with its t interval: ``[*settings]``."""
+        return stats.mean_ci(self.area(), axis=-1, level=level)
+
+    def summary(self, episodes: tuple[int, ...] | None = None, level: float = 0.95) -> str:
+        """A table: per setting, the mean error at a few episodes (default: 0, 1, 10%,
+        50% and the last) and the area under the curve, with ``level`` t intervals across
+        runs (needs at least 2 runs)."""
+        E = self.rms.shape[-1] - 1
+        if episodes is None:
+            episodes = tuple(sorted({0, 1, max(1, E // 10), max(1, E // 2), E}))
+        curve, area = self.curve(level), self.area_ci(level)
+        shape = self.rms.shape[:-2]
+        head = [*self.sweep_dims, *(f"ep {e}" for e in episodes), f"area (ep 1-{E})"]
+        rows = []
+        for idx in np.ndindex(*shape):
+            label = [_fmt(self.coords[d][i]) for d, i in zip(self.sweep_dims, idx, strict=True)]
+            cells = [_ci(curve.estimate[idx][e], curve.lo[idx][e], curve.hi[idx][e])
+                     for e in episodes]
+            rows.append([*label, *cells, _ci(area.estimate[idx], area.lo[idx], area.hi[idx])])
+        widths = [max(len(r[j]) for r in [head, *rows]) for j in range(len(head))]
+        title = (f"{self.config['learner']} on {self.config['env']}: RMS error against the "
+                 f"exact v_pi, mean of {self.n_runs} runs [{level:.0%} CI]")
+        lines = [title, "  ".join(h.rjust(w) for h, w in zip(head, widths, strict=True))]
+        lines += ["  ".join(c.rjust(w) for c, w in zip(r, widths, strict=True)) for r in rows]
+        return "\n".join(lines)
+
+    def to_xarray(self):
+        """An ``xarray.Dataset`` with ``rms`` ``(*sweep, run, episode)``, ``values``
+        ``(*sweep, run, state)`` and ``v_true`` ``(*sweep, state)`` (needs xarray)."""
+        import xarray as xr
+
+        sweep = list(self.sweep_dims)
+        coords = {d: self.coords[d] for d in sweep}
+        coords.update(run=self.runs, episode=np.arange(self.rms.shape[-1]),
+                      state=np.arange(self.values.shape[-1]))
+        data = {"rms": ([*sweep, "run", "episode"], self.rms),
+                "values": ([*sweep, "run", "state"], self.values),
+                "v_true": ([*sweep, "state"], self.v_true)}
+        if self.states:
+            coords["named_state"] = list(self.states)
+            data["named"] = ([*sweep, "run", "episode", "named_state"], self.named)
+        return xr.Dataset(data, coords=coords,
+                          attrs={k: str(v) for k, v in self.config.items()})
+
+    def __repr__(self) -> str:
+        shape = ", ".join(f"{d}={n}" for d, n in zip(self.dims, self.rms.shape, strict=True))
+        return f"PredictionResult({self.config['learner']}, rms: ({shape}))"
+
+
+def _fmt(v: Any) -> str:
+    return f"{v:g}" if isinstance(v, float) else str(v)
+
+
+def _ci(m: float, lo: float, hi: float) -> str:
+    return f"{m:.4f} ±{(hi - lo) / 2:.4f}"
