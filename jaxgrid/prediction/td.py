@@ -31,7 +31,8 @@ TRACES = ("accumulating", "replacing", "dutch")
 _NEG0 = -0.0  # the additive identity that keeps every bit (x + -0.0 is x, -0.0 included)
 
 
-def _init(ctx: Context) -> Array:
+def init_values(ctx: Context) -> Array:
+    """``init`` of learners whose state is the value table: ``v_init``."""
     return ctx.v0
 
 
@@ -56,7 +57,7 @@ def td0_update(ctx: Context, V: Array, ep: Episode) -> Array:
     return over_steps(ep, body, V)
 
 
-TD0 = ValueLearner("td0", _init, td0_update, value_table,
+TD0 = ValueLearner("td0", init_values, td0_update, value_table,
                    doc="TD(0), section 6.1")
 
 
@@ -98,7 +99,7 @@ def nstep_update(ctx: Context, V: Array, ep: Episode) -> Array:
 
 
 NSTEP = ValueLearner(
-    "nstep", _init, nstep_update, value_table,
+    "nstep", init_values, nstep_update, value_table,
     (Hyperparam("n", 1, integer(1), "n-step TD: the number of rewards before bootstrapping "
                 "(n >= the episode's length: Monte Carlo)", dtype=jnp.int32),),
     doc="n-step TD, section 7.1")
@@ -155,7 +156,7 @@ def td_lambda_update(ctx: Context, V: Array, ep: Episode) -> Array:
 _TRACE = Hyperparam("trace", "accumulating", choice(TRACES),
                     "TD(lambda): the eligibility trace (accumulating, replacing, dutch)",
                     choices=TRACES)
-TD_LAMBDA = ValueLearner("td_lambda", _init, td_lambda_update, value_table, (LAM, _TRACE),
+TD_LAMBDA = ValueLearner("td_lambda", init_values, td_lambda_update, value_table, (LAM, _TRACE),
                          doc="TD(lambda), section 12.2")
 
 
@@ -192,7 +193,7 @@ def true_online_update(ctx: Context, V: Array, ep: Episode) -> Array:
     return over_steps(ep, body, (V, tab.full(0.0, jnp.float32), zeros))[0]
 
 
-TRUE_ONLINE = ValueLearner("true_online_td_lambda", _init, true_online_update, value_table,
+TRUE_ONLINE = ValueLearner("true_online_td_lambda", init_values, true_online_update, value_table,
                            (LAM,), doc="true online TD(lambda), section 12.5")
 
 
@@ -222,10 +223,11 @@ def lambda_returns(ctx: Context, V: Array, ep: Episode, lam: Array) -> Array:
 
 
 def apply_targets(ctx: Context, V: Array, ep: Episode, targets: Array,
-                  first_visit: bool = False) -> Array:
+                  first_visit: Array | None = None) -> Array:
     r"""``V(S_t) += alpha (G_t - V(S_t))`` for ``t = 0 .. T-1`` in time order (each update
-    sees the ones before it), every visit, or the first visit of each state in the
-    episode only (section 5.1)."""
+    sees the ones before it), at every visit, or, in the lanes where ``first_visit``
+    (bool ``[B]``) is True, at the first visit of each state in the episode only
+    (section 5.1)."""
     alpha, tab = ctx.hp["alpha"], ctx.table
 
     def body(t: Array, c: tuple[Array, Array]) -> tuple[Array, Array]:
@@ -233,12 +235,12 @@ def apply_targets(ctx: Context, V: Array, ep: Episode, targets: Array,
         s = lax.dynamic_index_in_dim(ep.states, t, 0, False)
         g = lax.dynamic_index_in_dim(targets, t, 0, False)
         do = t < ep.length
-        if first_visit:
-            do = do & (tab.get(seen, s) == 0)
+        if first_visit is not None:
+            do = do & (~first_visit | (tab.get(seen, s) == 0))
             seen = tab.set(seen, s, jnp.ones_like(g))
         return tab.add(V, s, jnp.where(do, alpha * (g - ctx.value(V, s)), _NEG0)), seen
 
-    seen = tab.full(0.0, jnp.float32) if first_visit else jnp.zeros((), jnp.float32)
+    seen = tab.full(0.0, jnp.float32) if first_visit is not None else jnp.zeros((), jnp.float32)
     return over_steps(ep, body, (V, seen))[0]
 
 
@@ -251,7 +253,7 @@ def offline_lambda_update(ctx: Context, V: Array, ep: Episode) -> Array:
     return apply_targets(ctx, V, ep, lambda_returns(ctx, V, ep, ctx.hp["lam"]))
 
 
-OFFLINE_LAMBDA = ValueLearner("offline_lambda_return", _init, offline_lambda_update,
+OFFLINE_LAMBDA = ValueLearner("offline_lambda_return", init_values, offline_lambda_update,
                               value_table, (LAM,), doc="offline lambda-return, section 12.1")
 
 LEARNERS: dict[str, Any] = {v.name: v for v in
