@@ -21,7 +21,7 @@ sys.path.insert(0, str(BOOK))
 
 import run_all  # noqa: E402
 
-FIGURES = ("4.1", "4.2", "4.3", "6.3", "6.5ex", "6.6ex")
+FIGURES = ("4.1", "4.2", "4.3", "6.2ex", "6.3", "6.5ex", "6.6ex", "7.2", "12.3", "12.6", "12.8")
 
 
 @pytest.fixture(scope="module")
@@ -63,6 +63,21 @@ def test_curves_follow_the_schema(gallery):
     assert xs == [str(s) for s in range(441)] and set(policy) <= set(range(-5, 6))
     xs, value, _ = curve(rows, "4.2", "value", "poisson=exact")
     assert len(xs) == 441 and np.all(value > 0)
+    # 6.2ex: episodes 0..100, the first point before any update (V0 = 0.5 everywhere)
+    xs, rms, sel = curve(rows, "6.2ex", "rms_error", "method=td,alpha=0.1")
+    assert xs == [str(e) for e in range(101)]
+    assert abs(rms[0] - np.sqrt(np.mean((0.5 - np.arange(1, 6) / 6) ** 2))) < 1e-6
+    assert sel[0]["lo"] == sel[0]["hi"]  # every run starts from the same values
+    # 7.2 and 12.6: the schema's series and alpha grids (12.6's lambda = 0.8 and 1)
+    for n in (1, 2, 4, 512):
+        xs, _, _ = curve(rows, "7.2", "rms_error", f"n={n}")
+        assert xs == ["0.0", "0.1", "0.2", "0.3", "0.4", "0.5", "0.6", "0.7", "0.8", "0.9",
+                      "1.0"]
+    xs, _, _ = curve(rows, "12.6", "rms_error", "lambda=0.8")
+    assert xs == ["0.0", "0.09", "0.18", "0.27", "0.36", "0.45", "0.54", "0.63", "0.72",
+                  "0.81", "0.9"]
+    xs, _, _ = curve(rows, "12.6", "rms_error", "lambda=1")
+    assert xs[0] == "0.0" and xs[1] == "0.004" and xs[-1] == "0.04" and len(xs) == 11
 
 
 def test_timings_and_verdicts_are_written(gallery):

@@ -71,6 +71,8 @@ def series_label(**keys: Any) -> str:
 def x_text(x: Any) -> str:
     """An x value as the table writes it: integers without a point, floats by ``repr``
     after rounding to 12 significant digits (so that ``0.1 * 3`` is written ``0.3``)."""
+    if isinstance(x, str):
+        return x  # a label: a state's name
     if isinstance(x, int | np.integer):
         return str(int(x))
     return repr(float(f"{float(x):.12g}"))
@@ -112,10 +114,21 @@ class Curves:
             self.rows.append((self.figure, measure, series, x_text(x), float(mean[j]),
                               float(mean[j] - half[j]), float(mean[j] + half[j]), n))
 
+    def constant(self, measure: str, series: str, x: Any, value: float, n: int):
+        """A point every run has the same value at (e.g. alpha = 0: no learning):
+        ``lo = hi = mean`` with ``n`` runs behind it."""
+        v = float(value)
+        self.rows.append((self.figure, measure, series, x_text(x), v, v, v, n))
+
     def lookup(self, measure: str, series: str) -> tuple[np.ndarray, np.ndarray]:
         """``(x, mean)`` of one curve, for verdicts and plots."""
         sel = [r for r in self.rows if r[1] == measure and r[2] == series]
-        return np.array([float(r[3]) for r in sel]), np.array([r[4] for r in sel])
+        xs = [r[3] for r in sel]
+        try:
+            x = np.array([float(v) for v in xs])
+        except ValueError:  # labels (states' names)
+            x = np.array(xs)
+        return x, np.array([r[4] for r in sel])
 
 
 def write_curves(path: Path, figures: Iterable[Curves]) -> Path:

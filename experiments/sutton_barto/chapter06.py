@@ -264,10 +264,114 @@ def example_6_6(size: B.Size) -> B.Figure:
     return B.Figure(curves, verdicts, fig, runs=runs, steps=total, units=2 * runs * episodes)
 
 
+# %% [markdown]
+# ## Example 6.2: the random walk, TD(0) against constant-alpha Monte Carlo
+#
+# The 5-state walk (0 off the left end, +1 off the right, gamma = 1, the uniform policy),
+# V0 = 0.5 for every non-terminal state. Left: the values of one run of TD(0) (alpha = 0.1)
+# after 0, 1, 10 and 100 episodes, with the mean over runs and its band; right: the RMS
+# error over the five states against episodes (x = 0 before any update), averaged over the
+# book's 100 runs and over 1,000. Monte Carlo is every-visit, its updates applied after
+# the episode in order.
+
+# %%
+TD_ALPHAS, MC_ALPHAS = [0.15, 0.1, 0.05], [0.01, 0.02, 0.03, 0.04]
+SNAPSHOTS = (0, 1, 10, 100)
+
+
+@B.figure("6.2ex", 6, "random walk: TD(0) against constant-alpha MC", book_runs=100)
+def example_6_2(size: B.Size) -> B.Figure:
+    book, more = size.runs(100, quick=16), size.runs(1_000, quick=64)
+    curves, steps, final = B.Curves("6.2ex"), 0, {}
+    episodes = list(range(101))
+    for method, learner, alphas in (("td", "td0", TD_ALPHAS), ("mc", "mc", MC_ALPHAS)):
+        res = jaxgrid.predict("random_walk", learner, alpha=alphas, gamma=1.0, v_init=0.5,
+                              n_episodes=100, n_runs=more, seed=62, states=[1, 2, 3, 4, 5])
+        steps += int(res.steps.sum())
+        for j, alpha in enumerate(alphas):
+            rms = res.rms[j]  # [run, episode]
+            curves.runs("rms_error", B.series_label(method=method, alpha=alpha), episodes,
+                        rms[:book])
+            curves.runs("rms_error", B.series_label(method=method, alpha=alpha, runs=more),
+                        episodes, rms)
+            final[method, alpha] = rms[:, 100]
+        if method == "td":
+            j = alphas.index(0.1)
+            for k in SNAPSHOTS:
+                curves.exact("value", B.series_label(method="td", alpha=0.1, episodes=k,
+                                                     run=0), "ABCDE", res.named[j, 0, k])
+                curves.runs("value", B.series_label(method="td", alpha=0.1, episodes=k),
+                            list("ABCDE"), res.named[j, :, k])
+            curves.exact("value", "v_pi", "ABCDE", res.v_true[j][1:6])
+            v_true, run0 = res.v_true[j][1:6], res.named[j, 0]
+    verdicts = _verdicts_6_2(curves, final, more, v_true, run0)
+    return B.Figure(curves, verdicts, _plot_6_2(curves, more, v_true), runs=more,
+                    steps=steps, units=(len(TD_ALPHAS) + len(MC_ALPHAS)) * more * 100)
+
+
+def _verdicts_6_2(curves, final, runs, v_true, run0) -> list[dict]:
+    from scipy import stats as sst
+
+    def curve(method, alpha):
+        return curves.lookup("rms_error", B.series_label(method=method, alpha=alpha,
+                                                          runs=runs))[1]
+    td_best = np.min([curve("td", a) for a in TD_ALPHAS], axis=0)
+    mc_best = np.min([curve("mc", a) for a in MC_ALPHAS], axis=0)
+    later = np.arange(10, 101)
+    td_a = min(TD_ALPHAS, key=lambda a: final["td", a].mean())
+    mc_a = min(MC_ALPHAS, key=lambda a: final["mc", a].mean())
+    p = sst.ttest_ind(final["td", td_a], final["mc", mc_a], equal_var=False,
+                      alternative="less").pvalue
+    return [
+        B.verdict("TD is consistently better than MC: from episode 10 on, the best TD "
+                  "curve is below the best MC curve at every episode",
+                  bool(np.all(td_best[later] < mc_best[later])),
+                  f"at episode 100: TD (alpha={td_a}) {final['td', td_a].mean():.3f}, "
+                  f"MC (alpha={mc_a}) {final['mc', mc_a].mean():.3f}", p=float(p)),
+        B.verdict("after 100 episodes one run's TD(0) estimates (alpha = 0.1) are close "
+                  "to the true values (within 0.1) but still fluctuate (not equal)",
+                  bool(np.all(np.abs(run0[100] - v_true) < 0.1)
+                       and np.any(run0[100] != run0[99])),
+                  "largest |V - v_pi| after 100 episodes: "
+                  f"{np.max(np.abs(run0[100] - v_true)):.3f}"),
+        B.verdict("the exact values are 1/6 .. 5/6", bool(np.allclose(v_true,
+                                                                       np.arange(1, 6) / 6)),
+                  "v_pi = " + ", ".join(f"{v:.4f}" for v in v_true)),
+    ]
+
+
+def _plot_6_2(curves, runs, v_true) -> plt.Figure:
+    fig, (left, right) = plt.subplots(1, 2, figsize=(12, 4.5), constrained_layout=True)
+    for k in SNAPSHOTS:
+        _, v = curves.lookup("value", B.series_label(method="td", alpha=0.1, episodes=k,
+                                                     run=0))
+        left.plot(range(5), v, marker="o", label=f"{k} episodes")
+    left.plot(range(5), v_true, "k--", label="true values")
+    left.set_xticks(range(5), list("ABCDE"))
+    left.set_xlabel("State")
+    left.set_ylabel("Estimated value")
+    left.legend(fontsize=8)
+    left.set_title("TD(0), alpha = 0.1, one run")
+    for method, alphas, style in (("td", TD_ALPHAS, "-"), ("mc", MC_ALPHAS, "--")):
+        for alpha in alphas:
+            series = B.series_label(method=method, alpha=alpha, runs=runs)
+            sel = [r for r in curves.rows if r[2] == series]
+            x = [float(r[3]) for r in sel]
+            line, = right.plot(x, [r[4] for r in sel], style,
+                               label=f"{method.upper()} alpha={alpha}")
+            right.fill_between(x, [r[5] for r in sel], [r[6] for r in sel], alpha=0.2,
+                               color=line.get_color())
+    right.set_xlabel("Walks / Episodes")
+    right.set_ylabel("Empirical RMS error, averaged over states")
+    right.legend(fontsize=7)
+    right.set_title(f"Example 6.2 ({runs} runs; 95% CI bands)")
+    return fig
+
+
 # %% tags=["parameters"]
 QUICK = False
 
 # %%
 if __name__ == "__main__":
-    for fid in ("6.3", "6.5ex", "6.6ex"):
+    for fid in ("6.2ex", "6.3", "6.5ex", "6.6ex"):
         B.run(B.REGISTRY[fid], B.Size(quick=QUICK), None)
