@@ -7,12 +7,15 @@ from collections.abc import Mapping
 from typing import Any
 
 from jaxgrid.envs.base import Environment
+from jaxgrid.envs.blackjack import Blackjack
 from jaxgrid.envs.cliffwalking import CliffWalking
+from jaxgrid.envs.explicit import ExplicitMDP
 from jaxgrid.envs.frozenlake import FrozenLake
+from jaxgrid.envs.maze import BlockingMaze, DynaMaze, Maze, ShortcutMaze
+from jaxgrid.envs.one_state import OneStateMDP
 from jaxgrid.envs.random_walk import RandomWalk
 from jaxgrid.envs.simple import SimpleGridWorld
 from jaxgrid.envs.stochastic import StochasticGridWorld
-from jaxgrid.envs.tabular import ExplicitMDP
 from jaxgrid.envs.windy import WindyGridWorld
 from jaxgrid.validation import check_choice
 
@@ -24,6 +27,12 @@ REGISTRY: dict[str, type[Environment]] = {
     "frozenlake": FrozenLake,
     "cliffwalking": CliffWalking,
     "random_walk": RandomWalk,
+    "blackjack": Blackjack,
+    "one_state": OneStateMDP,
+    "maze": Maze,
+    "dyna_maze": DynaMaze,
+    "blocking_maze": BlockingMaze,
+    "shortcut_maze": ShortcutMaze,
 }
 
 
