@@ -21,7 +21,7 @@ sys.path.insert(0, str(BOOK))
 
 import run_all  # noqa: E402
 
-FIGURES = ("4.1", "4.2", "4.3", "6.2ex", "6.3", "6.5ex", "6.6ex", "7.2", "12.3", "12.6", "12.8")
+FIGURES = ("4.1", "4.2", "4.3", "6.2ex", "6.3", "6.5ex", "6.6ex", "7.2", "8.2", "12.3", "12.6", "12.8")
 
 
 @pytest.fixture(scope="module")

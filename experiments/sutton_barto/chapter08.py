@@ -1,0 +1,95 @@
+# %% [markdown]
+# # Sutton & Barto, chapter 8: planning and learning with tabular methods
+#
+# Figure 8.2: Dyna-Q on the Dyna maze (6x9, Example 8.1) with 0, 5 and 50 planning steps per
+# real step: the steps per episode over the first 50 episodes, averaged over runs. The
+# book's settings: alpha = 0.1, epsilon = 0.1, gamma = 0.95, Q0 = 0, greedy ties at random;
+# the model holds the last observed transition of each pair, and planning picks a
+# previously observed state at random and then an action previously taken there (the
+# book's box; `jaxgrid.learners.dyna_q`). The book averages 30 runs; the figure is also run
+# at 300. No step cap in the book: episodes are capped at 100,000 steps (the script counts
+# the capped ones).
+
+# %%
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+HERE = Path(__file__).resolve().parent if "__file__" in globals() else Path.cwd()
+sys.path.insert(0, str(HERE))
+
+import _book as B  # noqa: E402
+
+import jaxgrid  # noqa: E402
+from jaxgrid import solvers  # noqa: E402
+
+PLANNING = (0, 5, 50)
+EPISODES, CAP = 50, 100_000
+
+
+@B.figure("8.2", 8, "Dyna maze: steps per episode with 0, 5 and 50 planning steps",
+          book_runs=30)
+def figure_8_2(size: B.Size) -> B.Figure:
+    book, more = size.runs(30, quick=8), size.runs(300, quick=32)
+    env = jaxgrid.make("dyna_maze")
+    res = jaxgrid.train(env, algo="dyna_q", planning_steps=list(PLANNING), alpha=0.1,
+                        gamma=0.95, epsilon=0.1, tie_break="random", n_episodes=EPISODES,
+                        max_steps=CAP, n_seeds=more, seed=82, progress=False)
+    model = env.model()
+    V = np.asarray(solvers.value_iteration(model.P, model.R, model.terminal, 0.95)[0])
+    shortest = int(round(np.log(V[env.start_state]) / np.log(0.95))) + 1  # 0.95^(k-1)
+    curves = B.Curves("8.2")
+    episodes = list(range(1, EPISODES + 1))
+    for j, n in enumerate(PLANNING):
+        curves.runs("steps_per_episode", B.series_label(planning_steps=n), episodes,
+                    res.lengths[j, :book])
+        curves.runs("steps_per_episode", B.series_label(planning_steps=n, runs=more), episodes,
+                    res.lengths[j])
+    mean = res.lengths.mean(1)  # [planning, episode]
+    near = np.flatnonzero(mean[2] <= shortest * 1.25)
+    verdicts = [
+        B.verdict(f"with n = 50 the agent is near the optimal path ({shortest} steps) by "
+                  "about the third episode (mean within 25% of it by episode 4)",
+                  len(near) > 0 and near[0] + 1 <= 4,
+                  f"first episode within 25% of {shortest}: "
+                  f"{near[0] + 1 if len(near) else 'none'}; episode 3 mean "
+                  f"{mean[2, 2]:.1f} steps"),
+        B.verdict("more planning learns faster: over episodes 2-10, n = 50 < n = 5 < n = 0 "
+                  "(mean steps)", mean[2, 1:10].mean() < mean[1, 1:10].mean()
+                  < mean[0, 1:10].mean(),
+                  "mean steps over episodes 2-10: " + ", ".join(
+                      f"n={n}: {mean[j, 1:10].mean():.1f}" for j, n in enumerate(PLANNING))),
+        B.verdict("the first episode takes the same for every n (planning from a model "
+                  "without reward changes nothing until the goal is found)",
+                  bool(np.ptp(mean[:, 0]) < 0.2 * mean[:, 0].mean()),
+                  "first episode: " + ", ".join(f"n={n}: {mean[j, 0]:.0f}"
+                                                for j, n in enumerate(PLANNING))),
+    ]
+    fig, ax = plt.subplots(figsize=(6.5, 4.5), constrained_layout=True)
+    for n in PLANNING:
+        series = B.series_label(planning_steps=n, runs=more)
+        sel = [r for r in curves.rows if r[2] == series]
+        x = [float(r[3]) for r in sel]
+        line, = ax.plot(x, [r[4] for r in sel], label=f"{n} planning steps")
+        ax.fill_between(x, [r[5] for r in sel], [r[6] for r in sel], alpha=0.25,
+                        color=line.get_color())
+    ax.set_ylim(0, 800)
+    ax.set_xlabel("Episodes")
+    ax.set_ylabel("Steps per episode")
+    ax.legend()
+    ax.set_title(f"Figure 8.2 ({more} runs; 95% CI bands)")
+    notes = [f"{int((res.lengths >= CAP).sum())} episodes hit the step cap"]
+    return B.Figure(curves, verdicts, fig, runs=more, steps=res.total_steps, notes=notes,
+                    units=len(PLANNING) * more * EPISODES)
+
+
+# %% tags=["parameters"]
+QUICK = False
+
+# %%
+if __name__ == "__main__":
+    B.run(B.REGISTRY["8.2"], B.Size(quick=QUICK), None)
