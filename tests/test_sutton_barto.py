@@ -21,7 +21,7 @@ sys.path.insert(0, str(BOOK))
 
 import run_all  # noqa: E402
 
-FIGURES = ("4.1", "4.2", "4.3", "6.2ex", "6.3", "6.5ex", "6.6ex", "7.2", "8.2", "12.3", "12.6", "12.8")
+FIGURES = ("2.2", "2.6", "4.1", "4.2", "4.3", "6.2ex", "6.3", "6.5ex", "6.6ex", "7.2", "8.2", "12.3", "12.6", "12.8")
 
 
 @pytest.fixture(scope="module")
@@ -55,6 +55,11 @@ def test_curves_follow_the_schema(gallery):
             xs, _, sel = curve(rows, "6.3", measure, f"method={method}")
             assert xs == ["0.1", "0.2", "0.3", "0.4", "0.5", "0.6", "0.7", "0.8", "0.9", "1.0"]
             assert all(int(r["n_runs"]) > 1 and float(r["lo"]) < float(r["hi"]) for r in sel)
+    # 2.2: the schema's series, steps 1..1000, fractions in [0, 1]
+    for eps in ("0", "0.01", "0.1"):
+        xs, opt, sel = curve(rows, "2.2", "optimal_action", f"epsilon={eps}")
+        assert xs == [str(t) for t in range(1, 1001)] and np.all((opt >= 0) & (opt <= 1))
+        assert abs(opt[0] - 0.1) < 0.1  # step 1: every arm equally likely (10 arms)
     # 4.3: the optimal values at capital 1..99, deterministic
     xs, _, sel = curve(rows, "4.3", "value", "p_h=0.4")
     assert xs == [str(c) for c in range(1, 100)] and all(r["n_runs"] == "1" for r in sel)
