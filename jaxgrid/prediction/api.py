@@ -302,7 +302,7 @@ def _run(spec: loop.Spec, devices: tuple, lanes: _LaneBuilder, n_lanes: int,
     for lo in range(0, n_lanes, min(per_call, size)):
         ids = np.arange(lo, min(lo + min(per_call, size), n_lanes))
         pad = np.concatenate([ids, np.full(size - len(ids), ids[-1])])
-        out = fn(lanes.inputs(pad, np.arange(size) < len(ids), policy_of), params)
+        out = fn(lanes.inputs(pad, np.arange(size) < len(ids), policy_of), params, np.int32(1))
         for name in parts:
             parts[name].append(np.asarray(getattr(out, name))[:len(ids)])
     result = {k: np.concatenate(v) for k, v in parts.items()}

@@ -28,8 +28,9 @@ from jax import lax
 from jaxgrid import rng
 from jaxgrid.engine.lanes import shard_lanes, start_states
 from jaxgrid.envs.base import Environment
+from jaxgrid.layout.fusion import barrier
 from jaxgrid.layout.tables import Table
-from jaxgrid.prediction.protocol import Context, Episode, ValueLearner
+from jaxgrid.prediction.protocol import Context, Episode, Step, ValueLearner
 
 Array = jax.Array
 #: Lanes per block: the episode buffers and tables of a block stay in cache.
@@ -110,14 +111,14 @@ def _policy(spec: Spec, x: Inputs, B: int):
     return act
 
 
-def run_block(spec: Spec, x: Inputs, params: Any) -> Outputs:
+def run_block(spec: Spec, x: Inputs, params: Any, one: Array) -> Outputs:
     """Play and learn ``n_episodes`` episodes on every lane of one block."""
     env, learner = spec.env, spec.learner
     S, A, E, T = env.n_states, env.n_actions, spec.n_episodes, spec.max_steps
     B = x.k0.shape[0]
     tab = Table(S, B, spec.select_max)
     ctx = Context(S, B, x.hp, tab.from_lane_first(x.v0), jnp.asarray(env.terminal_mask()),
-                  spec.select_max, dict(spec.choices))
+                  spec.select_max, dict(spec.choices), one)
     v_true, w = tab.from_lane_first(x.v_true), tab.from_lane_first(x.weights)
     act = _policy(spec, x, B)
     if learner.off_policy:
@@ -131,6 +132,7 @@ def run_block(spec: Spec, x: Inputs, params: Any) -> Outputs:
         s2, event = env.transition(c.s, a, u, params)
         r = env.reward(c.s, a, s2, event, params).astype(jnp.float32)
         term = env.is_terminal(s2, params)
+        a, s2, r, term = barrier((a, s2, r, term), one)  # the step once, not per consumer
         length = c.length + active.astype(jnp.int32)
         rho = c.rho
         if learner.off_policy:
@@ -147,34 +149,38 @@ def run_block(spec: Spec, x: Inputs, params: Any) -> Outputs:
         rms, named = recs
         rms = lax.dynamic_update_index_in_dim(rms, error(tab, V, v_true, w), e, 0)
         if spec.states:
-            vals = jnp.stack([tab.get(V, jnp.full((B,), s, jnp.int32)) for s in spec.states])
+            vals = jnp.stack([tab.fixed_row(V, s, 1)[:, 0] for s in spec.states])
             named = lax.dynamic_update_index_in_dim(named, vals.T, e, 0)
         return rms, named
 
     def episode(e: Array, c: tuple) -> tuple:
-        state, t, recs = c
+        state, t, recs, bufs = c
         s0 = start_states(env, x, e.astype(jnp.uint32), params)
+        # The buffers carry over from the episode before: rows past a lane's length are
+        # never read (the learners mask them), so they need no clearing.
+        states, actions, rewards, rho = bufs
         play = Play(
             s=s0, i=jnp.int32(0), done=~x.live, length=jnp.zeros((B,), jnp.int32),
-            terminated=jnp.zeros((B,), bool), t=t,
-            states=jnp.zeros((T + 1, B), jnp.int32).at[0].set(s0),
-            actions=jnp.zeros((T, B), jnp.int32), rewards=jnp.zeros((T, B), jnp.float32),
-            rho=jnp.ones((T if learner.off_policy else 1, B), jnp.float32))
+            terminated=jnp.zeros((B,), bool), t=t, states=states.at[0].set(s0),
+            actions=actions, rewards=rewards, rho=rho)
         play = lax.while_loop(lambda p: jnp.any(~p.done), step, play)
-        rho = play.rho if learner.off_policy else jnp.ones((T, B), jnp.float32)
         ep = Episode(play.states, play.actions, play.rewards, play.length, play.terminated,
-                     play.i, rho)
+                     play.i, play.rho if learner.off_policy else None)
         state = learner.update_episode(ctx, state, ep)
         if spec.record:
             recs = record(recs, e + 1, learner.values(ctx, state))
-        return state, play.t, recs
+        return state, play.t, recs, (play.states, play.actions, play.rewards, play.rho)
 
     n_rec = E + 1 if spec.record else 2
     recs = (jnp.zeros((n_rec, B), jnp.float32),
             jnp.zeros((n_rec, B, len(spec.states)), jnp.float32))
     state0 = learner.init(ctx)
     recs = record(recs, jnp.int32(0), learner.values(ctx, state0))
-    state, t, recs = lax.fori_loop(0, E, episode, (state0, jnp.zeros((B,), jnp.uint32), recs))
+    bufs = (jnp.zeros((T + 1, B), jnp.int32), jnp.zeros((T, B), jnp.int32),
+            jnp.zeros((T, B), jnp.float32),
+            jnp.ones((T if learner.off_policy else 0, B), jnp.float32))
+    state, t, recs, _ = lax.fori_loop(0, E, episode,
+                                      (state0, jnp.zeros((B,), jnp.uint32), recs, bufs))
     V = learner.values(ctx, state)
     if not spec.record:
         recs = record(recs, jnp.int32(1), V)
@@ -182,18 +188,96 @@ def run_block(spec: Spec, x: Inputs, params: Any) -> Outputs:
                    values=tab.to_lane_first(V), steps=t)
 
 
+class Walk(NamedTuple):
+    """What the online loop carries from step to step."""
+
+    s: Array  # int32 [B]
+    length: Array  # int32 [B]: steps so far in the current episode
+    episode: Array  # int32 [B]: episodes finished
+    first: Array  # bool [B]: the next transition starts an episode
+    t: Array  # uint32 [B]
+    state: Any
+    recs: tuple[Array, Array]
+
+
+def run_block_online(spec: Spec, x: Inputs, params: Any, one: Array) -> Outputs:
+    """As :func:`run_block`, for a learner with a ``step``: each lane walks through its
+    episodes at its own pace (a finished episode restarts at once, no lane waits for the
+    block's longest episode), updating after every transition, and records its error
+    when an episode ends. The same numbers as :func:`run_block`, bit for bit: a lane's
+    random numbers follow its own step count and episode index either way, and
+    ``update_episode`` is the replay of ``step``."""
+    env, learner = spec.env, spec.learner
+    S, E, T = env.n_states, spec.n_episodes, spec.max_steps
+    B = x.k0.shape[0]
+    tab = Table(S, B, spec.select_max)
+    ctx = Context(S, B, x.hp, tab.from_lane_first(x.v0), jnp.asarray(env.terminal_mask()),
+                  spec.select_max, dict(spec.choices), one)
+    v_true, w = tab.from_lane_first(x.v_true), tab.from_lane_first(x.weights)
+    act = _policy(spec, x, B)
+    lanes = jnp.arange(B)
+    n_rec = E + 1 if spec.record else 2
+
+    def record(recs: tuple[Array, Array], at: Array, V: Array) -> tuple[Array, Array]:
+        """Write the lanes' records at rows ``at`` ([B]; rows past the end are dropped)."""
+        rms, named = recs
+        rms = rms.at[at, lanes].set(error(tab, V, v_true, w), mode="drop")
+        if spec.states:
+            vals = jnp.stack([tab.fixed_row(V, s, 1)[:, 0] for s in spec.states])
+            named = named.at[at, lanes].set(vals.T, mode="drop")
+        return rms, named
+
+    def step(c: Walk) -> Walk:
+        active = x.live & (c.episode < E)
+        a = act(c.s, rng.uniform24(rng.random_word(x.k0, x.k1, c.t, rng.AGENT)))
+        u = rng.env_uniforms(x.k0, x.k1, c.t, env.n_uniforms)
+        s2, event = env.transition(c.s, a, u, params)
+        r = env.reward(c.s, a, s2, event, params).astype(jnp.float32)
+        term = env.is_terminal(s2, params)
+        s2, r, term = barrier((s2, r, term), one)  # the step once, not per table entry
+        st = Step(s=c.s, r=r, s2=s2, live=active, boot=~term, rho=jnp.float32(1.0))
+        state = learner.step(ctx, c.state, st, c.first)
+        length = c.length + 1
+        ended = active & (term | (length >= T))
+        episode = c.episode + ended.astype(jnp.int32)
+        recs = c.recs
+        if spec.record:
+            recs = record(recs, jnp.where(ended, episode, n_rec), learner.values(ctx, state))
+        s0 = start_states(env, x, episode.astype(jnp.uint32), params)
+        return Walk(s=jnp.where(ended, s0, jnp.where(active, s2, c.s)),
+                    length=jnp.where(ended, 0, length), episode=episode,
+                    first=jnp.where(active, ended, c.first),
+                    t=c.t + active.astype(jnp.uint32), state=state, recs=recs)
+
+    recs = (jnp.zeros((n_rec, B), jnp.float32),
+            jnp.zeros((n_rec, B, len(spec.states)), jnp.float32))
+    state0 = learner.init(ctx)
+    recs = record(recs, jnp.zeros((B,), jnp.int32), learner.values(ctx, state0))
+    first = Walk(s=start_states(env, x, jnp.uint32(0), params), length=jnp.zeros((B,), jnp.int32),
+                 episode=jnp.where(x.live, 0, E).astype(jnp.int32), first=jnp.ones((B,), bool),
+                 t=jnp.zeros((B,), jnp.uint32), state=state0, recs=recs)
+    c = lax.while_loop(lambda c: jnp.any(c.episode < E), step, first)
+    V = learner.values(ctx, c.state)
+    recs = c.recs if spec.record else record(c.recs, jnp.ones((B,), jnp.int32), V)
+    return Outputs(rms=recs[0].T, named=jnp.moveaxis(recs[1], 0, 1),
+                   values=tab.to_lane_first(V), steps=c.t)
+
+
 _COMPILED: dict[tuple, Any] = {}
 
 
 def compiled(spec: Spec, devices: tuple[jax.Device, ...]) -> Any:
-    """A jitted ``f(inputs, params) -> Outputs`` over blocks of :data:`LANES` lanes, lanes
-    sharded over ``devices`` (cached by ``spec`` and the devices)."""
+    """A jitted ``f(inputs, params, one) -> Outputs`` (``one``: a runtime int32 1) over
+    blocks of :data:`LANES` lanes, lanes sharded over ``devices`` (cached by ``spec`` and
+    the devices); a learner with a ``step`` runs in :func:`run_block_online`."""
     key = (spec, devices)
+    online = spec.learner.step is not None and not spec.learner.off_policy
+    runner = run_block_online if online else run_block
     if key not in _COMPILED:
-        def local(x: Inputs, params: Any) -> Outputs:
+        def local(x: Inputs, params: Any, one: Array) -> Outputs:
             n = x.k0.shape[0] // LANES
             blocks = jax.tree.map(lambda a: a.reshape(n, LANES, *a.shape[1:]), x)
-            out = lax.map(lambda xb: run_block(spec, xb, params), blocks)
+            out = lax.map(lambda xb: runner(spec, xb, params, one), blocks)
             return jax.tree.map(lambda a: a.reshape(n * LANES, *a.shape[2:]), out)
 
         _COMPILED[key] = jax.jit(shard_lanes(local, devices))

@@ -72,12 +72,12 @@ def is_update(ctx: Context, state: tuple[Array, Array], ep: Episode) -> tuple[Ar
         g = jnp.where(st.live, td_target(st.r, gamma, g), g)
         w = jnp.where(st.live, w * st.rho, w)
         count = tab.add(count, st.s, jnp.where(st.live, jnp.where(weighted, w, 1.0), 0.0))
-        c_s = tab.get(count, st.s)
+        c_s = ctx.get(count, st.s)
         safe = jnp.where(c_s > 0, c_s, 1.0)
-        v = tab.get(V, st.s)
+        v = ctx.get(V, st.s)
         delta = jnp.where(weighted, jnp.where(c_s > 0, w / safe, 0.0) * (g - v),
                           (w * g - v) / safe)
-        return tab.add(V, st.s, jnp.where(st.live, delta, -0.0)), count, g, w
+        return tab.add(V, st.s, ctx.barrier(jnp.where(st.live, delta, -0.0))), count, g, w
 
     V, count = state
     zeros = jnp.zeros((ctx.n_lanes,), jnp.float32)

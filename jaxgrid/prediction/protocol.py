@@ -36,6 +36,7 @@ import jax
 import jax.numpy as jnp
 from jax import lax
 
+from jaxgrid.layout.fusion import barrier
 from jaxgrid.layout.tables import Table
 from jaxgrid.learners.protocol import Hyperparam
 
@@ -51,7 +52,7 @@ class Episode(NamedTuple):
     length: Array  # int32 [B]: n, the lane's steps in this episode
     terminated: Array  # bool [B]: S_n is terminal (False: truncated at max_steps)
     max_length: Array  # int32 []: the longest length in the block
-    rho: Array  # float32 [T, B]: pi(A_t|S_t) / b(A_t|S_t) (ones unless off-policy)
+    rho: Array | None  # float32 [T, B]: pi(A_t|S_t) / b(A_t|S_t); None on-policy
 
 
 class Step(NamedTuple):
@@ -62,7 +63,7 @@ class Step(NamedTuple):
     s2: Array  # int32 [B]: S_{t+1}
     live: Array  # bool [B]: t < length (the lane has this transition)
     boot: Array  # bool [B]: S_{t+1} is not terminal (its value bootstraps)
-    rho: Array  # float32 [B]: the importance-sampling ratio of A_t
+    rho: Array  # float32 [B] (or []): the importance-sampling ratio of A_t (1 on-policy)
 
 
 def step_at(ep: Episode, t: Array) -> Step:
@@ -71,7 +72,8 @@ def step_at(ep: Episode, t: Array) -> Step:
     live = t < ep.length
     ends = ep.terminated & (t + 1 == ep.length)
     return Step(s=row(ep.states, t), r=row(ep.rewards, t), s2=row(ep.states, t + 1),
-                live=live, boot=~ends, rho=row(ep.rho, t))
+                live=live, boot=~ends,
+                rho=jnp.float32(1.0) if ep.rho is None else row(ep.rho, t))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -86,11 +88,19 @@ class Context:
     select_max: int = 64
     choices: Mapping[str, tuple[str, ...]] = dataclasses.field(default_factory=dict)
     # the options of each choice hyperparameter (Hyperparam.choices), by name
+    one: Array | None = None  # int32 []: a runtime 1 for the fusion barrier
 
     @property
     def table(self) -> Table:
         """The layout of ``[S]`` tables (values, traces, counts) of the block."""
         return Table(self.n_states, self.n_lanes, self.select_max)
+
+    def barrier(self, x: Any) -> Any:
+        """``x`` materialised: XLA cannot fuse across it
+        (:func:`jaxgrid.layout.fusion.barrier`). A per-lane value that updates a whole
+        table (a TD error, a step) goes through it, else XLA recomputes it, and the reads
+        of the table it came from, once per table entry."""
+        return x if self.one is None else barrier(x, self.one)
 
     def is_choice(self, name: str, option: str) -> Array:
         """bool ``[B]``: whether choice hyperparameter ``name`` is ``option`` per lane."""
@@ -101,8 +111,20 @@ class Context:
 
     def value(self, V: Array, s: Array, boot: Array | None = None) -> Array:
         """float32 ``[B]``: ``V(s)`` per lane, 0 where ``boot`` is False (terminal)."""
-        v = self.table.get(V, s)
+        v = self.get(V, s)
         return v if boot is None else jnp.where(boot, v, jnp.zeros_like(v))
+
+    def get(self, T: Array, s: Array) -> Array:
+        """float32 ``[B]``: ``T(s)`` per lane. A lane-minor table is read with a select
+        per entry: for tables of up to 64 entries that is faster than the gather
+        ``Table.get`` uses above 16 (19-state walk, TD(0), 1.8x faster)."""
+        tab = self.table
+        if tab.lane_first or tab.n <= 16:
+            return tab.get(T, s)
+        v = T[0]
+        for i in range(1, tab.n):
+            v = jnp.where(s == i, T[i], v)
+        return v
 
     def onehot(self, s: Array) -> Array:
         """The table ``x(s)`` with 1 at each lane's state ``s`` and 0 elsewhere (the
@@ -127,6 +149,10 @@ class ValueLearner(NamedTuple):
     off_policy: bool = False
     uses_alpha: bool = True
     doc: str = ""
+    step: Callable[[Context, Any, Step, Array], Any] | None = None
+    # an online learner's update of one transition, step(ctx, state, step, first) with
+    # first (bool [B]) the lanes whose transition starts an episode; update_episode is then
+    # replay(step), and the loop runs such a learner step by step (no episode lockstep)
 
 
 def over_steps(ep: Episode, body: Callable[[Array, Any], Any], carry: Any, *,
@@ -137,6 +163,20 @@ def over_steps(ep: Episode, body: Callable[[Array, Any], Any], carry: Any, *,
     if reverse:
         return lax.fori_loop(0, n, lambda i, c: body(n - 1 - i, c), carry)
     return lax.fori_loop(0, n, body, carry)
+
+
+def replay(step: Callable[[Context, Any, Step, Array], Any]) -> Callable[..., Any]:
+    """``update_episode`` of an online learner: its ``step`` over the episode's
+    transitions in order (the first flagged ``first``), the same numbers as online."""
+    def update_episode(ctx: Context, state: Any, ep: Episode) -> Any:
+        return over_steps(ep, lambda t, c: step(ctx, c, step_at(ep, t), t == 0), state)
+    return update_episode
+
+
+def first_of(ctx: Context, state: tuple) -> Array:
+    """``values`` of learners whose state is ``(V, ...)``."""
+    del ctx
+    return state[0]
 
 
 def value_table(ctx: Context, state: Any) -> Array:

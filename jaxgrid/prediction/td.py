@@ -20,8 +20,11 @@ from jaxgrid.learners.protocol import Hyperparam, choice, integer, real
 from jaxgrid.prediction.protocol import (
     Context,
     Episode,
+    Step,
     ValueLearner,
+    first_of,
     over_steps,
+    replay,
     step_at,
     value_table,
 )
@@ -42,23 +45,19 @@ def td_target(r: Array, gamma: Array, v_next: Array) -> Array:
 
 
 # --------------------------------------------------------------------------- TD(0)
-def td0_update(ctx: Context, V: Array, ep: Episode) -> Array:
-    r"""Tabular TD(0) (section 6.1, eq. 6.2), every transition in time order:
+def td0_step(ctx: Context, V: Array, st: Step, first: Array) -> Array:
+    r"""Tabular TD(0) (section 6.1, eq. 6.2), one transition:
 
     .. math:: V(S_t) \leftarrow V(S_t) + \alpha\,[R_{t+1} + \gamma V(S_{t+1}) - V(S_t)].
     """
+    del first
     alpha, gamma = ctx.hp["alpha"], ctx.hp["gamma"]
-
-    def body(t: Array, V: Array) -> Array:
-        st = step_at(ep, t)
-        delta = td_target(st.r, gamma, ctx.value(V, st.s2, st.boot)) - ctx.value(V, st.s)
-        return ctx.table.add(V, st.s, jnp.where(st.live, alpha * delta, _NEG0))
-
-    return over_steps(ep, body, V)
+    delta = td_target(st.r, gamma, ctx.value(V, st.s2, st.boot)) - ctx.value(V, st.s)
+    return ctx.table.add(V, st.s, ctx.barrier(jnp.where(st.live, alpha * delta, _NEG0)))
 
 
-TD0 = ValueLearner("td0", init_values, td0_update, value_table,
-                   doc="TD(0), section 6.1")
+TD0 = ValueLearner("td0", init_values, replay(td0_step), value_table,
+                   doc="TD(0), section 6.1", step=td0_step)
 
 
 # --------------------------------------------------------------------------- n-step TD
@@ -93,7 +92,8 @@ def nstep_update(ctx: Context, V: Array, ep: Episode) -> Array:
 
         g = lax.fori_loop(0, jnp.max(jnp.where(live, k, 1)), fold, g)
         s = lax.dynamic_index_in_dim(ep.states, tau, 0, False)
-        return ctx.table.add(V, s, jnp.where(live, alpha * (g - ctx.value(V, s)), _NEG0))
+        step = ctx.barrier(jnp.where(live, alpha * (g - ctx.value(V, s)), _NEG0))
+        return ctx.table.add(V, s, step)
 
     return over_steps(ep, body, V)
 
@@ -108,7 +108,8 @@ LAM = Hyperparam("lam", 0.9, real(0.0, 1.0), "trace-decay parameter lambda in [0
 
 
 # --------------------------------------------------------------------------- TD(lambda)
-def trace_step(ctx: Context, z: Array, s: Array, decay: Array, alpha: Array) -> Array:
+def trace_step(ctx: Context, z: Array, s: Array, decay: Array, alpha: Array,
+               old: Array) -> Array:
     r"""The eligibility trace after a visit to ``s`` (sections 12.2 and 12.5):
 
     * accumulating (eq. 12.5): :math:`z \leftarrow \gamma\lambda z + x(S_t)`;
@@ -117,10 +118,9 @@ def trace_step(ctx: Context, z: Array, s: Array, decay: Array, alpha: Array) -> 
     * dutch (eq. 12.11): :math:`z \leftarrow \gamma\lambda z + (1 - \alpha\gamma\lambda
       z^\top x(S_t))\,x(S_t)`;
 
-    with ``decay`` = gamma lambda per lane.
+    with ``decay`` = gamma lambda and ``old`` = z(S_t) per lane.
     """
     tab = ctx.table
-    old = tab.get(z, s)
     z = tab.scale(z, decay)
     acc = jnp.ones_like(old)
     dutch = 1.0 - alpha * decay * old
@@ -130,9 +130,10 @@ def trace_step(ctx: Context, z: Array, s: Array, decay: Array, alpha: Array) -> 
     return tab.select(ctx.is_choice("trace", "replacing"), replaced, added)
 
 
-def td_lambda_update(ctx: Context, V: Array, ep: Episode) -> Array:
+def td_lambda_step(ctx: Context, state: tuple[Array, Array], st: Step,
+                   first: Array) -> tuple[Array, Array]:
     r"""Tabular TD(lambda) with eligibility traces (section 12.2, the semi-gradient
-    TD(lambda) box): traces start at 0 each episode and, per transition,
+    TD(lambda) box), one transition; traces start at 0 each episode (``first``):
 
     .. math:: \delta = R_{t+1} + \gamma V(S_{t+1}) - V(S_t), \qquad
               V \leftarrow V + \alpha\,\delta\,z
@@ -142,27 +143,30 @@ def td_lambda_update(ctx: Context, V: Array, ep: Episode) -> Array:
     """
     alpha, gamma, lam = ctx.hp["alpha"], ctx.hp["gamma"], ctx.hp["lam"]
     tab = ctx.table
+    V, z = state
+    z = tab.select(first, 0.0, z)
+    delta = td_target(st.r, gamma, ctx.value(V, st.s2, st.boot)) - ctx.value(V, st.s)
+    step, old = ctx.barrier((jnp.where(st.live, alpha * delta, 0.0), ctx.get(z, st.s)))
+    z = tab.select(st.live, trace_step(ctx, z, st.s, gamma * lam, alpha, old), z)
+    return tab.axpy(V, step, z), z
 
-    def body(t: Array, c: tuple[Array, Array]) -> tuple[Array, Array]:
-        V, z = c
-        st = step_at(ep, t)
-        delta = td_target(st.r, gamma, ctx.value(V, st.s2, st.boot)) - ctx.value(V, st.s)
-        z = tab.select(st.live, trace_step(ctx, z, st.s, gamma * lam, alpha), z)
-        return tab.axpy(V, jnp.where(st.live, alpha * delta, 0.0), z), z
 
-    return over_steps(ep, body, (V, tab.full(0.0, jnp.float32)))[0]
+def _with_trace(ctx: Context) -> tuple[Array, Array]:
+    return ctx.v0, ctx.table.full(0.0, jnp.float32)
 
 
 _TRACE = Hyperparam("trace", "accumulating", choice(TRACES),
                     "TD(lambda): the eligibility trace (accumulating, replacing, dutch)",
                     choices=TRACES)
-TD_LAMBDA = ValueLearner("td_lambda", init_values, td_lambda_update, value_table, (LAM, _TRACE),
-                         doc="TD(lambda), section 12.2")
+TD_LAMBDA = ValueLearner("td_lambda", _with_trace, replay(td_lambda_step), first_of,
+                         (LAM, _TRACE), doc="TD(lambda), section 12.2", step=td_lambda_step)
 
 
 # --------------------------------------------------------------------------- true online
-def true_online_update(ctx: Context, V: Array, ep: Episode) -> Array:
-    r"""True online TD(lambda) (section 12.5, the box, tabular features ``x = x(S)``):
+def true_online_step(ctx: Context, state: tuple[Array, Array, Array], st: Step,
+                     first: Array) -> tuple[Array, Array, Array]:
+    r"""True online TD(lambda) (section 12.5, the box, tabular features ``x = x(S)``),
+    one transition:
 
     .. math::
         \delta &= R + \gamma V(S') - V(S), \quad
@@ -170,31 +174,33 @@ def true_online_update(ctx: Context, V: Array, ep: Episode) -> Array:
         w &\leftarrow w + \alpha(\delta + V(S) - V_{old})\,z - \alpha(V(S) - V_{old})\,x(S),
         \quad V_{old} \leftarrow V(S'),
 
-    with ``V(S)``, ``V(S')`` read before the step's update and ``V_old = 0`` at the
-    episode's start. At the end of every episode its values equal those of the online
-    lambda-return algorithm (tested).
+    with ``V(S)``, ``V(S')`` read before the step's update, and ``z = 0``, ``V_old = 0``
+    at an episode's start (``first``). At the end of every episode its values equal
+    those of the online lambda-return algorithm (tested).
     """
     alpha, gamma, lam = ctx.hp["alpha"], ctx.hp["gamma"], ctx.hp["lam"]
     tab = ctx.table
-
-    def body(t: Array, c: tuple[Array, Array, Array]) -> tuple[Array, Array, Array]:
-        V, z, v_old = c
-        st = step_at(ep, t)
-        v, v2 = ctx.value(V, st.s), ctx.value(V, st.s2, st.boot)
-        delta = td_target(st.r, gamma, v2) - v
-        decay = gamma * lam
-        z_new = tab.add(tab.scale(z, decay), st.s, 1.0 - alpha * decay * tab.get(z, st.s))
-        a1 = jnp.where(st.live, alpha * (delta + v - v_old), 0.0)
-        a2 = jnp.where(st.live, alpha * (v - v_old), _NEG0)
-        V = tab.add(tab.axpy(V, a1, z_new), st.s, -a2)
-        return V, tab.select(st.live, z_new, z), jnp.where(st.live, v2, v_old)
-
-    zeros = jnp.zeros((ctx.n_lanes,), jnp.float32)
-    return over_steps(ep, body, (V, tab.full(0.0, jnp.float32), zeros))[0]
+    V, z, v_old = state
+    z, v_old = tab.select(first, 0.0, z), jnp.where(first, 0.0, v_old)
+    v, v2 = ctx.value(V, st.s), ctx.value(V, st.s2, st.boot)
+    delta = td_target(st.r, gamma, v2) - v
+    decay = gamma * lam
+    a1 = jnp.where(st.live, alpha * (delta + v - v_old), 0.0)
+    a2 = jnp.where(st.live, alpha * (v - v_old), _NEG0)
+    bump = 1.0 - alpha * decay * ctx.get(z, st.s)
+    a1, a2, bump, v2 = ctx.barrier((a1, a2, bump, v2))
+    z_new = tab.add(tab.scale(z, decay), st.s, bump)
+    V = tab.add(tab.axpy(V, a1, z_new), st.s, -a2)
+    return V, tab.select(st.live, z_new, z), jnp.where(st.live, v2, v_old)
 
 
-TRUE_ONLINE = ValueLearner("true_online_td_lambda", init_values, true_online_update, value_table,
-                           (LAM,), doc="true online TD(lambda), section 12.5")
+def _true_online_init(ctx: Context) -> tuple[Array, Array, Array]:
+    return ctx.v0, ctx.table.full(0.0, jnp.float32), jnp.zeros((ctx.n_lanes,), jnp.float32)
+
+
+TRUE_ONLINE = ValueLearner("true_online_td_lambda", _true_online_init,
+                           replay(true_online_step), first_of, (LAM,),
+                           doc="true online TD(lambda), section 12.5", step=true_online_step)
 
 
 # --------------------------------------------------------------------------- offline
@@ -236,9 +242,9 @@ def apply_targets(ctx: Context, V: Array, ep: Episode, targets: Array,
         g = lax.dynamic_index_in_dim(targets, t, 0, False)
         do = t < ep.length
         if first_visit is not None:
-            do = do & (~first_visit | (tab.get(seen, s) == 0))
+            do = do & (~first_visit | (ctx.get(seen, s) == 0))
             seen = tab.set(seen, s, jnp.ones_like(g))
-        return tab.add(V, s, jnp.where(do, alpha * (g - ctx.value(V, s)), _NEG0)), seen
+        return tab.add(V, s, ctx.barrier(jnp.where(do, alpha * (g - ctx.value(V, s)), _NEG0))), seen
 
     seen = tab.full(0.0, jnp.float32) if first_visit is not None else jnp.zeros((), jnp.float32)
     return over_steps(ep, body, (V, seen))[0]
