@@ -241,8 +241,10 @@ def run_block_online(spec: Spec, x: Inputs, params: Any, one: Array) -> Outputs:
         ended = active & (term | (length >= T))
         episode = c.episode + ended.astype(jnp.int32)
         recs = c.recs
-        if spec.record:
-            recs = record(recs, jnp.where(ended, episode, n_rec), learner.values(ctx, state))
+        if spec.record:  # only in the steps where an episode ends (about half of them)
+            at = jnp.where(ended, episode, n_rec)
+            recs = lax.cond(jnp.any(ended), lambda r: record(r, at, learner.values(ctx, state)),
+                            lambda r: r, recs)
         s0 = start_states(env, x, episode.astype(jnp.uint32), params)
         return Walk(s=jnp.where(ended, s0, jnp.where(active, s2, c.s)),
                     length=jnp.where(ended, 0, length), episode=episode,

@@ -6,42 +6,65 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
-from jax import lax
 
 from jaxgrid.learners.protocol import Hyperparam, choice
-from jaxgrid.prediction.protocol import Context, Episode, ValueLearner, over_steps, step_at
-from jaxgrid.prediction.td import apply_targets, init_values, td_target
+from jaxgrid.prediction.protocol import (
+    Context,
+    Episode,
+    Step,
+    ValueLearner,
+    first_of,
+    over_steps,
+    replay,
+    step_at,
+)
+from jaxgrid.prediction.td import td_target
 
 Array = jax.Array
-
-
-def returns(ctx: Context, ep: Episode) -> Array:
-    r"""float32 ``[T, B]``: the returns :math:`G_t = R_{t+1} + \gamma G_{t+1}`,
-    :math:`G_T = 0`, computed backwards (section 3.3). A truncated episode's returns are
-    the discounted rewards seen (nothing is bootstrapped)."""
-    gamma = ctx.hp["gamma"]
-
-    def body(t: Array, c: tuple[Array, Array]) -> tuple[Array, Array]:
-        g, out = c
-        st = step_at(ep, t)
-        g = jnp.where(st.live, td_target(st.r, gamma, g), g)
-        return g, lax.dynamic_update_index_in_dim(out, g, t, 0)
-
-    zeros = jnp.zeros((ctx.n_lanes,), jnp.float32)
-    return over_steps(ep, body, (zeros, jnp.zeros_like(ep.rewards)), reverse=True)[1]
-
 
 VISITS = ("every", "first")
 SAMPLING = ("ordinary", "weighted")
 
 
-def mc_update(ctx: Context, V: Array, ep: Episode) -> Array:
-    r"""Constant-alpha Monte Carlo (section 6.1, eq. 6.1): at the episode's end
-    :math:`V(S_t) \leftarrow V(S_t) + \alpha [G_t - V(S_t)]` in time order
-    ``t = 0 .. T-1``, at every visit (``visits="every"``: a state visited twice is
-    updated twice, the second update seeing the first) or at the first visit of each
-    state in the episode only (``visits="first"``, section 5.1)."""
-    return apply_targets(ctx, V, ep, returns(ctx, ep), ctx.is_choice("visits", "first"))
+def mc_step(ctx: Context, state: tuple[Array, Array, Array], st: Step,
+            first: Array) -> tuple[Array, Array, Array]:
+    r"""Constant-alpha Monte Carlo (section 6.1, eq. 6.1), online.
+
+    The algorithm: at the episode's end :math:`V(S_t) \leftarrow V(S_t) + \alpha [G_t -
+    V(S_t)]` in time order ``t = 0 .. T-1``, at every visit (``visits="every"``: a state
+    visited twice is updated twice, the second update seeing the first) or at the first
+    visit of each state in the episode only (``visits="first"``, section 5.1).
+
+    Those updates are linear in the rewards, so they are made as the rewards arrive, with
+    a weight ``e(s)`` per state: the coefficient of the next reward in what the episode's
+    updates will add to ``V(s)``. A (counted) visit to ``s`` scales both by ``1 - alpha``
+    and adds ``alpha`` to ``e(s)`` (a new return, nothing of it seen yet); each reward
+    ``R`` then adds ``e R`` to every state and ``e`` decays by ``gamma``. At the episode's
+    end ``V`` holds exactly the result of the updates above (to rounding); ``e`` starts
+    at 0 each episode. A truncated episode's returns are the discounted rewards seen.
+    """
+    alpha, gamma, tab = ctx.hp["alpha"], ctx.hp["gamma"], ctx.table
+    V, e, seen = state
+    e = tab.select(first, 0.0, e)
+    count = st.live
+    if seen.ndim:  # first-visit lanes count a state's first visit only
+        seen = tab.select(first, 0.0, seen)
+        fv = ctx.is_choice("visits", "first")
+        count = count & (~fv | (ctx.get(seen, st.s) == 0))
+        seen = tab.set(seen, st.s, jnp.ones_like(st.r), st.live)
+    keep = ctx.barrier(jnp.where(count, 1.0 - alpha, 1.0))
+    hit = tab.set(tab.full(1.0, jnp.float32), st.s, keep)  # 1 - alpha at S_t, else 1
+    V = V * hit
+    e = e * hit + (1.0 - hit)  # (1 - alpha) e + alpha at S_t
+    r = ctx.barrier(jnp.where(st.live, st.r, 0.0))
+    V = tab.axpy(V, r, e)
+    return V, tab.select(st.live, tab.scale(e, gamma), e), seen
+
+
+def _mc_init(ctx: Context) -> tuple[Array, Array, Array]:
+    first = "first" in ctx.choices.get("visits", ())
+    seen = ctx.table.full(0.0, jnp.float32) if first else jnp.zeros((), jnp.float32)
+    return ctx.v0, ctx.table.full(0.0, jnp.float32), seen
 
 
 def _init_counts(ctx: Context) -> tuple[Array, Array]:
@@ -91,10 +114,10 @@ def _values(ctx: Context, state: tuple[Array, Array]) -> Array:
 
 
 MC = ValueLearner(
-    "mc", init_values, mc_update, lambda ctx, V: V,
+    "mc", _mc_init, replay(mc_step), first_of,
     (Hyperparam("visits", "every", choice(VISITS), "Monte Carlo: update at every visit of a "
                 "state or at the first visit in each episode only", choices=VISITS),),
-    doc="constant-alpha Monte Carlo, sections 5.1 and 6.1")
+    doc="constant-alpha Monte Carlo, sections 5.1 and 6.1", step=mc_step)
 MC_IS = ValueLearner(
     "mc_importance_sampling", _init_counts, is_update, _values,
     (Hyperparam("sampling", "ordinary", choice(SAMPLING), "off-policy Monte Carlo: ordinary "

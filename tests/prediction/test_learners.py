@@ -96,13 +96,16 @@ def test_exact_special_cases():
     ns = run("nstep", alpha=ALPHA, gamma=(1.0, 0.9), n=(1, 3, 1000))
     np.testing.assert_array_equal(ns.named[:, 0], td.named)  # n = 1 is TD(0), bitwise
     mc = run("mc", alpha=ALPHA, visits=("every", "first")).isel(visits=0)
-    np.testing.assert_array_equal(ns.named[0, 2], mc.named)  # n >= T is Monte Carlo
+    # n >= T is Monte Carlo, and so is the offline lambda-return with lambda = 1 (the same
+    # updates; Monte Carlo makes them online, as the rewards arrive: float32 rounding)
+    np.testing.assert_allclose(ns.named[0, 2], mc.named, atol=2e-6, rtol=0)
     lam = run("td_lambda", alpha=ALPHA, lam=(0.0, 0.8), trace=("accumulating", "replacing",
                                                                 "dutch"))
     for j in range(3):  # lambda = 0 is TD(0) with every trace
         np.testing.assert_array_equal(lam.named[0, j], td.named[0])
     off = run("offline_lambda_return", alpha=ALPHA, lam=(0.5, 1.0))
-    np.testing.assert_array_equal(off.named[1], mc.named)  # lambda = 1 is MC, bitwise
+    np.testing.assert_allclose(off.named[1], mc.named, atol=2e-6, rtol=0)
+    np.testing.assert_array_equal(off.named[1], ns.named[0, 2])  # bitwise: one arithmetic
     np.testing.assert_array_equal(ns.rms[:, 0], td.rms)
 
 

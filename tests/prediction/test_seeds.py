@@ -27,3 +27,17 @@ def test_a_run_is_the_same_in_batches_of_3_and_300_and_chunked():
     np.testing.assert_array_equal(alone.rms, small.rms[1])
     assert (big.steps[0] == big.steps[1]).all()  # common random numbers: the same walks
     assert len(np.unique(big.rms[0, :, -1])) > 200  # and different runs differ
+
+
+def test_the_step_loop_and_the_episode_loop_agree_bitwise():
+    # an online learner runs lane by lane; without its step it runs in the episode loop,
+    # replaying the episodes with the same step function: the same numbers
+    from jaxgrid.prediction import LEARNERS
+
+    learner = LEARNERS["td_lambda"]
+    kw = dict(lam=0.7, n_runs=3, first_run=150, **KW)
+    online = jaxgrid.predict("random_walk", learner, **kw)
+    episodic = jaxgrid.predict("random_walk", learner._replace(step=None), **kw)
+    np.testing.assert_array_equal(online.rms, episodic.rms)
+    np.testing.assert_array_equal(online.values, episodic.values)
+    np.testing.assert_array_equal(online.steps, episodic.steps)
