@@ -90,3 +90,12 @@ def test_selection_summary_and_xarray():
     ds = r.to_xarray()
     assert ds["rms"].dims == ("alpha", "gamma", "run", "episode")
     np.testing.assert_array_equal(ds["rms"].sel(alpha=0.1, gamma=1.0).values, r.rms[0, 0])
+
+
+def test_the_api_page_documents_every_public_name():
+    import jaxgrid.prediction
+    from tests.test_docs_api import API, documented
+
+    page = (API / "prediction.rst").read_text()
+    assert ".. automodule:: jaxgrid.prediction\n" in page
+    assert not set(jaxgrid.prediction.__all__) - documented(page)
