@@ -21,7 +21,7 @@ sys.path.insert(0, str(BOOK))
 
 import run_all  # noqa: E402
 
-FIGURES = ("2.2", "2.6", "4.1", "4.2", "4.3", "6.2ex", "6.3", "6.5ex", "6.6ex", "7.2", "8.2",
+FIGURES = ("2.2", "2.6", "5.2", "5.3", "4.1", "4.2", "4.3", "6.2ex", "6.3", "6.5ex", "6.6ex", "7.2", "8.2",
            "12.3", "12.6", "12.8")
 
 
@@ -111,8 +111,12 @@ def test_exact_figures_agree_with_the_book(gallery):
     _, v_star, _ = curve(rows, "4.3", "value", "p_h=0.4")
     assert abs(v_star[49] - 0.4) < 1e-12  # capital 50: bet everything once
     assert np.all(np.diff(v_star) > 0)  # more capital is always better
+    # 5.2: the exact optimal policy is the book's Figure 5.2 (its verdict), and 5.3's
+    # exact value of the Example 5.4 state is the book's to 4 decimals
+    _, mse, _ = curve(rows, "5.3", "mse_exact", "method=weighted")
+    assert np.all(np.isfinite(mse)) and mse[-1] < mse[0]
     for v in report["verdicts"]:
-        if v["figure"].startswith("4."):
+        if v["figure"].startswith("4.") or v["figure"] == "5.2" or "exact value" in v["claim"]:
             assert v["supported"], v
 
 

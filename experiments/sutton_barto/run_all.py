@@ -30,7 +30,8 @@ import jaxgrid  # noqa: E402
 from jaxgrid import host  # noqa: E402
 
 #: The chapters' scripts, each registering its figures when imported.
-CHAPTERS = ("chapter02", "chapter04", "chapter06", "chapter07", "chapter08", "chapter12")
+CHAPTERS = ("chapter02", "chapter04", "chapter05", "chapter06", "chapter07", "chapter08",
+            "chapter12")
 
 
 def load() -> dict[str, B.Spec]:
