@@ -10,6 +10,7 @@ from jaxgrid.envs.explicit import ExplicitMDP
 from jaxgrid.envs.frozenlake import FrozenLake
 from jaxgrid.envs.maze import BlockingMaze, DynaMaze, Maze, ShortcutMaze
 from jaxgrid.envs.one_state import OneStateMDP
+from jaxgrid.envs.random_walk import RandomWalk
 from jaxgrid.envs.registry import REGISTRY, env_from_config, from_record, make
 from jaxgrid.envs.simple import SimpleGridWorld
 from jaxgrid.envs.spaces import Discrete
@@ -28,6 +29,7 @@ __all__ = [
     "Environment",
     "ExplicitMDP",
     "FrozenLake",
+    "RandomWalk",
     "Maze",
     "OneStateMDP",
     "ShortcutMaze",

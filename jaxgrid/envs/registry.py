@@ -13,6 +13,7 @@ from jaxgrid.envs.explicit import ExplicitMDP
 from jaxgrid.envs.frozenlake import FrozenLake
 from jaxgrid.envs.maze import BlockingMaze, DynaMaze, Maze, ShortcutMaze
 from jaxgrid.envs.one_state import OneStateMDP
+from jaxgrid.envs.random_walk import RandomWalk
 from jaxgrid.envs.simple import SimpleGridWorld
 from jaxgrid.envs.stochastic import StochasticGridWorld
 from jaxgrid.envs.windy import WindyGridWorld
@@ -25,6 +26,7 @@ REGISTRY: dict[str, type[Environment]] = {
     "explicit": ExplicitMDP,
     "frozenlake": FrozenLake,
     "cliffwalking": CliffWalking,
+    "random_walk": RandomWalk,
     "blackjack": Blackjack,
     "one_state": OneStateMDP,
     "maze": Maze,

@@ -1,0 +1,129 @@
+"""The Sutton & Barto gallery at quick size: ``run_all.py``'s outputs follow the schema of
+``docs/experiments/sutton-barto.md``, the exact figures agree with the book's printed
+numbers, and every verdict is computed.
+
+The sampled figures are run at quick size only (the findings are the full-size run's);
+these tests check the machinery and the exact references, not the quick-size verdicts.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+BOOK = Path(__file__).resolve().parents[1] / "experiments" / "sutton_barto"
+sys.path.insert(0, str(BOOK))
+
+import run_all  # noqa: E402
+
+FIGURES = ("2.2", "2.6", "4.1", "4.2", "4.3", "5.2", "5.3", "6.2ex", "6.3", "6.5ex", "6.6ex",
+           "7.2", "8.2", "12.3", "12.6", "12.8")
+
+
+@pytest.fixture(scope="module")
+def gallery(tmp_path_factory):
+    out = tmp_path_factory.mktemp("sutton_barto")
+    report = run_all.main(["--quick", "--no-cache", "--out", str(out), "--figures",
+                           ",".join(FIGURES)])
+    with open(out / "curves.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    return out, report, rows
+
+
+def curve(rows, figure, measure, series):
+    sel = [r for r in rows if (r["figure"], r["measure"], r["series"]) == (figure, measure,
+                                                                         series)]
+    return [r["x"] for r in sel], np.array([float(r["mean"]) for r in sel]), sel
+
+
+def test_curves_follow_the_schema(gallery):
+    out, _, rows = gallery
+    assert list(rows[0]) == ["figure", "measure", "series", "x", "mean", "lo", "hi", "n_runs"]
+    assert {r["figure"] for r in rows} == set(FIGURES)
+    for r in rows:
+        mean, lo, hi, n = float(r["mean"]), float(r["lo"]), float(r["hi"]), int(r["n_runs"])
+        assert lo <= mean <= hi and n >= 1, r
+        if n == 1:
+            assert lo == mean == hi, r
+    # 6.3: the schema's series, measures and alpha grid, written without float artefacts
+    for method in ("sarsa", "expected_sarsa", "q_learning"):
+        for measure in ("interim", "asymptotic"):
+            xs, _, sel = curve(rows, "6.3", measure, f"method={method}")
+            assert xs == ["0.1", "0.2", "0.3", "0.4", "0.5", "0.6", "0.7", "0.8", "0.9", "1.0"]
+            assert all(int(r["n_runs"]) > 1 and float(r["lo"]) < float(r["hi"]) for r in sel)
+    # 2.2: the schema's series, steps 1..1000, fractions in [0, 1]
+    for eps in ("0", "0.01", "0.1"):
+        xs, opt, sel = curve(rows, "2.2", "optimal_action", f"epsilon={eps}")
+        assert xs == [str(t) for t in range(1, 1001)] and np.all((opt >= 0) & (opt <= 1))
+        assert abs(opt[0] - 0.1) < 0.1  # step 1: every arm equally likely (10 arms)
+    # 4.3: the optimal values at capital 1..99, deterministic
+    xs, _, sel = curve(rows, "4.3", "value", "p_h=0.4")
+    assert xs == [str(c) for c in range(1, 100)] and all(r["n_runs"] == "1" for r in sel)
+    # 4.2: the final policy (net cars moved, -5..5) and its value over the 441 states
+    xs, policy, _ = curve(rows, "4.2", "policy", "poisson=exact")
+    assert xs == [str(s) for s in range(441)] and set(policy) <= set(range(-5, 6))
+    xs, value, _ = curve(rows, "4.2", "value", "poisson=exact")
+    assert len(xs) == 441 and np.all(value > 0)
+    # 6.2ex: episodes 0..100, the first point before any update (V0 = 0.5 everywhere)
+    xs, rms, sel = curve(rows, "6.2ex", "rms_error", "method=td,alpha=0.1")
+    assert xs == [str(e) for e in range(101)]
+    assert abs(rms[0] - np.sqrt(np.mean((0.5 - np.arange(1, 6) / 6) ** 2))) < 1e-6
+    assert sel[0]["lo"] == sel[0]["hi"]  # every run starts from the same values
+    # 7.2 and 12.6: the schema's series and alpha grids (12.6's lambda = 0.8 and 1)
+    for n in (1, 2, 4, 512):
+        xs, _, _ = curve(rows, "7.2", "rms_error", f"n={n}")
+        assert xs == ["0.0", "0.1", "0.2", "0.3", "0.4", "0.5", "0.6", "0.7", "0.8", "0.9",
+                      "1.0"]
+    xs, _, _ = curve(rows, "12.6", "rms_error", "lambda=0.8")
+    assert xs == ["0.0", "0.09", "0.18", "0.27", "0.36", "0.45", "0.54", "0.63", "0.72",
+                  "0.81", "0.9"]
+    xs, _, _ = curve(rows, "12.6", "rms_error", "lambda=1")
+    assert xs[0] == "0.0" and xs[1] == "0.004" and xs[-1] == "0.04" and len(xs) == 11
+
+
+def test_timings_and_verdicts_are_written(gallery):
+    out, report, _ = gallery
+    timings = json.loads((out / "timings.json").read_text())
+    assert [t["figure"] for t in timings["figures"]] == list(FIGURES)
+    assert timings["meta"]["quick"] is True and timings["meta"]["cpu"]
+    for t in timings["figures"]:
+        assert t["wall_s"] >= t["compile_s"] >= 0 and t["runs"] >= 1
+    verdicts = json.loads((out / "verdicts.json").read_text())
+    assert {v["figure"] for v in verdicts} == set(FIGURES)
+    assert all(isinstance(v["supported"], bool) for v in verdicts)
+    for fid in FIGURES:
+        assert (out / f"figure_{fid.replace('.', '_')}.png").stat().st_size > 10_000
+
+
+def test_exact_figures_agree_with_the_book(gallery):
+    """Chapter 4 is exact: the book's printed numbers hold, and its verdicts say so."""
+    _, report, rows = gallery
+    _, v_inf, _ = curve(rows, "4.1", "value", "k=inf")
+    book = [0, -14, -20, -22, -14, -18, -20, -20, -20, -20, -18, -14, -22, -20, -14, 0]
+    np.testing.assert_allclose(v_inf, book, atol=0.5)
+    _, v3, _ = curve(rows, "4.1", "value", "k=3")
+    np.testing.assert_allclose(v3[:4], [0.0, -2.4375, -2.9375, -3.0], atol=1e-12)
+    _, v_star, _ = curve(rows, "4.3", "value", "p_h=0.4")
+    assert abs(v_star[49] - 0.4) < 1e-12  # capital 50: bet everything once
+    assert np.all(np.diff(v_star) > 0)  # more capital is always better
+    # 5.2: the exact optimal policy is the book's Figure 5.2 (its verdict), and 5.3's
+    # exact value of the Example 5.4 state is the book's to 4 decimals
+    _, mse, _ = curve(rows, "5.3", "mse_exact", "method=weighted")
+    assert np.all(np.isfinite(mse)) and mse[-1] < mse[0]
+    for v in report["verdicts"]:
+        if v["figure"].startswith("4.") or v["figure"] == "5.2" or "exact value" in v["claim"]:
+            assert v["supported"], v
+
+
+def test_bad_arguments_fail_before_running(capsys):
+    with pytest.raises(SystemExit):
+        run_all.main(["--figures", "4.3,9.9", "--out", "unused"])
+    assert "unknown figure(s) 9.9" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        run_all.main(["--runs-scale", "0", "--out", "unused"])
+    assert not Path("unused").exists()
