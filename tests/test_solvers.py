@@ -619,3 +619,51 @@ def test_value_iteration_is_the_linear_solve_of_the_optimal_policy(env):
     assert np.max(np.abs(V - exact)) <= 1e-12
     backup = (R + gamma * P @ np.where(live, exact, 0.0)).max(-1)
     assert np.max(np.abs(np.where(live, backup, 0.0) - exact)) <= 1e-12  # v_*: optimal
+
+
+def _built_in_models():
+    """Every registered environment with its default construction and parameters, and the
+    variants whose ties differ: slippery FrozenLake 8x8 and its other slip rates, slippery
+    CliffWalking, the perpendicular slip of the stochastic grid."""
+    models = {name: jaxgrid_envs.make(name).model() for name in jaxgrid_envs.REGISTRY}
+    fl8 = jaxgrid_envs.FrozenLake(map_name="8x8")
+    models["frozenlake-8x8"] = fl8.model()
+    models["frozenlake-8x8-0.8"] = fl8.model(fl8.make_params(success_rate=0.8))
+    fl4 = jaxgrid_envs.FrozenLake()
+    models["frozenlake-0.5"] = fl4.model(fl4.make_params(success_rate=0.5))
+    models["cliffwalking-slippery"] = jaxgrid_envs.CliffWalking(is_slippery=True).model()
+    models["stochastic-perpendicular"] = jaxgrid_envs.StochasticGridWorld(
+        slip="perpendicular").model()
+    return models
+
+
+BUILT_IN = _built_in_models()
+
+
+@pytest.mark.parametrize("gamma", [0.9, 0.99, 1.0])
+@pytest.mark.parametrize("name", sorted(BUILT_IN))
+def test_value_iteration_is_exact_on_every_built_in_model(name, gamma):
+    """Within 1e-12 of the exact solve, ties included: the greedy policy's values by a
+    float64 linear solve (independent of the solvers), which satisfy the Bellman optimality
+    equation to 1e-12 (so the policy is optimal). At gamma = 1 on slippery FrozenLake the
+    first tied action may never terminate (its corners) and the first greedy actions of
+    value iteration's values and of the exact values differ: both used to leave 4e-9 to
+    2e-8 (the last change of value iteration) instead."""
+    m = BUILT_IN[name]
+    P, R = np.asarray(m.P, np.float64), np.asarray(m.R, np.float64)
+    terminal = np.asarray(m.terminal, bool)
+    V, Q, pol = solvers.value_iteration(P, R, terminal, gamma)
+    live = ~terminal
+    S = P.shape[0]
+    P_pi = P[np.arange(S), pol][np.ix_(live, live)]
+    r_pi = R[np.arange(S), pol][live]
+    exact = np.zeros(S)
+    exact[live] = np.linalg.solve(np.eye(live.sum()) - gamma * P_pi, r_pi)
+    assert np.max(np.abs(V - exact)) <= 1e-12
+    backup = (R + gamma * P @ np.where(live, exact, 0.0)).max(-1)
+    assert np.max(np.abs(np.where(live, backup, 0.0) - exact)) <= 1e-12
+    # the policy's actions are tied with the maximum of Q: below 1, the first of the ties
+    # on these models; at 1 not where that one would never terminate
+    assert np.all(Q[np.arange(S), pol] >= Q.max(-1) - 1e-12)
+    if gamma < 1.0:
+        assert np.array_equal(pol, solvers.greedy_policy(Q))

@@ -56,3 +56,43 @@ def chain_values(xp: Any, reach: Callable[[Any, Any], Any], solve: Callable[[Any
     V = solve(system, xp.where(active, R_pi, 0.0))
     V = xp.where(active, V, 0.0)
     return xp.where(undefined, xp.nan, V)
+
+
+#: Actions within this fraction (of ``max(1, |max_a Q|)``) of value iteration's maximum
+#: are the first candidates for the proper optimal policy (later rounds take the ties of
+#: the exact values instead).
+CANDIDATE_RTOL = 1e-6
+#: Rounds of proper policy iteration that may finish value iteration (two or three in
+#: practice: its first candidates are nearly optimal).
+FINISH_ROUNDS = 8
+
+
+def is_greedy(xp: Any, Q: Any, pol: Any, eps: float) -> Any:
+    """Whether ``pol[..., s]`` is tied with ``max_a Q[..., s, a]`` (as in ``greedy``) on
+    every state: the Bellman optimality equation, to round-off, for ``Q = q_pi``."""
+    qmax = Q.max(-1)
+    chosen = xp.take_along_axis(Q, pol[..., None].astype(xp.int32), axis=-1)[..., 0]
+    scale = xp.maximum(1.0, xp.abs(qmax))
+    return xp.all(chosen + TIE_ULPS * eps * scale >= qmax, axis=-1)
+
+
+def proper_layer(xp: Any, candidate: Any, P: Any, done: Any, pol: Any) -> tuple[Any, Any]:
+    """One layer of the proper optimal policy: states not yet ``done`` with a candidate
+    action that may move into a ``done`` state take the candidate most likely to (the
+    first of equals) and are done.
+
+    From ``done = terminal``, layer after layer, every state that can reach a terminal
+    state through candidate actions gets one that moves closer with positive
+    probability, so the policy terminates with probability 1 from there (a proper policy,
+    Bertsekas & Tsitsiklis 1996, section 2.1); the most likely move keeps its expected
+    time to termination, and the condition of its linear solve at ``gamma = 1``, small."""
+    into = xp.where(candidate, xp.sum(xp.where(done[..., None, None, :], P, 0.0), -1), 0.0)
+    new = ~done & xp.any(into > 0, axis=-1)
+    pol = xp.where(new, xp.argmax(into, axis=-1).astype(xp.int32), pol)
+    return done | new, pol
+
+
+def candidates(xp: Any, Q: Any, rtol: Any) -> Any:
+    """Actions within ``rtol * max(1, |max_a Q|)`` of ``max_a Q``."""
+    qmax = Q.max(-1, keepdims=True)
+    return qmax - rtol * xp.maximum(1.0, xp.abs(qmax)) <= Q

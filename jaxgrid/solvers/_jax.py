@@ -11,7 +11,17 @@ import jax.numpy as jnp
 import numpy as np
 from jax import lax
 
-from jaxgrid.solvers._common import chain_values, greedy, tolerance
+from jaxgrid.solvers._common import (
+    CANDIDATE_RTOL,
+    FINISH_ROUNDS,
+    TIE_ULPS,
+    candidates,
+    chain_values,
+    greedy,
+    is_greedy,
+    proper_layer,
+    tolerance,
+)
 
 Array = jax.Array
 #: What the solvers return: NumPy arrays on concrete inputs, JAX arrays when traced.
@@ -114,13 +124,52 @@ def _value_iteration_core(P, R, terminal, gamma, tol, max_iter):
     inf = jnp.array(jnp.inf, P.dtype)
     k, V, delta, tol_eff = lax.while_loop(cond, body, (jnp.int32(0), V0, inf, tol))
     Q = _backup(P, R, terminal, V, gamma)
-    pol, converged = _greedy_core(Q), delta < tol_eff
-    # As the NumPy backend: the exact values of the greedy policy where it is optimal.
-    Ve = _evaluate_core(P, R, terminal, jax.nn.one_hot(pol, P.shape[1], dtype=P.dtype), gamma)
-    Qe = _backup(P, R, terminal, jnp.nan_to_num(Ve), gamma)
-    ok = (converged & (gamma < 1.0) & jnp.all(jnp.isfinite(Ve))
-          & jnp.all(_greedy_core(Qe) == pol))
-    return jnp.where(ok, Ve, V), jnp.where(ok, Qe, Q), pol, converged
+    V, Q, pol = _exact_finish(P, R, terminal, gamma, V, Q, delta < tol_eff)
+    return V, Q, pol, delta < tol_eff
+
+
+def _proper_policy(P, terminal, Q, rtol):
+    """As ``_numpy.proper_policy``, for one model."""
+    cand = candidates(jnp, Q, rtol)
+
+    def body(c):
+        done, pol, _ = c
+        new_done, pol = proper_layer(jnp, cand, P, done, pol)
+        return new_done, pol, jnp.any(new_done != done)
+
+    init = (terminal, _greedy_core(Q), jnp.array(True))
+    return lax.while_loop(lambda c: c[2], body, init)[1]
+
+
+def _exact_finish(P, R, terminal, gamma, V, Q, converged):
+    """As ``_numpy.exact_finish`` (which documents it), for one model."""
+    A, eps = P.shape[1], _eps(P.dtype)
+
+    def exact(pol):
+        Ve = _evaluate_core(P, R, terminal, jax.nn.one_hot(pol, A, dtype=P.dtype), gamma)
+        return Ve, _backup(P, R, terminal, jnp.nan_to_num(Ve), gamma)
+
+    pol = _greedy_core(Q)
+    Ve, Qe = exact(pol)
+    ok = converged & jnp.all(jnp.isfinite(Ve)) & jnp.all(_greedy_core(Qe) == pol)
+
+    def cond(c):
+        k, done = c[0], c[1]
+        return (k < FINISH_ROUNDS) & ~done
+
+    def body(c):
+        k, _, V, Qout, pol, Qc, rtol = c
+        pp = _proper_policy(P, terminal, Qc, rtol)
+        Vp, Qp = exact(pp)
+        ok = jnp.all(jnp.isfinite(Vp)) & is_greedy(jnp, Qp, pp, eps)
+        Qc = jnp.where(jnp.isfinite(Qp), Qp, Qc)
+        return (k + 1, ok, jnp.where(ok, Vp, V), jnp.where(ok, Qp, Qout),
+                jnp.where(ok, pp, pol), Qc, jnp.asarray(TIE_ULPS * eps, P.dtype))
+
+    init = (jnp.int32(0), ok | ~converged, jnp.where(ok, Ve, V), jnp.where(ok, Qe, Q), pol, Q,
+            jnp.asarray(CANDIDATE_RTOL, P.dtype))
+    _, _, V, Q, pol, _, _ = lax.while_loop(cond, body, init)
+    return V, Q, pol
 
 
 def _policy_iteration_core(P, R, terminal, gamma, max_iter):

@@ -9,7 +9,17 @@ from typing import Any
 import numpy as np
 
 from jaxgrid.solvers._checks import check_terminal_values
-from jaxgrid.solvers._common import chain_values, greedy, tolerance
+from jaxgrid.solvers._common import (
+    CANDIDATE_RTOL,
+    FINISH_ROUNDS,
+    TIE_ULPS,
+    candidates,
+    chain_values,
+    greedy,
+    is_greedy,
+    proper_layer,
+    tolerance,
+)
 
 EPS64 = float(np.finfo(np.float64).eps)
 
@@ -130,18 +140,63 @@ def value_iteration(P, R, t, gamma, tol, max_iter):
         k += 1
         active = active & (delta >= tol_eff) & (k < limit)
     Q = backup(P, R, t, V, gamma)
-    pol, converged = greedy_actions(Q), delta < tol_eff
-    # Exact values of the greedy policy (a linear solve), kept where that policy is greedy
-    # for its own values: it then satisfies the Bellman optimality equation, so they are
-    # v_* to the solve's rounding instead of within gamma tol / (1 - gamma) of it.
-    finish = converged & np.broadcast_to(gamma < 1.0, batch)
-    if finish.any():
-        Ve = evaluate(P, R, t, np.eye(A)[pol], gamma)
-        Qe = backup(P, R, t, np.nan_to_num(Ve), gamma)
-        ok = finish & np.all(np.isfinite(Ve), -1) & np.all(greedy_actions(Qe) == pol, -1)
-        V = np.where(ok[..., None], Ve, V)
-        Q = np.where(ok[..., None, None], Qe, Q)
+    converged = delta < tol_eff
+    V, Q, pol = exact_finish(P, R, t, gamma, V, Q, converged)
     return V, Q, pol, converged
+
+
+def proper_policy(P, t, Q, rtol):
+    """The first candidate action (``candidates``) at each state that keeps the policy
+    proper, layer by layer from the terminal states (``proper_layer``); the greedy action
+    where no candidate reaches a terminal state."""
+    cand = candidates(np, Q, rtol)
+    pol = greedy_actions(Q)
+    done = np.broadcast_to(t, pol.shape)
+    while True:
+        new_done, pol = proper_layer(np, cand, P, done, pol)
+        if np.array_equal(new_done, done):
+            return pol
+        done = new_done
+
+
+def exact_finish(P, R, t, gamma, V, Q, converged):
+    """Value iteration's answer replaced, where it has converged, by the exact values of
+    an optimal policy (a linear solve), v_* to the solve's rounding instead of within
+    ``gamma tol / (1 - gamma)`` of it.
+
+    First the greedy policy of value iteration's ``Q``, kept where it is greedy for its
+    own values (it then satisfies the Bellman optimality equation). Where it is not (a
+    round-off tie of optimal actions broken the other way than the exact values break
+    it, or at ``gamma = 1`` a tied action that never terminates, as in FrozenLake's
+    corners), proper policy iteration: the proper policy among value iteration's
+    near-optimal actions (``proper_policy``), evaluated exactly, then among the ties of
+    its exact ``Q`` (a policy improvement step that keeps the policy proper), until it is
+    greedy for its own values to round-off (``is_greedy``) and they are finite, at most
+    ``FINISH_ROUNDS`` rounds. Its ``policy`` is then that one, an action tied with the
+    maximum of ``Q`` that need not be the first. Elsewhere value iteration's own values
+    and greedy policy stay."""
+    pol = greedy_actions(Q)
+    if not converged.any():
+        return V, Q, pol
+    eye = np.eye(P.shape[-2])
+    Ve = evaluate(P, R, t, eye[pol], gamma)
+    Qe = backup(P, R, t, np.nan_to_num(Ve), gamma)
+    ok = converged & np.all(np.isfinite(Ve), -1) & np.all(greedy_actions(Qe) == pol, -1)
+    V = np.where(ok[..., None], Ve, V)
+    Qout = np.where(ok[..., None, None], Qe, Q)
+    rest, Qc, rtol = converged & ~ok, Q, CANDIDATE_RTOL
+    for _ in range(FINISH_ROUNDS):
+        if not rest.any():
+            break
+        pp = proper_policy(P, t, Qc, rtol)
+        Vp = evaluate(P, R, t, eye[pp], gamma)
+        Qp = backup(P, R, t, np.nan_to_num(Vp), gamma)
+        ok = rest & np.all(np.isfinite(Vp), -1) & is_greedy(np, Qp, pp, EPS64)
+        V = np.where(ok[..., None], Vp, V)
+        Qout = np.where(ok[..., None, None], Qp, Qout)
+        pol = np.where(ok[..., None], pp, pol)
+        rest, Qc, rtol = rest & ~ok, np.where(np.isfinite(Qp), Qp, Qc), TIE_ULPS * EPS64
+    return V, Qout, pol
 
 
 def policy_iteration(P, R, t, gamma, max_iter):

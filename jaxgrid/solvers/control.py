@@ -40,13 +40,17 @@ def value_iteration(
     batched) or ``max_iter`` sweeps. For ``gamma < 1`` the result is then within
     ``gamma tol / (1 - gamma)`` of ``v_*`` in sup norm (Puterman 1994, thm. 6.3.1).
     ``tol`` is floored at ``4 eps max(1, |v|_inf)`` of the compute dtype (see the
-    module docstring). It then finishes with an exact evaluation of
-    the greedy policy (a linear solve, ``policy_evaluation``) for ``gamma < 1``, kept
-    where that policy is greedy for its own values (so it is optimal and the values are
-    ``v_*`` to the solve's rounding: within 1e-12 in float64 on the grids). With
-    ``gamma = 1`` convergence needs every non-terminating
-    behaviour to be penalised; an eager call warns (``RuntimeWarning``) when some model
-    hit ``max_iter`` before converging.
+    module docstring). It then finishes with the exact values of an optimal policy (a
+    linear solve, ``policy_evaluation``), so the values are ``v_*`` to the solve's
+    rounding: within 1e-12 in float64 on every built-in model, ties and ``gamma = 1``
+    included (tested). That policy is the greedy one where it is greedy for its own exact
+    values; where round-off ties break otherwise, or at ``gamma = 1`` the first tied
+    action never terminates (slippery FrozenLake), it is the proper policy among value
+    iteration's near-optimal actions, improved on its exact ties (at most 8 linear
+    solves; ``_numpy.exact_finish`` documents it). A model where neither is finite and
+    greedy for its values keeps value iteration's values. With ``gamma = 1``
+    convergence needs every non-terminating behaviour to be penalised; an eager call
+    warns (``RuntimeWarning``) when some model hit ``max_iter`` before converging.
 
     Args:
       P, R, terminal, gamma: as in ``policy_evaluation``.
@@ -54,8 +58,9 @@ def value_iteration(
       max_iter: maximum number of sweeps (>= 1).
 
     Returns:
-      ``(V, Q, policy)``: ``V`` ``[..., S]``, ``Q = q_from_v(V)`` ``[..., S, A]`` and the
-      greedy policy ``[..., S]`` int32 (first-max ties, see ``greedy_policy``; 0 on
+      ``(V, Q, policy)``: ``V`` ``[..., S]``, ``Q = q_from_v(V)`` ``[..., S, A]`` and a
+      greedy policy ``[..., S]`` int32 (first-max ties, see ``greedy_policy``, except
+      where the finish took the proper policy: one action tied with the maximum; 0 on
       terminal states).
     """
     validate_model(P, R, terminal, gamma)
