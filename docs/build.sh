@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Build the documentation site with warnings as errors: docs/_build/html.
-# The experiments run at their quick size (JAXGRID_QUICK=1, set in conf.py) and are cached
-# by myst-nb under docs/_build/.jupyter_cache, so a rebuild re-executes only changed ones.
+# The experiments run at their documented size (JAXGRID_QUICK=1 bash docs/build.sh: at their
+# quick size, each verdict labelled so) and are cached by myst-nb under
+# docs/_build/.jupyter_cache, so a rebuild re-executes only changed ones.
 # Usage: bash docs/build.sh            (after pip install ".[docs]")
 #        JAXGRID_DOCS_EXECUTE=force bash docs/build.sh   (re-execute every notebook)
 set -euo pipefail

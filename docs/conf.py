@@ -13,10 +13,11 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 os.environ["PYTHONPATH"] = os.pathsep.join(
     [str(ROOT), *filter(None, [os.environ.get("PYTHONPATH")])])
-# The experiments run at their quick size (seconds each, plus compilation). No
+# The experiments run at their documented size, so that their pages show the findings
+# (compilation dominates: each takes about as long as at the quick size, which
+# JAXGRID_QUICK=1 still selects for a preview and then labels every verdict). No
 # MPLBACKEND here: the kernels inherit this environment and must keep matplotlib's inline
 # backend, which puts the figures into the pages.
-os.environ.setdefault("JAXGRID_QUICK", "1")
 os.environ.pop("MPLBACKEND", None)
 
 import jaxgrid  # noqa: E402

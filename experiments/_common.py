@@ -115,7 +115,16 @@ def setup(
     size = "quick" if args.quick else "full"
     print(f"{name}: {size} size, {args.seeds} seeds x {args.episodes} episodes; "
           f"outputs in {args.out}")
+    global _SIZE_NOTE
+    _SIZE_NOTE = (f"computed at quick size ({args.seeds} seeds x {args.episodes} episodes), "
+                  f"a smoke run and not the finding: the documented size is {seeds} seeds x "
+                  f"{episodes} episodes (python experiments/{name}.py)") if args.quick else ""
     return args
+
+
+#: Printed under every verdict of a quick-size run (set by :func:`setup`), so that no
+#: quick verdict reads as the experiment's finding.
+_SIZE_NOTE = ""
 
 
 def new_report() -> dict[str, list[Any]]:
@@ -158,13 +167,16 @@ def verdict(
 
     ``p`` is a p-value, or a text where no test applies (exact results, no variance).
     ``why`` says what the data show when the reading needs it; ``figure`` names the figure
-    that supports the verdict. Both are printed under the verdict line.
+    that supports the verdict. Both are printed under the verdict line, and at quick size
+    a ``size:`` line saying so (the verdict of a smoke run is not the finding).
     """
     word = "SUPPORTED" if supported else "NOT SUPPORTED"
     ptxt = p if isinstance(p, str) else fmt_p(p)
     print(f"\nVERDICT: {claim} -> {word} (p={ptxt}, effect={effect})")
     if why:
         print(f"  why: {why}")
+    if _SIZE_NOTE:
+        print(f"  size: {_SIZE_NOTE}")
     if figure is not None:
         print(f"  figure: {figure}")
     return {"claim": claim, "supported": bool(supported), "p": p, "effect": effect}

@@ -1,10 +1,14 @@
 """Every example of the documentation runs: each ```python block of README.md and of the
 docs pages (docs/**/*.md) is executed, page by page, in one namespace and folder per page
 (a block may use the names of the blocks above it), all pages in one fresh Python process.
+Where a ```text block follows a Python block, it is the output the block prints, compared
+with what it prints by ``tests/docs_pages.output_matches`` (whose docstring has the rules:
+``...`` for what is not reproducible, numbers to their last shown digit).
 
 A block that cannot run here (a second host, a cluster) is marked by an HTML comment
 ``<!-- skip: reason -->`` on the line above its fence; those are the only blocks skipped.
-Other fences (```bash, ```text, ```{literalinclude}) are not Python and are not run."""
+Other fences (```bash, ```text, ```{literalinclude}) are not Python and are not run here
+(``test_docs_commands.py`` runs the shell blocks)."""
 
 from __future__ import annotations
 
@@ -17,6 +21,8 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+
+from tests.docs_pages import output_matches, page_blocks
 
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = ROOT / "docs"
@@ -51,29 +57,40 @@ def blocks(text: str) -> tuple[list[tuple[int, str]], list[tuple[int, str]]]:
     return run, skipped
 
 
+def shown_outputs(text: str) -> dict[int, str]:
+    """The output shown under each Python block that runs, by the block's first line."""
+    return {b.line: b.output for b in page_blocks(text)
+            if b.lang == "python" and b.skip is None and b.output is not None}
+
+
 # Runs pages one after the other in one process (JAX is imported and compiled code cached
 # once), each page in a namespace and a working folder of its own; prints one JSON line per
-# page.
+# page, with what each block printed.
 RUNNER = """
-import json, os, sys, traceback
+import contextlib, io, json, os, sys, traceback
 for page, folder, blocks in json.loads(sys.stdin.read()):
     os.chdir(folder)
-    namespace, error = {"__name__": "__main__"}, None
+    namespace, error, printed = {"__name__": "__main__"}, None, {}
     for line, code in blocks:
+        out = io.StringIO()
         try:
-            exec(compile(code, f"{page}, block at line {line}", "exec"), namespace)
+            with contextlib.redirect_stdout(out):
+                exec(compile(code, f"{page}, block at line {line}", "exec"), namespace)
         except BaseException:
             error = traceback.format_exc() + f"FAILED: {page}, the block at line {line}"
             break
+        finally:
+            printed[line] = out.getvalue()
     if "matplotlib.pyplot" in sys.modules:
         sys.modules["matplotlib.pyplot"].close("all")
-    print("PAGE " + json.dumps({"page": page, "error": error}), flush=True)
+    print("PAGE " + json.dumps({"page": page, "error": error, "printed": printed}), flush=True)
 """
 
 
 def run_pages(pages: list[tuple[str, list[tuple[int, str]]]], folder: Path) -> dict[str, Any]:
     """Run the blocks of each ``(page, blocks)`` in a fresh Python process; returns each
-    page's traceback (``None`` where every block ran), or the process's output under
+    page's traceback (``None`` where every block ran) and, under ``(page, "printed")``,
+    what each block printed by its first line; or the process's output under
     ``"process"`` where it died."""
     work = []
     for i, (page, code) in enumerate(pages):
@@ -89,7 +106,8 @@ def run_pages(pages: list[tuple[str, list[tuple[int, str]]]], folder: Path) -> d
         if line.startswith("PAGE "):
             found = json.loads(line[5:])
             results[found["page"]] = found["error"]
-    if done.returncode != 0 or len(results) != len(pages):
+            results[found["page"], "printed"] = {int(k): v for k, v in found["printed"].items()}
+    if done.returncode != 0 or len(results) != 2 * len(pages):
         results["process"] = f"exit {done.returncode}\n{done.stdout[-3000:]}\n{done.stderr[-6000:]}"
     return results
 
@@ -114,6 +132,10 @@ def test_examples_run(page, page_results):
         pytest.skip(f"{name} has no Python block to run ({len(skipped)} marked to skip)")
     assert "process" not in page_results, page_results.get("process")
     assert page_results[name] is None, page_results[name]
+    printed = page_results[name, "printed"]
+    for line, shown in shown_outputs(page.read_text()).items():
+        differs = output_matches(shown, printed[line])
+        assert differs is None, f"{name}, the block at line {line}: {differs}"
 
 
 def test_a_raising_block_fails(tmp_path):
@@ -135,3 +157,17 @@ def test_skip_marks():
     code, skipped = blocks(text)
     assert code == [(1, "a = 1")]
     assert skipped == [(5, "needs a second host")]
+
+
+def test_shown_output_is_compared(tmp_path):
+    """The ```text block under a Python block is what it prints: a stale number fails, a
+    number to its last shown digit and ``...`` pass."""
+    text = ("```python\nprint('seeds', 352, 0.89163)\n```\n\n```text\nseeds 352 0.892\n```\n"
+            "```python\nprint('round', 11, 'in 3.2 s')\n```\n```text\nround 10 in ... s\n```\n")
+    code, _ = blocks(text)
+    results = run_pages([("shown.md", code)], tmp_path)
+    shown = shown_outputs(text)
+    assert list(shown) == [1, 8]
+    printed = results["shown.md", "printed"]
+    assert output_matches(shown[1], printed[1]) is None
+    assert "shown is 10, printed 11" in output_matches(shown[8], printed[8])
