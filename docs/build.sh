@@ -17,4 +17,15 @@ for page in docs/_build/html/experiments/*.html; do
         status=1
     fi
 done
+# The math renders offline: MathJax is the site's own copy (sphinx-mathjax-offline), not
+# a CDN's.
+if grep -lE '<script[^>]*src="(https?:)?//[^"]*mathjax' -r docs/_build/html --include='*.html' \
+        | head -3 | grep .; then
+    echo "docs/build.sh: the pages above load MathJax from the network" >&2
+    status=1
+fi
+if [ ! -f docs/_build/html/_static/mathjax/tex-chtml.js ]; then
+    echo "docs/build.sh: no local MathJax in docs/_build/html/_static/mathjax" >&2
+    status=1
+fi
 exit $status

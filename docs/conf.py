@@ -35,6 +35,9 @@ extensions = [
     "sphinx.ext.napoleon",
     "sphinx.ext.viewcode",
     "sphinx_copybutton",
+    # MathJax 3 and its fonts copied into the site (_static/mathjax), so the math of the
+    # statistics pages renders without a network; sets mathjax_path to that copy
+    "sphinx-mathjax-offline",
 ]
 
 source_suffix = {".rst": "restructuredtext", ".md": "myst-nb", ".py": "myst-nb"}
@@ -84,7 +87,9 @@ html_theme_options = {
     "show_toc_level": 2,
     "navigation_with_keys": False,
 }
-html_static_path: list[str] = []
+# jaxgrid.css: wide tables and code scroll instead of being clipped
+html_static_path = ["_static"]
+html_css_files = ["jaxgrid.css"]
 
 
 def _settings_as_literal(app, what, name, obj, options, lines):
