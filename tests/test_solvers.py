@@ -667,3 +667,18 @@ def test_value_iteration_is_exact_on_every_built_in_model(name, gamma):
     assert np.all(Q[np.arange(S), pol] >= Q.max(-1) - 1e-12)
     if gamma < 1.0:
         assert np.array_equal(pol, solvers.greedy_policy(Q))
+
+
+def test_value_iterations_exact_finish_is_the_same_when_traced():
+    """The JAX backend finishes as the NumPy one (float64 under jit): slippery FrozenLake
+    8x8 at gamma = 1, where the first tied action never terminates, and at 0.99."""
+    m = BUILT_IN["frozenlake-8x8"]
+    P, R = np.asarray(m.P, np.float64), np.asarray(m.R, np.float64)
+    terminal = np.asarray(m.terminal, bool)
+    gammas = np.array([0.99, 1.0])
+    V, Q, pol = solvers.value_iteration(P, R, terminal, gammas)
+    with jax.enable_x64(True):
+        Vj, Qj, polj = jax.jit(solvers.value_iteration)(P, R, terminal, gammas)
+    np.testing.assert_allclose(np.asarray(Vj), V, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(np.asarray(Qj), Q, rtol=0, atol=1e-12)
+    assert np.array_equal(np.asarray(polj), pol)
