@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Build the documentation site with warnings as errors: docs/_build/html.
-# The experiments run at their quick size (JAXGRID_QUICK=1, set in conf.py) and are cached
-# by myst-nb under docs/_build/.jupyter_cache, so a rebuild re-executes only changed ones.
+# The experiments run at their documented size (JAXGRID_QUICK=1 bash docs/build.sh: at their
+# quick size, each verdict labelled so) and are cached by myst-nb under
+# docs/_build/.jupyter_cache, so a rebuild re-executes only changed ones.
 # Usage: bash docs/build.sh            (after pip install ".[docs]")
 #        JAXGRID_DOCS_EXECUTE=force bash docs/build.sh   (re-execute every notebook)
 set -euo pipefail
@@ -16,4 +17,15 @@ for page in docs/_build/html/experiments/*.html; do
         status=1
     fi
 done
+# The math renders offline: MathJax is the site's own copy (sphinx-mathjax-offline), not
+# a CDN's.
+if grep -lE '<script[^>]*src="(https?:)?//[^"]*mathjax' -r docs/_build/html --include='*.html' \
+        | head -3 | grep .; then
+    echo "docs/build.sh: the pages above load MathJax from the network" >&2
+    status=1
+fi
+if [ ! -f docs/_build/html/_static/mathjax/tex-chtml.js ]; then
+    echo "docs/build.sh: no local MathJax in docs/_build/html/_static/mathjax" >&2
+    status=1
+fi
 exit $status

@@ -13,10 +13,11 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 os.environ["PYTHONPATH"] = os.pathsep.join(
     [str(ROOT), *filter(None, [os.environ.get("PYTHONPATH")])])
-# The experiments run at their quick size (seconds each, plus compilation). No
+# The experiments run at their documented size, so that their pages show the findings
+# (compilation dominates: each takes about as long as at the quick size, which
+# JAXGRID_QUICK=1 still selects for a preview and then labels every verdict). No
 # MPLBACKEND here: the kernels inherit this environment and must keep matplotlib's inline
 # backend, which puts the figures into the pages.
-os.environ.setdefault("JAXGRID_QUICK", "1")
 os.environ.pop("MPLBACKEND", None)
 
 import jaxgrid  # noqa: E402
@@ -34,6 +35,9 @@ extensions = [
     "sphinx.ext.napoleon",
     "sphinx.ext.viewcode",
     "sphinx_copybutton",
+    # MathJax 3 and its fonts copied into the site (_static/mathjax), so the math of the
+    # statistics pages renders without a network; sets mathjax_path to that copy
+    "sphinx-mathjax-offline",
 ]
 
 source_suffix = {".rst": "restructuredtext", ".md": "myst-nb", ".py": "myst-nb"}
@@ -84,7 +88,9 @@ html_theme_options = {
     "show_toc_level": 2,
     "navigation_with_keys": False,
 }
-html_static_path: list[str] = []
+# jaxgrid.css: wide tables and code scroll instead of being clipped
+html_static_path = ["_static"]
+html_css_files = ["jaxgrid.css"]
 
 
 def _settings_as_literal(app, what, name, obj, options, lines):
