@@ -347,6 +347,43 @@ def test_no_module_is_loaded_by_name():
     assert not loaded, "jaxgrid modules loaded by name:\n" + "\n".join(loaded)
 
 
+#: One job per module, and functions short enough to read at once: a module's lines and a
+#: function's lines of code (its docstring not counted), at most.
+MAX_MODULE_LINES = 500
+MAX_FUNCTION_LINES = 80
+#: Functions allowed to be longer, each with its reason.
+KNOWN_LONG: dict[str, str] = {
+    "jaxgrid.engine.step_loop.run_block": "the step loop before its split into phases",
+}
+
+
+def _code_lines(node: ast.FunctionDef | ast.AsyncFunctionDef) -> int:
+    first = node.body[0]
+    docstring = (isinstance(first, ast.Expr) and isinstance(first.value, ast.Constant)
+                 and isinstance(first.value.value, str))
+    start = first.end_lineno + 1 if docstring and len(node.body) > 1 else node.lineno
+    return node.end_lineno - start + 1
+
+
+def test_modules_and_functions_are_short():
+    long_modules, long_functions = [], []
+    for name, path in modules().items():
+        text = path.read_text()
+        if text.count("\n") > MAX_MODULE_LINES:
+            long_modules.append(f"{name}: {text.count(chr(10))} lines")
+        for node in ast.walk(ast.parse(text, str(path))):
+            if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
+                where = f"{name}.{node.name}"
+                if _code_lines(node) > MAX_FUNCTION_LINES and where not in KNOWN_LONG:
+                    long_functions.append(f"{where}: {_code_lines(node)} lines of code")
+    assert not long_modules, f"modules over {MAX_MODULE_LINES} lines: {long_modules}"
+    assert not long_functions, (f"functions over {MAX_FUNCTION_LINES} lines of code: "
+                                f"{long_functions}")
+    stale = [f for f in KNOWN_LONG if not any(
+        f"{n}." in f for n in modules())]
+    assert not stale, f"KNOWN_LONG names functions that no longer exist: {stale}"
+
+
 if __name__ == "__main__":  # the counts: python tests/test_floors.py
     inside = function_level(imports())
     statements = {(e.importer, e.line) for e in inside}

@@ -46,79 +46,17 @@ from jaxgrid import rng
 from jaxgrid.layout.fusion import RowStore
 from jaxgrid.layout.tables import Table
 from jaxgrid.learners import td
-from jaxgrid.validation import check_choice, check_in_range, check_int
+
+# re-exported: a learner's file imports them from here with the rest of the protocol
+from jaxgrid.learners.hyperparams import (  # noqa: F401
+    Hyperparam,
+    choice,
+    document_fields,
+    integer,
+    real,
+)
 
 Array = jax.Array
-
-
-# --------------------------------------------------------------------------- hyperparameters
-def _document(cls: type, **fields: str) -> None:
-    """Give each field of the named tuple ``cls`` its documentation (``help()``, the API
-    pages). No colon in them: the API pages would read the text before one as a type."""
-    assert set(fields) == set(cls._fields), cls  # every field, and only fields
-    for name, doc in fields.items():
-        getattr(cls, name).__doc__ = doc
-
-
-class Hyperparam(NamedTuple):
-    """A learner's hyperparameter, declared next to its code.
-
-    ``check(label, value)`` validates one value on the host and returns it normalised (it
-    raises ``ValueError``/``TypeError`` naming ``label``). ``dtype`` is the per-lane
-    array type in ``ctx.hp`` (:attr:`lane_dtype`: float32 unless given). A hyperparameter
-    with ``choices`` takes one of those strings; the learner compares it by name with
-    ``ctx.is_choice(name, option)`` (it travels as the index of the choice, int32).
-    """
-
-    name: str
-    default: Any
-    check: Callable[[str, Any], Any]
-    help: str
-    dtype: Any = None
-    choices: tuple[str, ...] = ()
-
-    @property
-    def lane_dtype(self) -> Any:
-        """The type of the per-lane array in ``ctx.hp``, ``dtype`` if given, else int32 for
-        a choice and float32 otherwise."""
-        if self.dtype is not None:
-            return self.dtype
-        return np.int32 if self.choices else np.float32
-
-    @property
-    def flag(self) -> str:
-        """The flag of ``jaxgrid sweep``, ``--name`` with dashes for underscores."""
-        return "--" + self.name.replace("_", "-")
-
-
-_document(
-    Hyperparam,
-    name="its name, an identifier (a keyword of ``train``, a key of ``ctx.hp``).",
-    default="the value where a run does not give one.",
-    check="``check(label, value)``, validates one value on the host and returns it.",
-    help="one line for ``jaxgrid sweep --help``.",
-    dtype="the per-lane array type in ``ctx.hp`` (None, float32 or int32 for a choice).",
-    choices="the options of a choice hyperparameter (empty otherwise).")
-
-
-def real(lo: float, hi: float, *, lo_open: bool = False, hi_open: bool = False):
-    """A ``check`` for a real number in ``[lo, hi]`` (open ends as given)."""
-    return lambda label, v: check_in_range(label, v, lo, hi, lo_open=lo_open, hi_open=hi_open)
-
-
-def integer(minimum: int, maximum: int | None = None):
-    """A ``check`` for an integer in ``[minimum, maximum]``."""
-    def check(label: str, v: Any) -> int:
-        n = check_int(label, v, minimum=minimum)
-        if maximum is not None and n > maximum:
-            raise ValueError(f"{label} must be at most {maximum}, got {n}")
-        return n
-    return check
-
-
-def choice(options: Sequence[str]):
-    """A ``check`` for one of ``options`` (pair it with ``Hyperparam(choices=options)``)."""
-    return lambda label, v: check_choice(label, v, tuple(options))
 
 
 # --------------------------------------------------------------------------- per-step data
@@ -134,7 +72,7 @@ class Action(NamedTuple):
     extra: Any = ()
 
 
-_document(
+document_fields(
     Action,
     a="int32 ``[B]``, the action each lane takes, in ``0 .. A - 1``.",
     explore="bool ``[B]``, whether it is an exploration action, counted in "
@@ -172,7 +110,7 @@ class Transition(NamedTuple):
     extra: Any
 
 
-_document(
+document_fields(
     Transition,
     t="uint32 ``[]``, the step's index in the lanes' random streams, the same for every "
       "lane (steps since the start of training, across episodes); draw with "
@@ -213,7 +151,7 @@ class Episode(NamedTuple):
     max_length: Array
 
 
-_document(
+document_fields(
     Episode,
     states="int32 ``[T, B]``, ``s_0 .. s_{n-1}``, the state of each step.",
     actions="int32 ``[T, B]``, the action of each step.",
