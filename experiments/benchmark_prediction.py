@@ -13,7 +13,8 @@
 #
 # Speed is environment steps per second; the two run in alternation, `--repeats` pairs per
 # row, and the ratio is the median of the per-pair ratios. Agreement is checked on the
-# mean final RMS error (Welch z). A second table measures what recording the error after
+# mean final RMS error (Welch z); *first call* is jaxgrid's first call of the row, its
+# compilation and one run. A second table measures what recording the error after
 # every episode costs jaxgrid (`record=True` against `record=False`, which records it
 # before and after only). Run:
 #
@@ -196,7 +197,7 @@ def main(argv: list[str] | None = None) -> None:
     names = args.rows.split(",")
     print(f"{cpu_name()}, JAX devices: {len(jaxgrid.devices())}")
     print("| configuration | runs | jaxgrid steps/s | Numba steps/s | jaxgrid / Numba | "
-          "z (final RMS) | compile |")
+          "z (final RMS) | first call |")
     print("| --- | ---: | ---: | ---: | ---: | ---: | ---: |")
     for name in names:
         for n_runs in runs:

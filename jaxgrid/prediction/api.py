@@ -143,6 +143,33 @@ def predict(env: Environment | str = "random_walk", learner: str | ValueLearner 
     ``ValueError``/``TypeError`` naming it.
     """
     env, vl = _env(env), _learner(learner)
+    n_episodes, n_runs, max_steps, first_run = _counts(n_episodes, n_runs, max_steps,
+                                                       first_run)
+    _check_keywords(vl, hyperparams, target_policy)
+    params = env.make_params(**(env_params or {}))
+    model = _model(env, params)
+    S, term = env.n_states, np.asarray(model.terminal, bool)
+    tables, target, sweep_policy = _policies(vl, policy, target_policy, env, term)
+    axes = _axes(vl, sweep_policy, len(tables), alpha, gamma, hyperparams)
+    v0, named = _v_init(v_init, S), _states(states, S)
+    settings = list(itertools.product(*(values for _, values, _ in axes)))
+    v_true, weights = _exact(model, tables, target, axes, settings, weighting, term)
+    spec = loop.Spec(env, vl, n_episodes, max_steps,
+                     all(policies.state_free(t, term) for t in tables), bool(record), named,
+                     tuple((h.name, h.choices) for h in vl.hyperparams if h.choices))
+    devs = tuple(jax.local_devices()[:devices]) if devices else tuple(jax.local_devices())
+    lane_in = _LaneBuilder(spec, seed, first_run, n_runs, tables, target,
+                           _hp_arrays(vl, axes, settings), v0, v_true, weights)
+    out = _run(spec, devs, lane_in, len(settings) * n_runs, chunk, params)
+    config = dict(env=repr(env), learner=vl.name, n_episodes=n_episodes, n_runs=n_runs,
+                  seed=seed, first_run=first_run, max_steps=max_steps, record=bool(record),
+                  weighting=weighting if isinstance(weighting, str) else "given",
+                  **{name: values[0] for name, values, sweep in axes
+                     if not sweep and name != "policy"})
+    return _result(out, axes, policy, v_true, named, n_runs, first_run, config)
+
+
+def _counts(n_episodes: Any, n_runs: Any, max_steps: Any, first_run: Any) -> tuple[int, ...]:
     n_episodes = check_int("n_episodes", n_episodes, minimum=1)
     n_runs = check_int("n_runs", n_runs, minimum=1)
     max_steps = check_int("max_steps", max_steps, minimum=1)
@@ -152,8 +179,12 @@ def predict(env: Environment | str = "random_walk", learner: str | ValueLearner 
     if n_episodes * max_steps >= 2**31:
         raise ValueError(f"n_episodes * max_steps must be below 2**31, got {n_episodes} * "
                          f"{max_steps}")
-    own = {h.name: h for h in vl.hyperparams}
-    unknown = sorted(set(hyperparams) - set(own))
+    return n_episodes, n_runs, max_steps, first_run
+
+
+def _check_keywords(vl: ValueLearner, hyperparams: dict[str, Any], target_policy: Any) -> None:
+    own = {h.name for h in vl.hyperparams}
+    unknown = sorted(set(hyperparams) - own)
     if unknown:
         raise TypeError(f"predict() got {unknown[0]!r}, which learner {vl.name!r} does not "
                         f"take; its hyperparameters: {sorted(own) or 'none'}")
@@ -161,22 +192,29 @@ def predict(env: Environment | str = "random_walk", learner: str | ValueLearner 
         raise ValueError(f"target_policy is used by the off-policy learners only "
                          f"({', '.join(n for n, v in LEARNERS.items() if v.off_policy)}), "
                          f"not by {vl.name!r}")
-    params = env.make_params(**(env_params or {}))
-    model = _model(env, params)
-    S, A, term = env.n_states, env.n_actions, np.asarray(model.terminal, bool)
-    sweep_policy = policies.is_policy_sweep(policy)
-    tables = [policies.as_table("policy", p, S, A, term)
-              for p in (policy if sweep_policy else [policy])]
-    target = None
-    if vl.off_policy:
-        target = policies.as_table("target_policy",
-                                   policy if target_policy is None else target_policy, S, A,
-                                   term)
-        if sweep_policy:
-            raise ValueError("policy: a sweep over behaviour policies is not supported with "
-                             "an off-policy learner; give one behaviour policy")
-        policies.check_coverage(target, tables[0], term)
-    axes: list[tuple[str, list[Any], bool]] = [("policy", list(range(len(tables))),
+
+
+def _policies(vl: ValueLearner, policy: Any, target_policy: Any, env: Environment,
+              term: np.ndarray) -> tuple[list[np.ndarray], np.ndarray | None, bool]:
+    """``(behaviour tables, target table or None, whether policy is a sweep)``."""
+    S, A = env.n_states, env.n_actions
+    sweep = policies.is_policy_sweep(policy)
+    tables = [policies.as_table("policy", p, S, A, term) for p in (policy if sweep else [policy])]
+    if not vl.off_policy:
+        return tables, None, sweep
+    if sweep:
+        raise ValueError("policy: a sweep over behaviour policies is not supported with an "
+                         "off-policy learner; give one behaviour policy")
+    target = policies.as_table("target_policy",
+                               policy if target_policy is None else target_policy, S, A, term)
+    policies.check_coverage(target, tables[0], term)
+    return tables, target, sweep
+
+
+def _axes(vl: ValueLearner, sweep_policy: bool, n_policies: int, alpha: Any, gamma: Any,
+          hyperparams: dict[str, Any]) -> list[tuple[str, list[Any], bool]]:
+    """``(name, values, is_sweep)`` of every setting axis, in the result's order."""
+    axes: list[tuple[str, list[Any], bool]] = [("policy", list(range(n_policies)),
                                                 sweep_policy)]
     if vl.uses_alpha:
         axes.append(("alpha", *_axis("alpha", 0.1 if alpha is None else alpha, _ALPHA)))
@@ -185,18 +223,14 @@ def predict(env: Environment | str = "random_walk", learner: str | ValueLearner 
     axes.append(("gamma", *_axis("gamma", gamma, _GAMMA)))
     for h in vl.hyperparams:
         axes.append((h.name, *_axis(h.name, hyperparams.get(h.name, h.default), h.check)))
-    v0 = _v_init(v_init, S)
-    named = _states(states, S)
-    settings = list(itertools.product(*(values for _, values, _ in axes)))
-    v_true, weights = _exact(model, tables, target, axes, settings, weighting, term)
-    spec = loop.Spec(env, vl, n_episodes, max_steps,
-                     all(policies.state_free(t, term) for t in tables), bool(record), named,
-                     tuple((h.name, h.choices) for h in vl.hyperparams if h.choices))
-    devs = tuple(jax.local_devices()[:devices]) if devices else tuple(jax.local_devices())
-    hp = _hp_arrays(vl, axes, settings)
-    lane_in = _LaneBuilder(spec, seed, first_run, n_runs, tables, target, hp, v0, v_true,
-                           weights)
-    out = _run(spec, devs, lane_in, len(settings) * n_runs, chunk, params)
+    return axes
+
+
+def _result(out: dict[str, np.ndarray], axes: list, policy: Any, v_true: np.ndarray,
+            named: tuple[int, ...], n_runs: int, first_run: int,
+            config: dict[str, Any]) -> PredictionResult:
+    """The host arrays of every lane as labelled ``[*sweep, run, ...]`` arrays."""
+    S = v_true.shape[-1]
     shape = tuple(len(values) for _, values, sweep in axes if sweep)
     dims = tuple(name for name, _, sweep in axes if sweep)
     coords = {name: values for name, values, sweep in axes if sweep}
@@ -206,11 +240,6 @@ def predict(env: Environment | str = "random_walk", learner: str | ValueLearner 
     keep = [i for i, (_, _, sweep) in enumerate(axes) if sweep]
     vt = v_true.reshape(*[len(v) for _, v, _ in axes], S)
     vt = vt[tuple(slice(None) if i in keep else 0 for i in range(len(axes)))]
-    config = dict(env=repr(env), learner=vl.name, n_episodes=n_episodes, n_runs=n_runs,
-                  seed=seed, first_run=first_run, max_steps=max_steps, record=bool(record),
-                  weighting=weighting if isinstance(weighting, str) else "given",
-                  **{name: values[0] for name, values, sweep in axes
-                     if not sweep and name != "policy"})
     return PredictionResult(
         rms=out["rms"].reshape(*shape, n_runs, -1), dims=(*dims, "run", "episode"),
         coords=coords, v_true=vt, values=out["values"].reshape(*shape, n_runs, S),

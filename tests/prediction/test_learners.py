@@ -12,6 +12,7 @@ import pytest
 from scipy import stats as sst
 
 import jaxgrid
+from tests.budget import ALPHA as ALPHA_FAIL
 from tests.prediction import reference as ref
 
 SEED, RUNS, EPISODES, ALPHA, V0 = 3, 200, 20, 0.1, 0.5
@@ -110,9 +111,11 @@ def test_exact_special_cases():
 
 
 # --- statistical agreement on independent episodes --------------------------------------
-# 4 learners x 3 episodes, Welch |z| < 5 against 400 NumPy runs (t tails with >= 199
-# degrees of freedom: <= 1.0e-6 each), false-failure rate <= 1.2e-5 (tests/README.md).
-Z_MAX = 5.0
+# 4 learners x 3 episodes, Welch's t against 400 NumPy runs below the two-sided 1e-6
+# critical value of t with 199 degrees of freedom (5.05; Welch's degrees of freedom are at
+# least 199 here, and fewer make the tails heavier): 1e-6 each, false-failure rate
+# <= 1.2e-5 (tests/README.md).
+Z_MAX = float(sst.t.isf(ALPHA_FAIL / 2, RUNS - 1))
 CASES = {
     "td0": ({"alpha": ALPHA, "gamma": (1.0, 0.9)}, lambda e: ref.td0(e, S, ALPHA, 1.0, V0)),
     "mc": ({"alpha": ALPHA, "visits": ("every", "first")},
