@@ -6,11 +6,13 @@
 # a state contributes its (truncated) discounted return, and the goal gets an extra entry
 # (goal, 0.0) when an episode reaches it, so the goal is reported with V = 0.
 #
-# Here that estimator is written in JAX (a jitted function: `vmap` over episodes,
-# `lax.scan` over the 100 steps with the environment's own `transition` / `reward` /
-# `is_terminal`, a reverse scan for the returns and `segment_sum` into per-state sums and
-# counts) and repeated for `--seeds` independent repetitions (1000 by default), so its
-# sampling distribution is visible, and compared with two exact answers:
+# Here that estimator runs in `jaxgrid.predict`: every-visit sample-average Monte Carlo is
+# off-policy Monte Carlo prediction with ordinary importance sampling whose target policy
+# is the behaviour policy itself (every ratio is 1, so each state's estimate is the running
+# mean of the returns that followed its visits; Sutton & Barto, section 5.6), and the
+# goal is terminal, so its value stays 0 as the tutorial's extra entry makes it. It is
+# repeated for `--seeds` independent runs (1000 by default), so its sampling
+# distribution is visible, and compared with two exact answers:
 #
 # * **V^pi, infinite horizon**: the linear solve `(I - gamma P_pi) V = r_pi`
 #   (`solvers.policy_evaluation`). This is the value the tutorial means.
@@ -41,14 +43,11 @@ from __future__ import annotations
 
 import sys
 import time
-from functools import partial
 from pathlib import Path
 
 import jax
-import jax.numpy as jnp
 import matplotlib.pyplot as plt
 import numpy as np
-from jax import lax
 from scipy import stats as sst
 
 sys.path.insert(0, str(Path(__file__).resolve().parent if "__file__" in globals() else Path.cwd()))
@@ -71,7 +70,6 @@ SIZE = ENV.size
 S, A = ENV.n_states, ENV.n_actions
 GOAL = ENV.goal_state
 GAMMA, MAX_STEPS = 0.99, 100
-WORDS = -(-MAX_STEPS // 16)  # one uint32 word holds 16 uniform actions (2 bits each)
 
 # %% tags=["parameters"]
 QUICK = False  # True (or JAXGRID_QUICK=1): 25 repetitions x 5000 episodes, in seconds
@@ -82,86 +80,18 @@ args = C.setup("value_function", DESCRIPTION, seeds=1000, episodes=5000, quick=Q
 report = C.new_report()
 
 # %% [markdown]
-# ## The Monte Carlo estimator in JAX
-# One episode is a `lax.scan` over 100 steps, `vmap`-ed over episodes. A finished episode
-# keeps running as a no-op (its states are mapped to an extra segment `S` and its rewards
-# to 0), which keeps every array rectangular. The returns are then computed by a reverse
-# scan over time for all episodes at once, G_t = r_t + gamma G_{t+1}, and each step's
-# returns are `segment_sum`-ed straight into per-(repetition, state) sums and counts, so the
-# [T, episodes] array of returns is never stored (it is the costliest part otherwise).
-
+# ## The Monte Carlo estimator
+# One call runs every repetition: `n_runs` independent runs of `n_episodes` episodes of
+# the uniform random policy, each capped at 100 steps (a truncated episode's returns are
+# the discounted rewards seen, as in the tutorial).
 
 # %%
-def episode(bits: jax.Array):
-    """One random-policy episode from uniform bits [WORDS]: (states [T], rewards [T], done)."""
-    shifts = 2 * jnp.arange(16, dtype=jnp.uint32)
-    actions = ((bits[:, None] >> shifts) & 3).reshape(-1)[:MAX_STEPS].astype(jnp.int32)
-
-    def step(carry, a):
-        s, done = carry
-        s2, event = ENV.transition(s, a, (), PARAMS)
-        r = ENV.reward(s, a, s2, event, PARAMS)
-        term = ENV.is_terminal(s2, PARAMS)
-        alive = ~done
-        out = (jnp.where(alive, s, S), jnp.where(alive, r, 0.0))  # the tutorial's (state, r)
-        return (jnp.where(alive, s2, s), done | term), out
-
-    start = (jnp.int32(ENV.start_state), jnp.bool_(False))
-    (_, done), (states, rewards) = lax.scan(step, start, actions)
-    return states, rewards, done
-
-
-def repetitions(keys: jax.Array, n_episodes: int):
-    """Per-state every-visit sums and counts for each key (one key = one repetition)."""
-    c = keys.shape[0]
-    bits = jax.vmap(lambda k: jax.random.bits(k, (WORDS, n_episodes), jnp.uint32))(keys)
-    bits = jnp.moveaxis(bits, 0, 1).reshape(WORDS, c * n_episodes)
-    # vmap over episodes, keeping time as the leading axis of every output ([T, episodes]).
-    states, rewards, done = jax.vmap(episode, in_axes=1, out_axes=(1, 1, 0))(bits)
-    offset = (jnp.arange(c * n_episodes, dtype=jnp.int32) // n_episodes) * (S + 1)
-    n_seg = c * (S + 1)
-    ones = jnp.ones(c * n_episodes, jnp.float32)
-
-    def back(carry, x):
-        g, sums, counts = carry
-        s, r = x
-        g = r + GAMMA * g  # the tutorial's backward pass, all episodes at once
-        seg = offset + s
-        sums = sums + jax.ops.segment_sum(g, seg, n_seg)
-        counts = counts + jax.ops.segment_sum(ones, seg, n_seg)
-        return (g, sums, counts), None
-
-    zeros = jnp.zeros(n_seg, jnp.float32)
-    init = (jnp.zeros(c * n_episodes, jnp.float32), zeros, zeros)
-    (_, sums, counts), _ = lax.scan(back, init, (states, rewards), reverse=True)
-    sums = sums.reshape(c, S + 1)[:, :S]
-    counts = counts.reshape(c, S + 1)[:, :S]
-    # The tutorial appends (goal, 0.0) to every episode that reached the goal.
-    counts = counts.at[:, GOAL].add(done.reshape(c, n_episodes).sum(axis=1))
-    return sums, counts
-
-
-def monte_carlo(n_reps: int, n_episodes: int, seed: int = 0, chunk: int = 25):
-    """Run ``n_reps`` independent estimates, sharding repetitions over the local devices.
-
-    Each device handles ``chunk`` repetitions per call (about 4 MB per repetition of 5000
-    episodes); larger chunks amortise the per-call overhead."""
-    devices = jax.local_devices()
-    n_dev = len(devices)
-    chunk = max(1, min(chunk, -(-n_reps // n_dev)))
-    per_call = chunk * n_dev
-    fn = jax.pmap(partial(repetitions, n_episodes=n_episodes), devices=devices)
-    keys = jax.random.split(jax.random.PRNGKey(seed), -(-n_reps // per_call) * per_call)
-    keys = keys.reshape(-1, n_dev, chunk, *keys.shape[1:])
-    outs = [fn(k) for k in keys]
-    sums = np.concatenate([np.asarray(o[0]).reshape(-1, S) for o in outs])[:n_reps]
-    counts = np.concatenate([np.asarray(o[1]).reshape(-1, S) for o in outs])[:n_reps]
-    return sums.astype(np.float64), counts.astype(np.float64)
-
-
 t0 = time.perf_counter()
-sums, counts = monte_carlo(args.seeds, args.episodes)
-V_mc = np.where(counts > 0, sums / np.where(counts > 0, counts, 1.0), 0.0)  # V.get(s, 0.0)
+estimate = jaxgrid.predict(ENV, "mc_importance_sampling", policy="uniform",
+                           target_policy="uniform", sampling="ordinary", gamma=GAMMA,
+                           n_episodes=args.episodes, n_runs=args.seeds,
+                           max_steps=MAX_STEPS, record=False)
+V_mc = estimate.values.astype(np.float64)  # [repetition, S]; the goal's V is 0
 print(f"{args.seeds} repetitions x {args.episodes} episodes of <= {MAX_STEPS} steps on "
       f"{len(jax.local_devices())} device(s) in {time.perf_counter() - t0:.1f} s")
 
@@ -199,10 +129,10 @@ def exact_values() -> dict[str, np.ndarray]:
 
 ex = exact_values()
 report["data"] += C.save_results(
-    args.out, "value_function_mc", sums=sums, counts=counts, V=V_mc, V_exact_infinite=ex["inf"],
+    args.out, "value_function_mc", V=V_mc, steps=estimate.steps, V_exact_infinite=ex["inf"],
     V_exact_truncated=ex["trunc"], gamma=GAMMA, max_steps=MAX_STEPS, episodes=args.episodes)
-print("(raw per-repetition sums/counts saved with np.savez: this estimator is not a "
-      "jaxgrid.Result)")
+print("(per-repetition estimates saved with np.savez; estimate.to_xarray() has them "
+      "labelled)")
 
 
 # %% [markdown]
@@ -239,9 +169,10 @@ print_grid("Truncation bias, exact target - V^pi:", ex["trunc"] - ex["inf"])
 print(f"\nGoal (3, 3): V={m[GOAL]:.3f}")
 print(f"Start (0,0): V={format_ci(m[0], lo[0], hi[0], 4)} (exact truncation-aware "
       f"{ex['trunc'][0]:.4f}, infinite-horizon {ex['inf'][0]:.4f})")
-print(f"States with estimates: {(counts > 0).sum(1).mean():.2f} (mean over repetitions)")
+print(f"States with estimates: {(V_mc != 0).sum(1).mean():.2f} (mean over repetitions)")
 print(f"P(random episode reaches the goal within {MAX_STEPS} steps) = "
-      f"{float(ex['p_finish']):.4f}; MC {counts[:, GOAL].mean() / args.episodes:.4f}")
+      f"{float(ex['p_finish']):.4f}; steps per episode: MC "
+      f"{estimate.steps.mean() / args.episodes:.2f}")
 
 
 # %% [markdown]

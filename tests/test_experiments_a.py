@@ -63,25 +63,31 @@ def test_script_runs_and_reports(name, quick_run):
     assert report["wall_time"] > 0
 
 
-def test_value_function_kernel_matches_tutorial_loop(quick_run):
-    """The JAX every-visit estimator equals the tutorial's loop on the same actions."""
-    import jax
+def test_value_function_estimator_matches_tutorial_loop(quick_run):
+    """The script's every-visit estimator (jaxgrid.predict) equals the tutorial's loop on
+    the same actions: those of the run's random stream (jaxgrid.rng)."""
+    import jaxgrid
+    from jaxgrid import rng
 
-    vf = quick_run("value_function")[0]  # the script's globals: its functions and constants
+    vf = quick_run("value_function")[0]  # the script's globals: its constants
     S, GOAL, GAMMA, MAX_STEPS = vf["S"], vf["GOAL"], vf["GAMMA"], vf["MAX_STEPS"]
-    n_episodes = 25
-    key = jax.random.PRNGKey(3)
-    sums, counts = (np.asarray(x)[0] for x in vf["repetitions"](key[None], n_episodes))
-    bits = np.asarray(jax.random.bits(key, (vf["WORDS"], n_episodes), np.uint32))
-    shifts = 2 * np.arange(16, dtype=np.uint32)
-    ref_sums, ref_counts = np.zeros(S), np.zeros(S)
-    for e in range(n_episodes):
-        actions = ((bits[:, e, None] >> shifts) & 3).reshape(-1)[:MAX_STEPS]
+    n_episodes, seed, run = 25, 3, 7
+    est = jaxgrid.predict(vf["ENV"], "mc_importance_sampling", target_policy="uniform",
+                          gamma=GAMMA, n_episodes=n_episodes, n_runs=1, first_run=run,
+                          seed=seed, max_steps=MAX_STEPS, record=False)
+    k0, k1 = rng.lane_keys(seed, np.asarray([run]))[0]
+    t = np.arange(n_episodes * MAX_STEPS, dtype=np.uint32)
+    words = np.asarray(rng.random_word(np.full(t.size, k0), np.full(t.size, k1), t, rng.AGENT))
+    u = (words >> 8).astype(np.float32) * np.float32(2.0**-24)
+    actions = (u >= 0.25).astype(int) + (u >= 0.5) + (u >= 0.75)  # uniform, by inversion
+    ref_sums, ref_counts, step = np.zeros(S), np.zeros(S), 0
+    for _ in range(n_episodes):
         state, episode = 0, []
-        for a in actions:
+        for _ in range(MAX_STEPS):
             r, c = divmod(state, 4)
             r, c = [(max(r - 1, 0), c), (r, min(c + 1, 3)), (min(r + 1, 3), c),
-                    (r, max(c - 1, 0))][int(a)]
+                    (r, max(c - 1, 0))][int(actions[step])]
+            step += 1
             nxt = r * 4 + c
             done = nxt == GOAL
             episode.append((state, 1.0 if done else -0.01))
@@ -94,5 +100,6 @@ def test_value_function_kernel_matches_tutorial_loop(quick_run):
             G = rew + GAMMA * G
             ref_sums[s] += G
             ref_counts[s] += 1
-    np.testing.assert_array_equal(counts, ref_counts)
-    np.testing.assert_allclose(sums, ref_sums, rtol=1e-4, atol=1e-4)
+    assert est.steps[0] == step
+    want = np.where(ref_counts > 0, ref_sums / np.maximum(ref_counts, 1), 0.0)
+    np.testing.assert_allclose(est.values[0], want, rtol=1e-4, atol=1e-5)
