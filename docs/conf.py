@@ -48,6 +48,7 @@ exclude_patterns = [
     "experiments/README.md",
     "experiments/_*.py",
     "experiments/benchmark.py",
+    "experiments/benchmark_prediction.py",
     "experiments/runs",
     "**/__pycache__",
     "**/.ipynb_checkpoints",

@@ -11,9 +11,9 @@ from typing import Any
 
 EXPERIMENTS = Path(__file__).resolve().parents[1] / "experiments"
 
-#: The scripts that are also notebooks (the benchmark is a command-line tool only).
+#: The scripts that are also notebooks (the benchmarks are command-line tools only).
 NOTEBOOKS = sorted(p.stem for p in EXPERIMENTS.glob("*.py")
-                   if not p.stem.startswith("_") and p.stem != "benchmark")
+                   if not p.stem.startswith(("_", "benchmark")))
 
 
 def run_script(name: str, *argv: str) -> dict[str, Any]:
