@@ -47,7 +47,10 @@ class PredictionResult:
 
     # --- selection ----------------------------------------------------------------------
     def isel(self, indexers: Mapping[str, Any] | None = None, **kw: Any) -> PredictionResult:
-        """The sub-result at positions along sweep axes (as :meth:`jaxgrid.Result.isel`)."""
+        """The sub-result at positions along sweep axes.
+
+        As for a control result's ``isel``: an integer drops the axis, a list, slice or
+        mask keeps it."""
         sel = {}
         for name, value in _merge_indexers(indexers, kw, "isel").items():
             self._check_axis(name)
@@ -55,8 +58,10 @@ class PredictionResult:
         return self._take(sel)
 
     def sel(self, indexers: Mapping[str, Any] | None = None, **kw: Any) -> PredictionResult:
-        """The sub-result at sweep-axis values, e.g. ``result.sel(alpha=0.1)`` (numbers
-        match within a relative 1e-6; a list keeps the axis)."""
+        """The sub-result at values of sweep axes.
+
+        E.g. ``result.sel(alpha=0.1)``: numbers match within a relative 1e-6, a single
+        value drops the axis, a list keeps it."""
         sel = {}
         for name, value in _merge_indexers(indexers, kw, "sel").items():
             self._check_axis(name)
