@@ -97,9 +97,10 @@ class PredictionResult:
         return stats.mean_ci(self.rms, axis=-2, level=level)
 
     def area(self) -> np.ndarray:
-        """``[*settings, run]``: each run's area under the error curve per episode, the
-        mean of its errors after episodes ``1 .. E`` (Sutton & Barto's "average RMS error
-        over the first E episodes", Figures 7.2 and 12.3)."""
+        """``[*settings, run]``: each run's area under its error curve per episode.
+
+        The mean of its errors after episodes 1 to E (Sutton & Barto's "average RMS
+        error over the first E episodes", Figures 7.2 and 12.3)."""
         return self.rms[..., 1:].mean(axis=-1)
 
     def area_ci(self, level: float = 0.95) -> stats.CI:
