@@ -99,3 +99,17 @@ def test_the_api_page_documents_every_public_name():
     page = (API / "prediction.rst").read_text()
     assert ".. automodule:: jaxgrid.prediction\n" in page
     assert not set(jaxgrid.prediction.__all__) - documented(page)
+
+
+def test_state_dependent_and_deterministic_policies():
+    right = np.array([0, 1, 1, 1, 1, 1, 0])  # actions [S]: always right
+    left_in_a = np.tile([0.0, 1.0], (7, 1))
+    left_in_a[1] = [1.0, 0.0]  # probabilities [S, A]: right everywhere but left in A
+    r = jaxgrid.predict("random_walk", "td0", policy=[right, left_in_a], alpha=1.0,
+                        n_episodes=4, n_runs=5, states=[1, 2, 3, 4, 5])
+    assert (r.steps[0] == 4 * 3).all() and (r.steps[1] == 4 * 3).all()  # C, D, E, off
+    np.testing.assert_array_equal(r.named[0, :, -1], np.tile([0, 0, 1, 1, 1], (5, 1)))
+    np.testing.assert_allclose(r.v_true[:, 1:-1], [[1, 1, 1, 1, 1], [0, 1, 1, 1, 1]])
+    # A and B are never visited: their errors are 1 and 1, or 0 and 1
+    np.testing.assert_allclose(r.rms[:, :, -1], [[np.sqrt(2 / 5)] * 5, [np.sqrt(1 / 5)] * 5],
+                               rtol=1e-6)
