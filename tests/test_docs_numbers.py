@@ -17,3 +17,15 @@ def test_cite_quotes_the_false_failure_sum():
     cite = (ROOT / "docs" / "cite.md").read_text()
     quoted = re.findall(r"their sum is below (?P<sum>[0-9.e-]+[0-9])", cite)
     assert quoted == [total["sum"]]
+
+
+def test_the_suite_total_bounds_the_sum_of_the_table():
+    """The table's total is at least the sum of its rows (each row's last column: its
+    false-failure rate, or a bound ``< x``)."""
+    table = (ROOT / "tests" / "README.md").read_text()
+    section = table[table.index("## False-failure budget"):]
+    rates = [re.search(r"([0-9.]+e-?[0-9]+)", line.rstrip(" |").rsplit("|", 1)[-1])
+             for line in section.splitlines() if line.startswith("| `")]
+    assert rates and all(rates), "a row of the false-failure table has no rate"
+    total = re.search(r"^\| \*\*suite\*\* \| \| \*\*≤ (?P<sum>[0-9.e-]+)\*\*", table, re.M)
+    assert sum(float(r.group(1)) for r in rates) <= float(total["sum"])
