@@ -169,7 +169,11 @@ def replay(step: Callable[[Context, Any, Step, Array], Any]) -> Callable[..., An
     """``update_episode`` of an online learner: its ``step`` over the episode's
     transitions in order (the first flagged ``first``), the same numbers as online."""
     def update_episode(ctx: Context, state: Any, ep: Episode) -> Any:
-        return over_steps(ep, lambda t, c: step(ctx, c, step_at(ep, t), t == 0), state)
+        def body(t: Array, carry: Any) -> Any:
+            st = step_at(ep, t)
+            # per lane, as the step loop's flag is (a learner's Table calls take [B] flags)
+            return step(ctx, carry, st, jnp.broadcast_to(t == 0, st.s.shape))
+        return over_steps(ep, body, state)
     return update_episode
 
 
