@@ -33,7 +33,11 @@ FLOORS: list[tuple[str, tuple[str, ...]]] = [
     # Result.summary() and LazyResult.summary() are their convenient face
     ("report", ("jaxgrid.report",)),
     ("store", ("jaxgrid.fileformat", "jaxgrid.result", "jaxgrid.lazy", "jaxgrid.io")),
-    ("engine and training", ("jaxgrid.engine", "jaxgrid.training")),
+    # the studies beside training: prediction of a fixed policy's values, bandits, planning
+    # in changing worlds, each with its own compiled loop over the engine's lanes
+    ("engine, training and the studies", ("jaxgrid.engine", "jaxgrid.training",
+                                          "jaxgrid.prediction", "jaxgrid.bandits",
+                                          "jaxgrid.planning")),
     ("scores", ("jaxgrid.scores",)),
     # cli: a package, one module per subcommand
     ("sweep, cli, launch", ("jaxgrid.sweep", "jaxgrid.cli", "jaxgrid.launch", "jaxgrid")),
