@@ -1,0 +1,174 @@
+"""``jaxgrid.planning.run``: every run of every setting of a Dyna study in compiled calls.
+
+Hyperparameters given as lists become sweep axes, in the order ``n, alpha, gamma,
+epsilon, kappa``; a *setting* is one point of the grid (C order). Run ``i`` of every
+setting uses the key ``fold_in(PRNGKey(seed), first_run + i)`` (:func:`jaxgrid.rng.lane_keys`),
+so its numbers depend only on ``(seed, setting, first_run + i)``: not on how many runs or
+settings run beside it, on chunking or on the devices (tested bitwise). Settings share
+random numbers by run (common random numbers: comparisons are paired by run).
+"""
+
+from __future__ import annotations
+
+import itertools
+import time
+from typing import Any, NamedTuple
+
+import jax
+import numpy as np
+
+from jaxgrid import rng
+from jaxgrid.grid import coordinate
+from jaxgrid.planning import dyna, loop
+from jaxgrid.planning.result import PlanningResult
+from jaxgrid.planning.world import World
+from jaxgrid.training import resolve_devices
+from jaxgrid.validation import as_sweep_list, check_in_range, check_int, suggest
+
+
+class Param(NamedTuple):
+    name: str
+    default: Any
+    check: Any
+
+
+def _check_n(label: str, v: Any) -> int:
+    return check_int(label, v, minimum=0)
+
+
+def _check_alpha(label: str, v: Any) -> float:
+    return check_in_range(label, v, 0.0, 1.0, lo_open=True)
+
+
+def _check_unit(label: str, v: Any) -> float:
+    return check_in_range(label, v, 0.0, 1.0)
+
+
+def _check_kappa(label: str, v: Any) -> float:
+    return check_in_range(label, v, 0.0, np.inf, hi_open=True)
+
+
+#: The hyperparameters, their order (the sweep axes') and defaults (Figure 8.4's).
+PARAMS = (Param("n", 10, _check_n), Param("alpha", 1.0, _check_alpha),
+          Param("gamma", 0.95, _check_unit), Param("epsilon", 0.1, _check_unit),
+          Param("kappa", 1e-4, _check_kappa))
+LEARNERS = ("dyna_q", "dyna_q_plus")
+
+
+def run(learner: str, world: World, *, n_steps: int, n_runs: int = 20, seed: int = 0,
+        first_run: int = 0, record_every: int = 1, untried: bool | None = None,
+        devices: Any = None, chunk_runs: int = 4096, **hyperparams: Any) -> PlanningResult:
+    """Run ``learner`` for ``n_steps`` continuing time steps in ``world``, ``n_runs`` runs per
+    setting (:mod:`jaxgrid.planning.dyna` gives the algorithm and its random draws).
+
+    ``learner`` is ``"dyna_q"`` (hyperparameters ``n``, ``alpha``, ``gamma``, ``epsilon``)
+    or ``"dyna_q_plus"`` (and ``kappa``, the exploration bonus ``kappa sqrt(tau)`` of
+    planning). ``untried`` (Dyna-Q+ only; default True) lets planning try actions never
+    taken, modelled as self-loops of reward 0 (the book's footnote). Each hyperparameter
+    is one value or a list (a sweep axis); ``n`` is an integer ``>= 0`` (``0``:
+    Q-learning), ``alpha`` in (0, 1], ``gamma`` and ``epsilon`` in [0, 1], ``kappa >= 0``.
+    Records are kept at every ``record_every``-th step (it must divide ``n_steps``).
+    ``chunk_runs`` runs go in one compiled call. Every argument is checked before anything
+    is compiled.
+    """
+    t_start = time.perf_counter()
+    if learner not in LEARNERS:
+        raise ValueError(f"learner must be one of {', '.join(map(repr, LEARNERS))}, got "
+                         f"{learner!r}{suggest(str(learner), LEARNERS)}")
+    if not isinstance(world, World):
+        raise TypeError(f"world must be a jaxgrid.planning.World, got {world!r}")
+    n_steps = check_int("n_steps", n_steps, minimum=2)
+    if n_steps >= 2**24:
+        raise ValueError(f"n_steps must be below 2**24 (times are exact float32), got "
+                         f"{n_steps}")
+    world.check_steps(n_steps)
+    n_runs = check_int("n_runs", n_runs, minimum=1)
+    seed = check_int("seed", seed, minimum=0)
+    first_run = check_int("first_run", first_run, minimum=0)
+    if first_run + n_runs > 2**32:
+        raise ValueError(f"first_run + n_runs must be at most 2**32, got {first_run + n_runs}")
+    record_every = check_int("record_every", record_every, minimum=1)
+    if n_steps % record_every:
+        raise ValueError(f"record_every must divide n_steps = {n_steps}, got {record_every}")
+    chunk_runs = check_int("chunk_runs", chunk_runs, minimum=1)
+    if learner == "dyna_q":
+        if untried:
+            raise ValueError("untried=True is Dyna-Q+'s footnote; use learner='dyna_q_plus'")
+        if "kappa" in hyperparams:
+            raise TypeError("unexpected hyperparameter 'kappa' for learner 'dyna_q' (the "
+                            "bonus is Dyna-Q+'s); use learner='dyna_q_plus'")
+        hyperparams["kappa"] = 0.0
+        untried = False
+    elif untried is None:
+        untried = True
+    elif not isinstance(untried, bool | np.bool_):
+        raise TypeError(f"untried must be True or False, got {untried!r}")
+    axes, coords, settings = _grid(hyperparams)
+    if learner == "dyna_q":
+        axes = [a for a in axes if a != "kappa"]
+    shape = tuple(len(coords[a]) for a in axes)
+    spec = loop.Spec(world.n_states, n_steps, record_every, bool(untried))
+    devs = resolve_devices(devices)
+    arrays = _execute(spec, devs, loop.tables(world), seed, settings, n_runs, first_run,
+                      chunk_runs)
+    config = {"learner": learner, "world": world.record(), "n_runs": n_runs,
+              "n_steps": n_steps, "seed": seed, "first_run": first_run,
+              "record_every": record_every, "untried": bool(untried),
+              **{p.name: (coords[p.name] if p.name in axes else
+                          coordinate(np.asarray(settings[p.name][0], np.float32)))
+                 for p in PARAMS if not (learner == "dyna_q" and p.name == "kappa")}}
+    lead = (*shape, n_runs)
+    return PlanningResult(
+        axes=tuple(axes), coords={a: coords[a] for a in axes}, config=config, world=world,
+        cum_reward=arrays["cum_reward"].reshape(*lead, -1),
+        episodes=arrays["episodes"].reshape(*lead, -1),
+        q=arrays["q"].reshape(*lead, *arrays["q"].shape[1:]),
+        wall_time=time.perf_counter() - t_start)
+
+
+def _grid(given: dict[str, Any]) -> tuple[list[str], dict[str, list[Any]],
+                                          dict[str, np.ndarray]]:
+    known = [p.name for p in PARAMS]
+    for key in given:
+        if key not in known:
+            raise TypeError(f"unexpected hyperparameter {key!r}{suggest(key, known)}; "
+                            f"Dyna takes {', '.join(map(repr, known))}")
+    axes, coords, values = [], {}, {}
+    for p in PARAMS:
+        raw, swept = as_sweep_list(p.name, given.get(p.name, p.default))
+        checked = [p.check(f"{p.name}[{i}]" if swept else p.name, v) for i, v in enumerate(raw)]
+        values[p.name] = checked
+        if swept:
+            axes.append(p.name)
+            coords[p.name] = [v if p.name == "n" else coordinate(np.float32(v))
+                              for v in checked]
+    combos = list(itertools.product(*(range(len(values[p.name])) for p in PARAMS)))
+    settings = {p.name: np.asarray([values[p.name][c[j]] for c in combos],
+                                   np.int32 if p.name == "n" else np.float32)
+                for j, p in enumerate(PARAMS)}
+    return axes, coords, settings
+
+
+def _execute(spec: loop.Spec, devices: tuple[jax.Device, ...], tables: loop.Tables,
+             seed: int, settings: dict[str, np.ndarray], n_runs: int, first_run: int,
+             chunk_runs: int) -> dict[str, np.ndarray]:
+    """Every (setting, run) lane in calls of equal padded size (one compilation)."""
+    fn = loop.compiled(spec, devices)
+    n_lanes = len(settings["n"]) * n_runs
+    n_calls = -(-n_lanes // chunk_runs)
+    unit = len(devices)
+    per_call = -(-n_lanes // n_calls)
+    size = -(-per_call // unit) * unit
+    out: dict[str, np.ndarray] = {}
+    for start in range(0, n_lanes, size):
+        lanes = np.arange(start, min(start + size, n_lanes))
+        pad = np.concatenate([lanes, np.full(size - len(lanes), lanes[-1])])
+        setting, run = pad // n_runs, first_run + pad % n_runs
+        keys = rng.lane_keys(seed, run)
+        hp = dyna.Hyper(*(settings[p.name][setting] for p in PARAMS))
+        got = jax.device_get(fn(loop.Inputs(keys[:, 0], keys[:, 1], hp), tables))
+        for name, v in got.items():
+            if name not in out:
+                out[name] = np.empty((n_lanes, *v.shape[1:]), v.dtype)
+            out[name][start:start + len(lanes)] = v[:len(lanes)]
+    return out

@@ -1,0 +1,103 @@
+"""The compiled run: every time step of a block of runs in a changing world, top to bottom.
+
+At time step ``t`` (0-based) each run in state ``S_t``
+
+1. looks up the map in force, ``phase = #{switch times <= t}`` (:mod:`.world`);
+2. takes one Dyna step (:mod:`.dyna`: act, the world's answer, the real update, the model,
+   ``n`` planning updates);
+3. adds ``R_{t+1}`` to its cumulative reward and, on entering a goal, counts the episode
+   and restarts at the start state;
+4. every ``record_every`` steps records the cumulative reward and the episodes completed
+   *up to and including* step ``t`` (the book's y axis at ``t + 1`` time steps).
+
+A run is one ``vmap`` lane; the call's runs are split over the devices. A run's numbers
+depend only on its key and hyperparameters: not on the call's size or the devices (tested
+bitwise).
+"""
+
+from __future__ import annotations
+
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax import lax
+
+from jaxgrid import rng
+from jaxgrid.engine.lanes import shard_lanes
+from jaxgrid.planning import dyna
+
+
+class Spec(NamedTuple):
+    """The compiled structure of a call (hashable: it keys the compile cache)."""
+
+    n_states: int
+    n_steps: int
+    record_every: int
+    untried: bool
+
+
+class Inputs(NamedTuple):
+    """Per-run inputs, run axis first: keys ``k0, k1`` (uint32) and the hyperparameters."""
+
+    k0: jax.Array
+    k1: jax.Array
+    hp: dyna.Hyper
+
+
+class Tables(NamedTuple):
+    """The world, shared by every run: ``next_state``, ``reward``, ``goal`` ``[phase, S,
+    A]``, ``switch_at`` int32 ``[phase - 1]``, ``start`` int32."""
+
+    next_state: jax.Array
+    reward: jax.Array
+    goal: jax.Array
+    switch_at: jax.Array
+    start: jax.Array
+
+
+def run_one(spec: Spec, x: Inputs, w: Tables) -> dict[str, jax.Array]:
+    """Every time step of one run (the module docstring's steps 1-4)."""
+    k0, k1, hp = x.k0, x.k1, x.hp
+
+    def step(carry, t):
+        agent, s, total, episodes = carry
+        phase = jnp.sum((t.astype(jnp.int32) >= w.switch_at).astype(jnp.int32))
+        x0, x1 = rng.random_words(k0, k1, t, rng.AGENT)
+        a = dyna.act(agent.q[s], hp.epsilon, x0, x1)
+        r, s2, goal = w.reward[phase, s, a], w.next_state[phase, s, a], w.goal[phase, s, a]
+        agent = dyna.observe(agent, t, s, a, r, s2, goal, hp)
+        agent = dyna.plan(agent, t, k0, k1, hp, spec.untried)
+        carry = (agent, jnp.where(goal, w.start, s2), total + r,
+                 episodes + goal.astype(jnp.int32))
+        return carry, None
+
+    def chunk(carry, t0):
+        carry, _ = lax.scan(step, carry, t0 + jnp.arange(spec.record_every, dtype=jnp.uint32))
+        return carry, (carry[2], carry[3])
+
+    init = (dyna.init(spec.n_states), w.start, jnp.float32(0.0), jnp.int32(0))
+    starts = jnp.arange(0, spec.n_steps, spec.record_every, dtype=jnp.uint32)
+    (agent, _, total, episodes), (cum, eps) = lax.scan(chunk, init, starts)
+    return {"cum_reward": cum, "episodes": eps, "q": agent.q, "reward_total": total,
+            "episodes_total": episodes}
+
+
+_COMPILED: dict[Any, Any] = {}
+
+
+def compiled(spec: Spec, devices: tuple[jax.Device, ...]) -> Any:
+    """``f(inputs, tables) -> outputs`` over every run of a call, runs split over
+    ``devices``; outputs run-first."""
+    key = (spec, devices)
+    if key not in _COMPILED:
+        local = jax.vmap(lambda x, w: run_one(spec, x, w), in_axes=(0, None))
+        _COMPILED[key] = jax.jit(shard_lanes(local, devices))
+    return _COMPILED[key]
+
+
+def tables(world: Any) -> Tables:
+    nxt, rew, goal = world.tables()
+    return Tables(nxt, rew, goal, np.asarray(world.switch_at, np.int32),
+                  np.int32(world.start_state))
