@@ -27,6 +27,10 @@ One real time step ``t`` (0-based; the book's time is ``t + 1``) of a run in sta
    enters planning only, never the real update of step 3;
 6. if ``S'`` is a goal the episode ends: it is counted and the next starts at the start.
 
+Rounding: float32 throughout; XLA:CPU computes the planning reward ``r + kappa sqrt(tau)``
+as one fused multiply-add on CPUs that have one (the updates themselves round each
+operation), which the NumPy reference of the tests reproduces.
+
 Dyna-Q is Dyna-Q+ with ``kappa = 0`` and ``untried=False`` (the same code: bitwise
 equal, tested); ``n = 0`` is one-step Q-learning.
 """

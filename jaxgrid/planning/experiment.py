@@ -53,6 +53,8 @@ PARAMS = (Param("n", 10, _check_n), Param("alpha", 1.0, _check_alpha),
           Param("gamma", 0.95, _check_unit), Param("epsilon", 0.1, _check_unit),
           Param("kappa", 1e-4, _check_kappa))
 LEARNERS = ("dyna_q", "dyna_q_plus")
+#: Calls are padded to a multiple of this many runs per device (the float32 lanes of AVX2).
+LANES = 8
 
 
 def run(learner: str, world: World, *, n_steps: int, n_runs: int = 20, seed: int = 0,
@@ -152,11 +154,14 @@ def _grid(given: dict[str, Any]) -> tuple[list[str], dict[str, list[Any]],
 def _execute(spec: loop.Spec, devices: tuple[jax.Device, ...], tables: loop.Tables,
              seed: int, settings: dict[str, np.ndarray], n_runs: int, first_run: int,
              chunk_runs: int) -> dict[str, np.ndarray]:
-    """Every (setting, run) lane in calls of equal padded size (one compilation)."""
+    """Every (setting, run) lane in calls of equal padded size (one compilation), padded to
+    whole groups of :data:`LANES` per device: with a single lane per device XLA compiles
+    scalar code whose float32 rounding differs from the vectorised code's in the last bit,
+    and a run's numbers must not depend on the call."""
     fn = loop.compiled(spec, devices)
     n_lanes = len(settings["n"]) * n_runs
     n_calls = -(-n_lanes // chunk_runs)
-    unit = len(devices)
+    unit = LANES * len(devices)
     per_call = -(-n_lanes // n_calls)
     size = -(-per_call // unit) * unit
     out: dict[str, np.ndarray] = {}

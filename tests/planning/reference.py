@@ -1,0 +1,108 @@
+"""A one-agent NumPy Dyna-Q / Dyna-Q+ written from the book's box (Sutton & Barto, section
+8.3), independent of jaxgrid.planning's code: plain loops over one run, float32 values.
+
+Its random numbers come from a ``draw(t, stream)`` callable returning two uniforms in [0,
+1): either the run's own Threefry words (:func:`threefry_draw`: then it must agree with
+jaxgrid step for step) or a NumPy generator (:func:`numpy_draw`: an independent sample of
+runs, compared statistically)."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+from jaxgrid import rng
+from jaxgrid.host import cpu_info
+from jaxgrid.planning import World, dyna
+
+HAS_FMA = "fma" in cpu_info().isa
+Draw = Callable[[int, int], tuple[float, float]]
+
+
+def threefry_draw(seed: int, run: int, n_steps: int, n: int) -> Draw:
+    """The words jaxgrid's run ``run`` draws, as uniforms (computed once, vectorised)."""
+    key = rng.lane_keys(seed, np.asarray([run]))[0]
+    t = np.repeat(np.arange(n_steps, dtype=np.uint32), n + 1)
+    streams = np.tile(np.asarray([rng.AGENT] + [dyna.PLAN + j for j in range(n)],
+                                 np.uint32), n_steps)
+    x0, x1 = rng.random_words(np.full(t.shape, key[0]), np.full(t.shape, key[1]), t, streams)
+    u0 = np.asarray(rng.uniform24(x0)).reshape(n_steps, n + 1)
+    u1 = np.asarray(rng.uniform24(x1)).reshape(n_steps, n + 1)
+
+    def draw(step: int, stream: int) -> tuple[float, float]:
+        col = 0 if stream == rng.AGENT else stream - dyna.PLAN + 1
+        return u0[step, col], u1[step, col]
+
+    return draw
+
+
+def numpy_draw(generator: np.random.Generator) -> Draw:
+    def draw(step: int, stream: int) -> tuple[float, float]:
+        u = generator.random(2).astype(np.float32)
+        return u[0], u[1]
+
+    return draw
+
+
+def fma(a: np.float32, b: np.float32, c: np.float32) -> np.float32:
+    """``a * b + c`` as XLA:CPU computes the planning reward ``r + kappa sqrt(tau)`` where
+    the CPU has FMA (it contracts that elementwise multiply and add into one rounding; the
+    updates' scatter-adds and the target's select are not contracted): the product is
+    exact in float64 and the sum is rounded twice (to float64, then float32), which differs
+    from one rounding with probability about 2**-29 per operation. Without FMA, two float32
+    roundings."""
+    if not HAS_FMA:
+        return np.float32(a * b) + c
+    return np.float32(np.float64(a) * np.float64(b) + np.float64(c))
+
+
+def _nth(mask: np.ndarray, u: np.float32) -> int:
+    idx = np.flatnonzero(mask)
+    return int(idx[min(int(u * np.float32(len(idx))), len(idx) - 1)])
+
+
+def dyna_run(world: World, n_steps: int, draw: Draw, *, n: int, alpha: float, gamma: float,
+             epsilon: float, kappa: float = 0.0, untried: bool = False
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Cumulative reward and episodes after each time step, and the final Q."""
+    nxt, rew, goal = world.tables()
+    S, A = world.n_states, 4
+    alpha, gamma, epsilon, kappa = map(np.float32, (alpha, gamma, epsilon, kappa))
+    q = np.zeros((S, A), np.float32)
+    model = {}  # (s, a) -> (r, s2, goal): the last observed transition
+    last = np.ones((S, A), np.int64)  # untried pairs: last tried at time 1
+    visited: list[int] = []
+    s, total, episodes = world.start_state, np.float32(0.0), 0
+    cum, eps = np.zeros(n_steps, np.float32), np.zeros(n_steps, np.int64)
+
+    def update(s, a, r, s2, done):
+        target = r if done else r + np.float32(gamma * q[s2].max())
+        q[s, a] = q[s, a] + np.float32(alpha * (target - q[s, a]))
+
+    for t in range(n_steps):
+        p = world.phase(t)
+        u0, u1 = draw(t, rng.AGENT)
+        explore = u0 < epsilon
+        a = min(int(u1 * np.float32(A)), A - 1) if explore else _nth(q[s] == q[s].max(), u1)
+        r, s2, done = rew[p, s, a], int(nxt[p, s, a]), bool(goal[p, s, a])
+        update(s, a, r, s2, done)
+        if s not in visited:
+            visited.append(s)
+        model[s, a] = (r, s2, done)
+        last[s, a] = t + 1
+        for j in range(n):
+            v0, v1 = draw(t, dyna.PLAN + j)
+            ps = visited[min(int(v0 * np.float32(len(visited))), len(visited) - 1)]
+            if untried:
+                pa = min(int(v1 * np.float32(A)), A - 1)
+            else:
+                pa = _nth(np.asarray([(ps, b) in model for b in range(A)]), v1)
+            mr, ms2, mdone = model.get((ps, pa), (np.float32(0.0), ps, False))
+            tau = np.float32(t + 1 - last[ps, pa])
+            update(ps, pa, fma(kappa, np.sqrt(tau), mr), ms2, mdone)
+        total = total + r
+        episodes += done
+        s = world.start_state if done else s2
+        cum[t], eps[t] = total, episodes
+    return cum, eps, q

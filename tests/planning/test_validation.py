@@ -1,0 +1,56 @@
+"""Bad input to jaxgrid.planning fails fast (before compiling) with a one-line error naming
+the parameter, the value given and what is allowed."""
+
+from __future__ import annotations
+
+import pytest
+
+from jaxgrid import planning
+from jaxgrid.planning import World
+
+W = World.blocking()
+
+
+@pytest.mark.parametrize("kwargs,error,match", [
+    ({"n_steps": 1000}, ValueError, r"switch_at\[0\] must be in 1..n_steps - 1 = 999.*1000"),
+    ({"n_steps": 3000, "n": -1}, ValueError, r"n must be.*-1"),
+    ({"n_steps": 3000, "n": [10, 2.5]}, TypeError, r"n\[1\] must be an integer, got 2.5"),
+    ({"n_steps": 3000, "alpha": 0.0}, ValueError, r"alpha"),
+    ({"n_steps": 3000, "alpha": 1.5}, ValueError, r"alpha"),
+    ({"n_steps": 3000, "epsilon": -0.1}, ValueError, r"epsilon"),
+    ({"n_steps": 3000, "gamma": 1.01}, ValueError, r"gamma"),
+    ({"n_steps": 3000, "kappa": -1e-4}, ValueError, r"kappa"),
+    ({"n_steps": 3000, "kapa": 1e-4}, TypeError, r"unexpected hyperparameter 'kapa'.*kappa"),
+    ({"n_steps": 3000, "record_every": 7}, ValueError, r"record_every must divide .*3000.*7"),
+    ({"n_steps": 3000, "n_runs": 0}, ValueError, r"n_runs"),
+    ({"n_steps": 3000, "untried": "yes"}, TypeError, r"untried"),
+])
+def test_bad_arguments_fail_fast(kwargs, error, match):
+    with pytest.raises(error, match=match) as info:
+        planning.run("dyna_q_plus", W, **kwargs)
+    assert "\n" not in str(info.value)
+
+
+def test_bad_learner_and_world():
+    with pytest.raises(ValueError, match=r"learner must be one of 'dyna_q'.*'dynaq'"):
+        planning.run("dynaq", W, n_steps=3000)
+    with pytest.raises(TypeError, match=r"world must be a jaxgrid.planning.World"):
+        planning.run("dyna_q", "blocking", n_steps=3000)
+    with pytest.raises(TypeError, match=r"'kappa' for learner 'dyna_q'"):
+        planning.run("dyna_q", W, n_steps=3000, kappa=1e-3)
+
+
+def test_bad_schedules():
+    before, after = (".G", "S."), ("#G", "S.")
+    with pytest.raises(ValueError, match=r"maps\[1\] has shape \(2, 3\), maps\[0\] has \(2, 2\)"):
+        World([before, ("..G", "S..")], [5])
+    with pytest.raises(ValueError, match=r"one time step per map after the first.*2 maps"):
+        World([before, after], [])
+    with pytest.raises(ValueError, match=r"strictly increasing"):
+        World([before, after, before], [5, 5])
+    with pytest.raises(ValueError, match=r"switch_at\[0\] must be a positive integer"):
+        World([before, after], [0])
+    with pytest.raises(ValueError, match=r"maps\[1\] starts at"):
+        World([before, (".G", ".S")], [5])
+    with pytest.raises(ValueError, match=r"maps must be a non-empty list"):
+        World([], [])
