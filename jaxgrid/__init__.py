@@ -27,6 +27,7 @@ from jaxgrid import (  # noqa: E402
     solvers,
     stats,
 )
+from jaxgrid import planning  # noqa: E402, F401
 from jaxgrid._version import __version__  # noqa: E402, F401
 from jaxgrid.distributed import devices  # noqa: E402
 from jaxgrid.envs import (  # noqa: E402
