@@ -22,12 +22,12 @@ from jaxgrid import (  # noqa: E402
     distributed,
     envs,
     learners,
+    planning,
     schedules,
     scores,
     solvers,
     stats,
 )
-from jaxgrid import planning  # noqa: E402, F401
 from jaxgrid._version import __version__  # noqa: E402, F401
 from jaxgrid.distributed import devices  # noqa: E402
 from jaxgrid.envs import (  # noqa: E402
@@ -67,6 +67,7 @@ __all__ = [
     "learners",
     "load",
     "make",
+    "planning",
     "predict",
     "save",
     "schedules",
