@@ -52,13 +52,15 @@ N_ACTIONS = 4
 
 
 class Hyper(NamedTuple):
-    """One run's hyperparameters (float32 scalars; ``n`` int32)."""
+    """One run's hyperparameters (float32 scalars; ``n`` int32); ``kappa`` is Dyna-Q+'s,
+    ``theta`` prioritized sweeping's (:mod:`.sweeping`)."""
 
     n: jax.Array
     alpha: jax.Array
     gamma: jax.Array
     epsilon: jax.Array
     kappa: jax.Array
+    theta: jax.Array
 
 
 class Agent(NamedTuple):

@@ -48,27 +48,36 @@ def _check_kappa(label: str, v: Any) -> float:
     return check_in_range(label, v, 0.0, np.inf, hi_open=True)
 
 
-#: The hyperparameters, their order (the sweep axes') and defaults (Figure 8.4's).
+#: The hyperparameters, their order (the sweep axes') and defaults (Figure 8.4's; theta:
+#: Example 8.4's 1e-4).
 PARAMS = (Param("n", 10, _check_n), Param("alpha", 1.0, _check_alpha),
           Param("gamma", 0.95, _check_unit), Param("epsilon", 0.1, _check_unit),
-          Param("kappa", 1e-4, _check_kappa))
-LEARNERS = ("dyna_q", "dyna_q_plus")
+          Param("kappa", 1e-4, _check_kappa), Param("theta", 1e-4, _check_kappa))
+#: Each learner's hyperparameters (the others are unused and held at 0).
+LEARNER_PARAMS = {"dyna_q": ("n", "alpha", "gamma", "epsilon"),
+                  "dyna_q_plus": ("n", "alpha", "gamma", "epsilon", "kappa"),
+                  "prioritized_sweeping": ("n", "alpha", "gamma", "epsilon", "theta")}
+LEARNERS = tuple(LEARNER_PARAMS)
 #: Calls are padded to a multiple of this many runs per device (the float32 lanes of AVX2).
 LANES = 8
 
 
 def run(learner: str, world: World, *, n_steps: int, n_runs: int = 20, seed: int = 0,
         first_run: int = 0, record_every: int = 1, untried: bool | None = None,
-        devices: Any = None, chunk_runs: int = 4096, **hyperparams: Any) -> PlanningResult:
+        queue_size: int | None = None, devices: Any = None, chunk_runs: int = 4096,
+        **hyperparams: Any) -> PlanningResult:
     """Run ``learner`` for ``n_steps`` continuing time steps in ``world``, ``n_runs`` runs per
     setting (:mod:`jaxgrid.planning.dyna` gives the algorithm and its random draws).
 
-    ``learner`` is ``"dyna_q"`` (hyperparameters ``n``, ``alpha``, ``gamma``, ``epsilon``)
-    or ``"dyna_q_plus"`` (and ``kappa``, the exploration bonus ``kappa sqrt(tau)`` of
-    planning). ``untried`` (Dyna-Q+ only; default True) lets planning try actions never
-    taken, modelled as self-loops of reward 0 (the book's footnote). Each hyperparameter
-    is one value or a list (a sweep axis); ``n`` is an integer ``>= 0`` (``0``:
-    Q-learning), ``alpha`` in (0, 1], ``gamma`` and ``epsilon`` in [0, 1], ``kappa >= 0``.
+    ``learner`` is ``"dyna_q"`` (hyperparameters ``n``, ``alpha``, ``gamma``, ``epsilon``),
+    ``"dyna_q_plus"`` (and ``kappa``, the exploration bonus ``kappa sqrt(tau)`` of
+    planning) or ``"prioritized_sweeping"`` (:mod:`jaxgrid.planning.sweeping`: ``n``
+    updates at most per step, the threshold ``theta``, a queue of at most ``queue_size``
+    pairs, default all ``S * 4``). ``untried`` (Dyna-Q+ only; default True) lets planning
+    try actions never taken, modelled as self-loops of reward 0 (the book's footnote).
+    Each hyperparameter is one value or a list (a sweep axis); ``n`` is an integer ``>=
+    0`` (``0``: Q-learning for Dyna), ``alpha`` in (0, 1], ``gamma`` and ``epsilon`` in
+    [0, 1], ``kappa >= 0``, ``theta >= 0``.
     Records are kept at every ``record_every``-th step (it must divide ``n_steps``).
     ``chunk_runs`` runs go in one compiled call. Every argument is checked before anything
     is compiled.
@@ -93,51 +102,61 @@ def run(learner: str, world: World, *, n_steps: int, n_runs: int = 20, seed: int
     if n_steps % record_every:
         raise ValueError(f"record_every must divide n_steps = {n_steps}, got {record_every}")
     chunk_runs = check_int("chunk_runs", chunk_runs, minimum=1)
-    if learner == "dyna_q":
-        if untried:
-            raise ValueError("untried=True is Dyna-Q+'s footnote; use learner='dyna_q_plus'")
-        if "kappa" in hyperparams:
-            raise TypeError("unexpected hyperparameter 'kappa' for learner 'dyna_q' (the "
-                            "bonus is Dyna-Q+'s); use learner='dyna_q_plus'")
-        hyperparams["kappa"] = 0.0
-        untried = False
-    elif untried is None:
-        untried = True
-    elif not isinstance(untried, bool | np.bool_):
-        raise TypeError(f"untried must be True or False, got {untried!r}")
-    axes, coords, settings = _grid(hyperparams)
-    if learner == "dyna_q":
-        axes = [a for a in axes if a != "kappa"]
+    untried, algorithm, queue_size = _options(learner, untried, queue_size, world)
+    names = LEARNER_PARAMS[learner]
+    axes, coords, settings = _grid(learner, names, hyperparams)
     shape = tuple(len(coords[a]) for a in axes)
-    spec = loop.Spec(world.n_states, n_steps, record_every, bool(untried))
+    spec = loop.Spec(world.n_states, n_steps, record_every, untried, algorithm, queue_size,
+                     int(world.shortest_paths().max()))
     devs = resolve_devices(devices)
     arrays = _execute(spec, devs, loop.tables(world), seed, settings, n_runs, first_run,
                       chunk_runs)
     config = {"learner": learner, "world": world.record(), "n_runs": n_runs,
               "n_steps": n_steps, "seed": seed, "first_run": first_run,
-              "record_every": record_every, "untried": bool(untried),
-              **{p.name: (coords[p.name] if p.name in axes else
-                          coordinate(np.asarray(settings[p.name][0], np.float32)))
-                 for p in PARAMS if not (learner == "dyna_q" and p.name == "kappa")}}
+              "record_every": record_every, "untried": untried, "queue_size": queue_size,
+              **{n: (coords[n] if n in axes else
+                     coordinate(np.asarray(settings[n][0], np.float32))) for n in names}}
     lead = (*shape, n_runs)
+    extra = {}
+    if algorithm == loop.SWEEPING:
+        extra = {"updates": arrays["updates"].reshape(*lead, -1),
+                 "solved_updates": arrays["solved_updates"].reshape(lead)}
     return PlanningResult(
         axes=tuple(axes), coords={a: coords[a] for a in axes}, config=config, world=world,
         cum_reward=arrays["cum_reward"].reshape(*lead, -1),
         episodes=arrays["episodes"].reshape(*lead, -1),
         q=arrays["q"].reshape(*lead, *arrays["q"].shape[1:]),
-        wall_time=time.perf_counter() - t_start)
+        wall_time=time.perf_counter() - t_start, **extra)
 
 
-def _grid(given: dict[str, Any]) -> tuple[list[str], dict[str, list[Any]],
-                                          dict[str, np.ndarray]]:
-    known = [p.name for p in PARAMS]
+def _options(learner: str, untried: Any, queue_size: Any,
+             world: World) -> tuple[bool, str, int]:
+    """``(untried, algorithm, queue_size)`` checked for ``learner``."""
+    if untried is not None and not isinstance(untried, bool | np.bool_):
+        raise TypeError(f"untried must be True or False, got {untried!r}")
+    if untried is not None and learner != "dyna_q_plus":
+        raise ValueError(f"untried={untried!r} is Dyna-Q+'s footnote; learner {learner!r} "
+                         "takes no untried")
+    if queue_size is not None and learner != "prioritized_sweeping":
+        raise ValueError(f"queue_size={queue_size!r} is prioritized sweeping's; learner "
+                         f"{learner!r} takes no queue_size")
+    if learner == "prioritized_sweeping":
+        full = world.n_states * world.n_actions
+        size = full if queue_size is None else check_int("queue_size", queue_size, minimum=1)
+        return False, loop.SWEEPING, min(size, full)
+    return learner == "dyna_q_plus" and untried is not False, loop.DYNA, 0
+
+
+def _grid(learner: str, names: tuple[str, ...], given: dict[str, Any]
+          ) -> tuple[list[str], dict[str, list[Any]], dict[str, np.ndarray]]:
     for key in given:
-        if key not in known:
-            raise TypeError(f"unexpected hyperparameter {key!r}{suggest(key, known)}; "
-                            f"Dyna takes {', '.join(map(repr, known))}")
+        if key not in names:
+            raise TypeError(f"unexpected hyperparameter {key!r} for learner {learner!r}"
+                            f"{suggest(key, names)}; it takes {', '.join(map(repr, names))}")
     axes, coords, values = [], {}, {}
     for p in PARAMS:
-        raw, swept = as_sweep_list(p.name, given.get(p.name, p.default))
+        raw, swept = as_sweep_list(p.name, given.get(p.name, p.default if p.name in names
+                                                                 else 0.0))
         checked = [p.check(f"{p.name}[{i}]" if swept else p.name, v) for i, v in enumerate(raw)]
         values[p.name] = checked
         if swept:

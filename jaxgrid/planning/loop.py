@@ -4,11 +4,17 @@ At time step ``t`` (0-based) each run in state ``S_t``
 
 1. looks up the map in force, ``phase = #{switch times <= t}`` (:mod:`.world`);
 2. takes one Dyna step (:mod:`.dyna`: act, the world's answer, the real update, the model,
-   ``n`` planning updates);
+   ``n`` planning updates) or one prioritized-sweeping step (:mod:`.sweeping`: act, the
+   model, the queue, up to ``n`` updates);
 3. adds ``R_{t+1}`` to its cumulative reward and, on entering a goal, counts the episode
    and restarts at the start state;
 4. every ``record_every`` steps records the cumulative reward and the episodes completed
-   *up to and including* step ``t`` (the book's y axis at ``t + 1`` time steps).
+   *up to and including* step ``t`` (the book's y axis at ``t + 1`` time steps), and for
+   prioritized sweeping the updates made so far;
+5. prioritized sweeping only: after the step, if the greedy policy (ties: the lowest
+   action) now reaches the goal of the map in force in its shortest number of steps, and
+   had not before, notes the updates made so far (``solved_updates``; -1 if never: Example
+   8.4's "updates until optimal solution").
 
 A run is one ``vmap`` lane; the call's runs are split over the devices. A run's numbers
 depend only on its key and hyperparameters: not on the call's size or the devices (tested
@@ -26,7 +32,9 @@ from jax import lax
 
 from jaxgrid import rng
 from jaxgrid.engine.lanes import shard_lanes
-from jaxgrid.planning import dyna
+from jaxgrid.planning import dyna, sweeping
+
+DYNA, SWEEPING = "dyna", "sweeping"
 
 
 class Spec(NamedTuple):
@@ -36,6 +44,9 @@ class Spec(NamedTuple):
     n_steps: int
     record_every: int
     untried: bool
+    algorithm: str = DYNA
+    queue_size: int = 0
+    path_limit: int = 0
 
 
 class Inputs(NamedTuple):
@@ -55,33 +66,48 @@ class Tables(NamedTuple):
     goal: jax.Array
     switch_at: jax.Array
     start: jax.Array
+    shortest: jax.Array
 
 
 def run_one(spec: Spec, x: Inputs, w: Tables) -> dict[str, jax.Array]:
-    """Every time step of one run (the module docstring's steps 1-4)."""
+    """Every time step of one run (the module docstring's steps 1-5)."""
     k0, k1, hp = x.k0, x.k1, x.hp
+    sweeps = spec.algorithm == SWEEPING
 
     def step(carry, t):
-        agent, s, total, episodes = carry
+        agent, s, total, episodes, solved = carry
         phase = jnp.sum((t.astype(jnp.int32) >= w.switch_at).astype(jnp.int32))
         x0, x1 = rng.random_words(k0, k1, t, rng.AGENT)
         a = dyna.act(agent.q[s], hp.epsilon, x0, x1)
         r, s2, goal = w.reward[phase, s, a], w.next_state[phase, s, a], w.goal[phase, s, a]
-        agent = dyna.observe(agent, t, s, a, r, s2, goal, hp)
-        agent = dyna.plan(agent, t, k0, k1, hp, spec.untried)
+        if sweeps:
+            agent = sweeping.observe(agent, s, a, r, s2, goal, hp, hp.theta, spec.queue_size)
+            agent = sweeping.sweep(agent, hp, hp.theta, spec.queue_size)
+            length = sweeping.greedy_path_length(agent.q, w.next_state[phase], w.goal[phase],
+                                                 w.start, spec.path_limit)
+            solved = jnp.where((solved < 0) & (length == w.shortest[phase]), agent.updates,
+                               solved)
+        else:
+            agent = dyna.observe(agent, t, s, a, r, s2, goal, hp)
+            agent = dyna.plan(agent, t, k0, k1, hp, spec.untried)
         carry = (agent, jnp.where(goal, w.start, s2), total + r,
-                 episodes + goal.astype(jnp.int32))
+                 episodes + goal.astype(jnp.int32), solved)
         return carry, None
 
     def chunk(carry, t0):
         carry, _ = lax.scan(step, carry, t0 + jnp.arange(spec.record_every, dtype=jnp.uint32))
-        return carry, (carry[2], carry[3])
+        updates = carry[0].updates if sweeps else jnp.int32(0)
+        return carry, (carry[2], carry[3], updates)
 
-    init = (dyna.init(spec.n_states), w.start, jnp.float32(0.0), jnp.int32(0))
+    agent0 = sweeping.init(spec.n_states) if sweeps else dyna.init(spec.n_states)
+    init = (agent0, w.start, jnp.float32(0.0), jnp.int32(0), jnp.int32(-1))
     starts = jnp.arange(0, spec.n_steps, spec.record_every, dtype=jnp.uint32)
-    (agent, _, total, episodes), (cum, eps) = lax.scan(chunk, init, starts)
-    return {"cum_reward": cum, "episodes": eps, "q": agent.q, "reward_total": total,
-            "episodes_total": episodes}
+    (agent, _, total, episodes, solved), (cum, eps, updates) = lax.scan(chunk, init, starts)
+    out = {"cum_reward": cum, "episodes": eps, "q": agent.q, "reward_total": total,
+           "episodes_total": episodes}
+    if sweeps:
+        out |= {"updates": updates, "solved_updates": solved}
+    return out
 
 
 _COMPILED: dict[Any, Any] = {}
@@ -100,4 +126,4 @@ def compiled(spec: Spec, devices: tuple[jax.Device, ...]) -> Any:
 def tables(world: Any) -> Tables:
     nxt, rew, goal = world.tables()
     return Tables(nxt, rew, goal, np.asarray(world.switch_at, np.int32),
-                  np.int32(world.start_state))
+                  np.int32(world.start_state), np.asarray(world.shortest_paths(), np.int32))

@@ -6,7 +6,10 @@ order ``n, alpha, gamma, epsilon, kappa``), then ``run``, then ``record``:
 * ``cum_reward`` float32 ``(*sweep, run, record)``: the cumulative reward received up to
   and including time step ``steps[j]`` (1-based: ``steps[j]`` time steps played);
 * ``episodes`` int32 ``(*sweep, run, record)``: episodes completed by then;
-* ``q`` float32 ``(*sweep, run, S, A)``: the final action values.
+* ``q`` float32 ``(*sweep, run, S, A)``: the final action values;
+* prioritized sweeping only: ``updates`` int32 ``(*sweep, run, record)``, the updates made
+  by then, and ``solved_updates`` int32 ``(*sweep, run)``, the updates made when the
+  greedy policy first took a shortest path (-1: never; Example 8.4's measure).
 
 Confidence intervals are Student t across runs (:func:`jaxgrid.stats.learning_curve`).
 """
@@ -37,6 +40,8 @@ class PlanningResult:
     episodes: np.ndarray
     q: np.ndarray
     wall_time: float = float("nan")
+    updates: np.ndarray | None = None
+    solved_updates: np.ndarray | None = None
 
     @property
     def n_runs(self) -> int:

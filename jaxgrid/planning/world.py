@@ -144,6 +144,20 @@ class World:
                     goal[p, s, a] = cell == "G"
         return nxt, rew, goal
 
+    def shortest_paths(self) -> np.ndarray:
+        """Steps of the shortest path from the start to a goal on each map, int64
+        ``[phase]`` (breadth-first search over the tables)."""
+        nxt, _, goal = self.tables()
+        out = []
+        for p in range(self.n_phases):
+            frontier, seen, length = {self.start_state}, {self.start_state}, 0
+            while not any(goal[p, s].any() for s in frontier):
+                frontier = {int(s2) for s in frontier for s2 in nxt[p, s]} - seen
+                seen |= frontier
+                length += 1
+            out.append(length + 1)
+        return np.asarray(out, np.int64)
+
     def optimal_values(self, gamma: float = 0.95) -> np.ndarray:
         """``V*`` float64 ``[phase, S]`` of each map, by value iteration on the maze's
         exact model (wall and goal cells are terminal there, value 0)."""

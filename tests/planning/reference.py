@@ -106,3 +106,65 @@ def dyna_run(world: World, n_steps: int, draw: Draw, *, n: int, alpha: float, ga
         s = world.start_state if done else s2
         cum[t], eps[t] = total, episodes
     return cum, eps, q
+
+
+def sweeping_run(world: World, n_steps: int, draw: Draw, *, n: int, alpha: float,
+                 gamma: float, epsilon: float, theta: float, queue_size: int | None = None
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
+    """Prioritized sweeping from the book's box (section 8.4) with a dict as the queue:
+    cumulative reward, episodes and updates after each step, the final Q, and the updates
+    made when the greedy policy (lowest action on ties) first took a shortest path."""
+    nxt, rew, goal = world.tables()
+    shortest = world.shortest_paths()
+    S, A = world.n_states, 4
+    limit = int(shortest.max())
+    alpha, gamma, epsilon, theta = map(np.float32, (alpha, gamma, epsilon, theta))
+    q = np.zeros((S, A), np.float32)
+    model: dict[tuple[int, int], tuple[np.float32, int, bool]] = {}
+    queue: dict[tuple[int, int], np.float32] = {}
+    bound = S * A if queue_size is None else queue_size
+    s, total, episodes, updates, solved = world.start_state, np.float32(0.0), 0, 0, -1
+    cum, eps, ups = (np.zeros(n_steps, np.float32), np.zeros(n_steps, np.int64),
+                     np.zeros(n_steps, np.int64))
+
+    def gap(r, done, v, q_sa):
+        return abs(r + (np.float32(0.0) if done else np.float32(gamma * v)) - q_sa)
+
+    def push(items):
+        for pair, p in items:
+            if p > theta:
+                queue[pair] = max(queue.get(pair, np.float32(0.0)), p)
+        if len(queue) > bound:  # keep the highest priorities, the lower index on ties
+            ranked = sorted(queue, key=lambda sa: (-queue[sa], sa[0] * A + sa[1]))
+            for pair in ranked[bound:]:
+                del queue[pair]
+
+    for t in range(n_steps):
+        p = world.phase(t)
+        u0, u1 = draw(t, rng.AGENT)
+        explore = u0 < epsilon
+        a = min(int(u1 * np.float32(A)), A - 1) if explore else _nth(q[s] == q[s].max(), u1)
+        r, s2, done = rew[p, s, a], int(nxt[p, s, a]), bool(goal[p, s, a])
+        model[s, a] = (r, s2, done)
+        push([((s, a), gap(r, done, q[s2].max(), q[s, a]))])
+        for _ in range(n):
+            if not queue:
+                break
+            ps, pa = min(queue, key=lambda sa: (-queue[sa], sa[0] * A + sa[1]))
+            del queue[ps, pa]
+            mr, ms2, mdone = model[ps, pa]
+            target = mr if mdone else mr + np.float32(gamma * q[ms2].max())
+            q[ps, pa] = q[ps, pa] + np.float32(alpha * (target - q[ps, pa]))
+            updates += 1
+            push([((b, c), gap(br, bd, q[ps].max(), q[b, c]))
+                  for (b, c), (br, bs2, bd) in model.items() if bs2 == ps])
+        x, length = world.start_state, 0
+        while length <= limit and not goal[p, x, int(np.argmax(q[x]))]:
+            x, length = int(nxt[p, x, int(np.argmax(q[x]))]), length + 1
+        if solved < 0 and length + 1 == shortest[p]:
+            solved = updates
+        total = total + r
+        episodes += done
+        s = world.start_state if done else s2
+        cum[t], eps[t], ups[t] = total, episodes, updates
+    return cum, eps, ups, q, solved

@@ -54,3 +54,16 @@ def test_bad_schedules():
         World([before, (".G", ".S")], [5])
     with pytest.raises(ValueError, match=r"maps must be a non-empty list"):
         World([], [])
+
+
+def test_bad_sweeping_arguments():
+    with pytest.raises(ValueError, match=r"queue_size must be a positive integer, got 0"):
+        planning.run("prioritized_sweeping", W, n_steps=3000, queue_size=0)
+    with pytest.raises(ValueError, match=r"theta"):
+        planning.run("prioritized_sweeping", W, n_steps=3000, theta=-1.0)
+    with pytest.raises(ValueError, match=r"queue_size=4 is prioritized sweeping's"):
+        planning.run("dyna_q", W, n_steps=3000, queue_size=4)
+    with pytest.raises(ValueError, match=r"learner 'prioritized_sweeping' takes no untried"):
+        planning.run("prioritized_sweeping", W, n_steps=3000, untried=True)
+    with pytest.raises(TypeError, match=r"'kappa' for learner 'prioritized_sweeping'"):
+        planning.run("prioritized_sweeping", W, n_steps=3000, kappa=1e-3)

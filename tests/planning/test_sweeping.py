@@ -1,0 +1,40 @@
+"""Prioritized sweeping: step-for-step agreement with a one-agent NumPy implementation of
+the book's box (a dict as the queue) on the same random words, with the unbounded queue
+and a bounded one that drops entries."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from jaxgrid import planning
+from tests.planning.reference import sweeping_run, threefry_draw
+from tests.planning.test_dyna import WORLD
+
+T = 200
+
+
+@pytest.mark.parametrize("queue_size", [None, 2])
+def test_matches_numpy_reference_step_for_step(queue_size):
+    kw = dict(n=3, alpha=0.5, gamma=0.9, epsilon=0.2, theta=1e-4)
+    res = planning.run("prioritized_sweeping", WORLD, n_steps=T, n_runs=3, seed=5,
+                       queue_size=queue_size, **kw)
+    for i in range(3):
+        cum, eps, ups, q, solved = sweeping_run(WORLD, T, threefry_draw(5, i, T, 0),
+                                                queue_size=queue_size, **kw)
+        np.testing.assert_array_equal(res.cum_reward[i], cum)
+        np.testing.assert_array_equal(res.episodes[i], eps)
+        np.testing.assert_array_equal(res.updates[i], ups)
+        np.testing.assert_array_equal(res.q[i], q)
+        assert res.solved_updates[i] == solved
+    assert (res.solved_updates > 0).all() and (res.updates[:, -1] > 3 * 10).all()
+
+
+def test_a_small_queue_changes_the_sweeps():
+    kw = dict(n=3, alpha=0.5, gamma=0.9, epsilon=0.2, theta=1e-4, n_steps=T, n_runs=3, seed=5)
+    full = planning.run("prioritized_sweeping", WORLD, **kw)
+    small = planning.run("prioritized_sweeping", WORLD, queue_size=2, **kw)
+    assert not np.array_equal(full.updates, small.updates)
+    # a queue as large as the pairs is the unbounded queue
+    same = planning.run("prioritized_sweeping", WORLD, queue_size=WORLD.n_states * 4, **kw)
+    np.testing.assert_array_equal(full.q, same.q)
