@@ -28,8 +28,8 @@ One real time step ``t`` (0-based; the book's time is ``t + 1``) of a run in sta
 6. if ``S'`` is a goal the episode ends: it is counted and the next starts at the start.
 
 Rounding: float32 throughout; XLA:CPU computes the planning reward ``r + kappa sqrt(tau)``
-as one fused multiply-add on CPUs that have one (the updates themselves round each
-operation), which the NumPy reference of the tests reproduces.
+and the update ``Q + alpha (target - Q)`` as fused multiply-adds on CPUs that have them
+(one rounding each), which the NumPy reference of the tests reproduces.
 
 Dyna-Q is Dyna-Q+ with ``kappa = 0`` and ``untried=False`` (the same code: bitwise
 equal, tested); ``n = 0`` is one-step Q-learning.
@@ -106,10 +106,12 @@ def act(q_s: jax.Array, epsilon: jax.Array, x0: jax.Array, x1: jax.Array) -> jax
 
 
 def q_update(q: jax.Array, s: jax.Array, a: jax.Array, r: jax.Array, s2: jax.Array,
-             goal: jax.Array, hp: Hyper) -> jax.Array:
-    """One Q-learning update of ``Q(s, a)`` towards ``r + gamma (1 - goal) max Q(s2)``."""
+             goal: jax.Array, hp: Hyper, active: jax.Array | bool = True) -> jax.Array:
+    """One Q-learning update of ``Q(s, a)`` towards ``r + gamma (1 - goal) max Q(s2)``
+    (where ``active``; otherwise ``Q`` unchanged)."""
     target = r + jnp.where(goal, np.float32(0.0), hp.gamma * jnp.max(q[s2]))
-    return q.at[s, a].add(hp.alpha * (target - q[s, a]))
+    new = q[s, a] + hp.alpha * (target - q[s, a])
+    return q.at[s, a].set(jnp.where(active, new, q[s, a]))
 
 
 def observe(agent: Agent, t: jax.Array, s: jax.Array, a: jax.Array, r: jax.Array,
@@ -127,8 +129,13 @@ def observe(agent: Agent, t: jax.Array, s: jax.Array, a: jax.Array, r: jax.Array
 
 
 def plan(agent: Agent, t: jax.Array, k0: jax.Array, k1: jax.Array, hp: Hyper,
-         untried: bool) -> Agent:
-    """Step 5: ``hp.n`` planning updates from the model (``untried``: Dyna-Q+'s footnote)."""
+         untried: bool, n_max: int) -> Agent:
+    """Step 5: ``hp.n`` planning updates from the model (``untried``: Dyna-Q+'s footnote).
+
+    The loop runs ``n_max`` (the largest ``n`` of the call) times for every run, update
+    ``j`` leaving ``Q`` as it is where ``j >= n``: a trip count shared by the runs of a
+    ``vmap`` keeps each iteration one element's update, where a per-run count would make
+    every iteration select whole tables."""
     now = t.astype(jnp.int32) + 1
 
     def one(j, q):
@@ -143,6 +150,7 @@ def plan(agent: Agent, t: jax.Array, k0: jax.Array, k1: jax.Array, hp: Hyper,
             a = nth_true(agent.tried[s], u1)
         tau = (now - agent.last[s, a]).astype(jnp.float32)
         r = agent.model_r[s, a] + hp.kappa * jnp.sqrt(tau)
-        return q_update(q, s, a, r, agent.model_next[s, a], agent.model_goal[s, a], hp)
+        return q_update(q, s, a, r, agent.model_next[s, a], agent.model_goal[s, a], hp,
+                        j < hp.n)
 
-    return agent._replace(q=lax.fori_loop(0, hp.n, one, agent.q))
+    return agent._replace(q=lax.fori_loop(0, n_max, one, agent.q))

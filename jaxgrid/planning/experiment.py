@@ -107,7 +107,7 @@ def run(learner: str, world: World, *, n_steps: int, n_runs: int = 20, seed: int
     axes, coords, settings = _grid(learner, names, hyperparams)
     shape = tuple(len(coords[a]) for a in axes)
     spec = loop.Spec(world.n_states, n_steps, record_every, untried, algorithm, queue_size,
-                     int(world.shortest_paths().max()))
+                     int(world.shortest_paths().max()), int(settings["n"].max()))
     devs = resolve_devices(devices)
     arrays = _execute(spec, devs, loop.tables(world), seed, settings, n_runs, first_run,
                       chunk_runs)

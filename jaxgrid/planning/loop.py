@@ -47,6 +47,7 @@ class Spec(NamedTuple):
     algorithm: str = DYNA
     queue_size: int = 0
     path_limit: int = 0
+    n_max: int = 0
 
 
 class Inputs(NamedTuple):
@@ -89,7 +90,7 @@ def run_one(spec: Spec, x: Inputs, w: Tables) -> dict[str, jax.Array]:
                                solved)
         else:
             agent = dyna.observe(agent, t, s, a, r, s2, goal, hp)
-            agent = dyna.plan(agent, t, k0, k1, hp, spec.untried)
+            agent = dyna.plan(agent, t, k0, k1, hp, spec.untried, spec.n_max)
         carry = (agent, jnp.where(goal, w.start, s2), total + r,
                  episodes + goal.astype(jnp.int32), solved)
         return carry, None

@@ -46,9 +46,9 @@ def numpy_draw(generator: np.random.Generator) -> Draw:
 
 
 def fma(a: np.float32, b: np.float32, c: np.float32) -> np.float32:
-    """``a * b + c`` as XLA:CPU computes the planning reward ``r + kappa sqrt(tau)`` where
-    the CPU has FMA (it contracts that elementwise multiply and add into one rounding; the
-    updates' scatter-adds and the target's select are not contracted): the product is
+    """``a * b + c`` as XLA:CPU computes the planning reward ``r + kappa sqrt(tau)`` and the
+    update ``Q + alpha (target - Q)`` where the CPU has FMA (it contracts each multiply and
+    add into one rounding; the target's select stops it there): the product is
     exact in float64 and the sum is rounded twice (to float64, then float32), which differs
     from one rounding with probability about 2**-29 per operation. Without FMA, two float32
     roundings."""
@@ -78,7 +78,7 @@ def dyna_run(world: World, n_steps: int, draw: Draw, *, n: int, alpha: float, ga
 
     def update(s, a, r, s2, done):
         target = r if done else r + np.float32(gamma * q[s2].max())
-        q[s, a] = q[s, a] + np.float32(alpha * (target - q[s, a]))
+        q[s, a] = fma(alpha, target - q[s, a], q[s, a])
 
     for t in range(n_steps):
         p = world.phase(t)
@@ -154,7 +154,7 @@ def sweeping_run(world: World, n_steps: int, draw: Draw, *, n: int, alpha: float
             del queue[ps, pa]
             mr, ms2, mdone = model[ps, pa]
             target = mr if mdone else mr + np.float32(gamma * q[ms2].max())
-            q[ps, pa] = q[ps, pa] + np.float32(alpha * (target - q[ps, pa]))
+            q[ps, pa] = fma(alpha, target - q[ps, pa], q[ps, pa])
             updates += 1
             push([((b, c), gap(br, bd, q[ps].max(), q[b, c]))
                   for (b, c), (br, bs2, bd) in model.items() if bs2 == ps])

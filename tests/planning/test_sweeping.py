@@ -16,7 +16,7 @@ T = 200
 
 @pytest.mark.parametrize("queue_size", [None, 2])
 def test_matches_numpy_reference_step_for_step(queue_size):
-    kw = dict(n=3, alpha=0.5, gamma=0.9, epsilon=0.2, theta=1e-4)
+    kw = dict(n=3, alpha=0.3, gamma=0.9, epsilon=0.2, theta=1e-4)
     res = planning.run("prioritized_sweeping", WORLD, n_steps=T, n_runs=3, seed=5,
                        queue_size=queue_size, **kw)
     for i in range(3):
@@ -31,7 +31,7 @@ def test_matches_numpy_reference_step_for_step(queue_size):
 
 
 def test_a_small_queue_changes_the_sweeps():
-    kw = dict(n=3, alpha=0.5, gamma=0.9, epsilon=0.2, theta=1e-4, n_steps=T, n_runs=3, seed=5)
+    kw = dict(n=3, alpha=0.3, gamma=0.9, epsilon=0.2, theta=1e-4, n_steps=T, n_runs=3, seed=5)
     full = planning.run("prioritized_sweeping", WORLD, **kw)
     small = planning.run("prioritized_sweeping", WORLD, queue_size=2, **kw)
     assert not np.array_equal(full.updates, small.updates)
