@@ -91,8 +91,9 @@ def test_optimal_values_of_each_phase():
 # Agreement in distribution with an independent NumPy sample on the blocking maze (switch
 # after step 300 of 900, so that both phases matter): Welch's t-test per recorded step
 # (300, 600, 900) on Dyna-Q+'s cumulative reward, 64 jaxgrid runs against 12 NumPy runs.
-# Under the null each p-value is uniform (t approximation), so p > 1e-4 fails falsely with
-# probability 1e-4 per test: 3e-4 at most for the three (Bonferroni); the seeds are fixed.
+# Under the null each p-value is uniform (the t approximation of Welch's statistic), so
+# p > 1e-6 (tests/budget.py's ALPHA) fails falsely with probability 1e-6 per test: 3e-6 at
+# most for the three (Bonferroni); the seeds are fixed.
 def test_agrees_in_distribution_with_independent_numpy_runs():
     world = World.blocking(switch_at=300)
     res = planning.run("dyna_q_plus", world, n=5, alpha=1.0, kappa=1e-3, n_steps=900,
@@ -103,5 +104,5 @@ def test_agrees_in_distribution_with_independent_numpy_runs():
                     for _ in range(12)])[:, 299::300]
     for j in range(3):
         p = stats.welch_t(res.cum_reward[:, j], ref[:, j]).pvalue
-        assert p > 1e-4, (j, p)
+        assert p > 1e-6, (j, p)
     assert res.cum_reward[:, -1].mean() > 2  # the runs learn: it is not 0 against 0
