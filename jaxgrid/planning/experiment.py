@@ -64,7 +64,8 @@ LANES = 8
 
 def run(learner: str, world: World, *, n_steps: int, n_runs: int = 20, seed: int = 0,
         first_run: int = 0, record_every: int = 1, untried: bool | None = None,
-        queue_size: int | None = None, devices: Any = None, chunk_runs: int = 4096,
+        queue_size: int | None = None, solved_within: float = 1.0, devices: Any = None,
+        chunk_runs: int = 4096,
         **hyperparams: Any) -> PlanningResult:
     """Run ``learner`` for ``n_steps`` continuing time steps in ``world``, ``n_runs`` runs per
     setting (:mod:`jaxgrid.planning.dyna` gives the algorithm and its random draws).
@@ -73,8 +74,10 @@ def run(learner: str, world: World, *, n_steps: int, n_runs: int = 20, seed: int
     ``"dyna_q_plus"`` (and ``kappa``, the exploration bonus ``kappa sqrt(tau)`` of
     planning) or ``"prioritized_sweeping"`` (:mod:`jaxgrid.planning.sweeping`: ``n``
     updates at most per step, the threshold ``theta``, a queue of at most ``queue_size``
-    pairs, default all ``S * 4``). ``untried`` (Dyna-Q+ only; default True) lets planning
-    try actions never taken, modelled as self-loops of reward 0 (the book's footnote).
+    pairs, default all ``S * 4``; ``solved_updates`` counts the updates until the greedy
+    policy's path is at most ``solved_within >= 1`` times the shortest). ``untried``
+    (Dyna-Q+ only; default True) lets planning try actions never taken, modelled as
+    self-loops of reward 0 (the book's footnote).
     Each hyperparameter is one value or a list (a sweep axis); ``n`` is an integer ``>=
     0`` (``0``: Q-learning for Dyna), ``alpha`` in (0, 1], ``gamma`` and ``epsilon`` in
     [0, 1], ``kappa >= 0``, ``theta >= 0``.
@@ -103,17 +106,20 @@ def run(learner: str, world: World, *, n_steps: int, n_runs: int = 20, seed: int
         raise ValueError(f"record_every must divide n_steps = {n_steps}, got {record_every}")
     chunk_runs = check_int("chunk_runs", chunk_runs, minimum=1)
     untried, algorithm, queue_size = _options(learner, untried, queue_size, world)
+    solved_within = check_in_range("solved_within", solved_within, 1.0, np.inf, hi_open=True)
     names = LEARNER_PARAMS[learner]
     axes, coords, settings = _grid(learner, names, hyperparams)
     shape = tuple(len(coords[a]) for a in axes)
     spec = loop.Spec(world.n_states, n_steps, record_every, untried, algorithm, queue_size,
-                     int(world.shortest_paths().max()), int(settings["n"].max()))
+                     int(loop.solved_lengths(world, solved_within).max()),
+                     int(settings["n"].max()))
     devs = resolve_devices(devices)
-    arrays = _execute(spec, devs, loop.tables(world), seed, settings, n_runs, first_run,
-                      chunk_runs)
+    arrays = _execute(spec, devs, loop.tables(world, solved_within), seed, settings, n_runs,
+                      first_run, chunk_runs)
     config = {"learner": learner, "world": world.record(), "n_runs": n_runs,
               "n_steps": n_steps, "seed": seed, "first_run": first_run,
               "record_every": record_every, "untried": untried, "queue_size": queue_size,
+              "solved_within": solved_within,
               **{n: (coords[n] if n in axes else
                      coordinate(np.asarray(settings[n][0], np.float32))) for n in names}}
     lead = (*shape, n_runs)

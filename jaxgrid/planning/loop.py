@@ -12,9 +12,10 @@ At time step ``t`` (0-based) each run in state ``S_t``
    *up to and including* step ``t`` (the book's y axis at ``t + 1`` time steps), and for
    prioritized sweeping the updates made so far;
 5. prioritized sweeping only: after the step, if the greedy policy (ties: the lowest
-   action) now reaches the goal of the map in force in its shortest number of steps, and
-   had not before, notes the updates made so far (``solved_updates``; -1 if never: Example
-   8.4's "updates until optimal solution").
+   action) now reaches the goal of the map in force within ``solved_within`` times its
+   shortest number of steps (rounded down; 1: a shortest path), and had not before, notes
+   the updates made so far (``solved_updates``; -1 if never: Example 8.4's "updates until
+   optimal solution").
 
 A run is one ``vmap`` lane; the call's runs are split over the devices. A run's numbers
 depend only on its key and hyperparameters: not on the call's size or the devices (tested
@@ -67,7 +68,7 @@ class Tables(NamedTuple):
     goal: jax.Array
     switch_at: jax.Array
     start: jax.Array
-    shortest: jax.Array
+    shortest: jax.Array  # the longest greedy path counted as solved, per phase
 
 
 def run_one(spec: Spec, x: Inputs, w: Tables) -> dict[str, jax.Array]:
@@ -83,10 +84,10 @@ def run_one(spec: Spec, x: Inputs, w: Tables) -> dict[str, jax.Array]:
         r, s2, goal = w.reward[phase, s, a], w.next_state[phase, s, a], w.goal[phase, s, a]
         if sweeps:
             agent = sweeping.observe(agent, s, a, r, s2, goal, hp, hp.theta, spec.queue_size)
-            agent = sweeping.sweep(agent, hp, hp.theta, spec.queue_size)
+            agent = sweeping.sweep(agent, hp, hp.theta, spec.queue_size, spec.n_max)
             length = sweeping.greedy_path_length(agent.q, w.next_state[phase], w.goal[phase],
                                                  w.start, spec.path_limit)
-            solved = jnp.where((solved < 0) & (length == w.shortest[phase]), agent.updates,
+            solved = jnp.where((solved < 0) & (length <= w.shortest[phase]), agent.updates,
                                solved)
         else:
             agent = dyna.observe(agent, t, s, a, r, s2, goal, hp)
@@ -124,7 +125,14 @@ def compiled(spec: Spec, devices: tuple[jax.Device, ...]) -> Any:
     return _COMPILED[key]
 
 
-def tables(world: Any) -> Tables:
+def tables(world: Any, solved_within: float = 1.0) -> Tables:
     nxt, rew, goal = world.tables()
+    allowed = solved_lengths(world, solved_within)
     return Tables(nxt, rew, goal, np.asarray(world.switch_at, np.int32),
-                  np.int32(world.start_state), np.asarray(world.shortest_paths(), np.int32))
+                  np.int32(world.start_state), allowed.astype(np.int32))
+
+
+def solved_lengths(world: Any, solved_within: float) -> np.ndarray:
+    """The longest greedy path counted as solved, per phase: ``floor(solved_within *
+    shortest)`` (computed in float64, with a 1e-9 margin against round-off)."""
+    return np.floor(solved_within * world.shortest_paths() + 1e-9).astype(np.int64)

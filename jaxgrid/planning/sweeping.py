@@ -87,11 +87,14 @@ def observe(ag: Sweeper, s: jax.Array, a: jax.Array, r: jax.Array, s2: jax.Array
                        priority=insert(ag.priority, cand, queue_size))
 
 
-def sweep(ag: Sweeper, hp: dyna.Hyper, theta: jax.Array, queue_size: int) -> Sweeper:
-    """Step 4: up to ``hp.n`` pops, each an update and its predecessors' insertion."""
+def sweep(ag: Sweeper, hp: dyna.Hyper, theta: jax.Array, queue_size: int,
+          n_max: int) -> Sweeper:
+    """Step 4: up to ``hp.n`` pops, each an update and its predecessors' insertion (the loop
+    runs ``n_max`` times for every run, pop ``j`` doing nothing where ``j >= n``, as
+    :func:`.dyna.plan`)."""
 
-    def one(_, ag):
-        nonempty = jnp.any(ag.priority > 0)
+    def one(j, ag):
+        nonempty = jnp.any(ag.priority > 0) & (j < hp.n)
         flat = jnp.argmax(ag.priority.reshape(-1))  # the first maximum: lowest index
         s, a = flat // dyna.N_ACTIONS, flat % dyna.N_ACTIONS
         q = dyna.q_update(ag.q, s, a, ag.model_r[s, a], ag.model_next[s, a],
@@ -104,7 +107,7 @@ def sweep(ag: Sweeper, hp: dyna.Hyper, theta: jax.Array, queue_size: int) -> Swe
                            priority=jnp.where(nonempty, priority, ag.priority),
                            updates=ag.updates + nonempty.astype(jnp.int32))
 
-    return lax.fori_loop(0, hp.n, one, ag)
+    return lax.fori_loop(0, n_max, one, ag)
 
 
 def greedy_path_length(q: jax.Array, next_state: jax.Array, goal: jax.Array,

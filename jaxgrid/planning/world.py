@@ -93,6 +93,22 @@ class World:
         ``switch_at`` (the book: 3000 of 6000)."""
         return cls([SHORTCUT_MAZE["before"], SHORTCUT_MAZE["after"]], [switch_at])
 
+    @classmethod
+    def scaled(cls, maze: Maze | Sequence[str] | str, factor: int) -> World:
+        """One map, ``maze`` with every cell blown up into ``factor x factor`` cells (walls
+        into blocks of wall, free cells into free blocks), the start and the goals kept
+        single cells at the top-left corner of their blocks: Example 8.4's Dyna mazes of
+        growing size (``factor = 1`` is ``maze`` itself)."""
+        factor = check_int("factor", factor, minimum=1)
+        rows = (maze if isinstance(maze, Maze) else Maze(maze)).map
+        out = []
+        for row in rows:
+            for i in range(factor):
+                out.append("".join(
+                    (ch if i == 0 and j == 0 or ch in "#C" else ".")
+                    for ch in row for j in range(factor)))
+        return cls([tuple(out)])
+
     # --- shape ------------------------------------------------------------------------
     @property
     def n_states(self) -> int:

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from jaxgrid import planning
+from jaxgrid.planning import World
 from tests.planning.reference import sweeping_run, threefry_draw
 from tests.planning.test_dyna import WORLD
 
@@ -38,3 +39,21 @@ def test_a_small_queue_changes_the_sweeps():
     # a queue as large as the pairs is the unbounded queue
     same = planning.run("prioritized_sweeping", WORLD, queue_size=WORLD.n_states * 4, **kw)
     np.testing.assert_array_equal(full.q, same.q)
+
+
+def test_scaled_maze_and_solved_within():
+    from jaxgrid.envs.maze import DYNA_MAZE
+
+    w = World.scaled(DYNA_MAZE, 2)
+    rows = w.mazes[0].map
+    assert (len(rows), len(rows[0])) == (12, 18)
+    assert rows[4][0] == "S" and rows[0][16] == "G"  # (2, 0) and (0, 8) scaled by 2
+    assert "".join(rows).count("#") == 4 * "".join(DYNA_MAZE).count("#")
+    assert World.scaled(DYNA_MAZE, 1).mazes[0].map == DYNA_MAZE
+    np.testing.assert_array_equal(w.shortest_paths(), [28])  # 14 steps, each doubled
+    # a laxer criterion is met no later, in updates
+    kw = dict(n=3, alpha=0.3, gamma=0.9, epsilon=0.2, theta=1e-4, n_steps=T, n_runs=3, seed=5)
+    strict = planning.run("prioritized_sweeping", WORLD, **kw)
+    lax = planning.run("prioritized_sweeping", WORLD, solved_within=2.0, **kw)
+    np.testing.assert_array_equal(strict.q, lax.q)
+    assert ((lax.solved_updates <= strict.solved_updates) & (lax.solved_updates >= 0)).all()

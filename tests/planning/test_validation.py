@@ -67,3 +67,7 @@ def test_bad_sweeping_arguments():
         planning.run("prioritized_sweeping", W, n_steps=3000, untried=True)
     with pytest.raises(TypeError, match=r"'kappa' for learner 'prioritized_sweeping'"):
         planning.run("prioritized_sweeping", W, n_steps=3000, kappa=1e-3)
+    with pytest.raises(ValueError, match=r"solved_within"):
+        planning.run("prioritized_sweeping", W, n_steps=3000, solved_within=0.5)
+    with pytest.raises(ValueError, match=r"factor must be a positive integer, got 0"):
+        World.scaled(W.mazes[0], 0)
