@@ -60,7 +60,7 @@ def dyna_q_plus_native(nxt, rew, goal, switch, start, n_steps, n, alpha, gamma, 
     n_runs = out.shape[0]
     n_states, n_actions = nxt.shape[1], nxt.shape[2]
     for i in prange(n_runs):
-        rng, _ = _next(key + np.uint64(i) * _GOLDEN)
+        _, rng = _next(key + np.uint64(i) * _GOLDEN)  # the output: runs never share a stream
         q = np.zeros((n_states, n_actions), np.float32)
         m_r = np.zeros((n_states, n_actions), np.float32)
         m_next = np.empty((n_states, n_actions), np.int64)
