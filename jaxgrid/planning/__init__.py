@@ -2,9 +2,11 @@
 
 A :class:`World` is a maze whose map switches at given time steps of a continuing run
 (the blocking and shortcut mazes of Figures 8.4 and 8.5); :func:`run` plays tabular
-Dyna-Q and Dyna-Q+ (:mod:`jaxgrid.planning.dyna`, pure functions of one run, ``vmap``-ed
-over every run of every setting of a sweep in one compiled loop) and returns a
-:class:`PlanningResult` with the cumulative reward and episodes per time step::
+Dyna-Q and Dyna-Q+ (:mod:`jaxgrid.planning.dyna`) and prioritized sweeping
+(:mod:`jaxgrid.planning.sweeping`), pure functions of one run ``vmap``-ed over every run
+of every setting of a sweep in one compiled loop (:mod:`jaxgrid.planning.loop`), and
+returns a :class:`PlanningResult` with the cumulative reward and episodes per time step
+(and the updates made, for prioritized sweeping)::
 
     from jaxgrid import planning
     res = planning.run("dyna_q_plus", planning.World.blocking(), n_steps=3000, n=10,
