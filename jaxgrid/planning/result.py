@@ -25,7 +25,7 @@ from jaxgrid import stats
 from jaxgrid.planning.world import World
 from jaxgrid.util import require_extra
 
-QUANTITIES = ("cum_reward", "episodes")
+QUANTITIES = ("cum_reward", "episodes", "updates")
 
 
 @dataclasses.dataclass
@@ -60,7 +60,7 @@ class PlanningResult:
 
     def at(self, step: int, quantity: str = "cum_reward") -> np.ndarray:
         """``quantity`` per run after ``step`` time steps (a recorded step)."""
-        _check_quantity(quantity)
+        _check_quantity(quantity, self)
         where = np.flatnonzero(self.steps == step)
         if not where.size:
             raise ValueError(f"step must be a recorded time step (a multiple of "
@@ -71,7 +71,7 @@ class PlanningResult:
     def curve(self, quantity: str = "cum_reward", level: float = 0.95) -> stats.LearningCurve:
         """Mean across runs per record with its pointwise t-interval, ``(*sweep, record)``
         arrays (``episodes`` holds the 1-based time steps)."""
-        _check_quantity(quantity)
+        _check_quantity(quantity, self)
         c = stats.learning_curve(getattr(self, quantity).astype(np.float64), axis_seed=-2,
                                  level=level)
         return c._replace(episodes=self.steps)
@@ -109,7 +109,8 @@ class PlanningResult:
                 x for x in (label or self.config["learner"], name) if x))
             ax.fill_between(c.episodes, c.lo[idx], c.hi[idx], alpha=0.25)
         ax.set_xlabel("time steps")
-        ax.set_ylabel({"cum_reward": "cumulative reward", "episodes": "episodes"}[quantity])
+        ax.set_ylabel({"cum_reward": "cumulative reward", "episodes": "episodes",
+                       "updates": "updates"}[quantity])
         ax.legend()
         return ax
 
@@ -119,7 +120,10 @@ class PlanningResult:
                 f"steps={self.config['n_steps']})")
 
 
-def _check_quantity(quantity: str) -> None:
+def _check_quantity(quantity: str, result: PlanningResult | None = None) -> None:
     if quantity not in QUANTITIES:
         raise ValueError(f"quantity must be one of {', '.join(map(repr, QUANTITIES))}, got "
                          f"{quantity!r}")
+    if result is not None and getattr(result, quantity) is None:
+        raise ValueError(f"quantity={quantity!r} is recorded by prioritized sweeping only, "
+                         f"not by {result.config['learner']!r}")

@@ -71,3 +71,13 @@ def test_bad_sweeping_arguments():
         planning.run("prioritized_sweeping", W, n_steps=3000, solved_within=0.5)
     with pytest.raises(ValueError, match=r"factor must be a positive integer, got 0"):
         World.scaled(W.mazes[0], 0)
+
+
+def test_updates_are_prioritized_sweepings_record():
+    res = planning.run("dyna_q", World([(".G", "S.")]), n_steps=4, n=1, n_runs=1)
+    with pytest.raises(ValueError, match=r"quantity='updates' is recorded by prioritized"):
+        res.curve("updates")
+    with pytest.raises(ValueError, match=r"quantity must be one of"):
+        res.at(4, "reward")
+    with pytest.raises(ValueError, match=r"step must be a recorded time step.*got 5"):
+        res.at(5)
