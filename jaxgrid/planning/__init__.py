@@ -6,7 +6,8 @@ Dyna-Q and Dyna-Q+ (:mod:`jaxgrid.planning.dyna`) and prioritized sweeping
 (:mod:`jaxgrid.planning.sweeping`), pure functions of one run ``vmap``-ed over every run
 of every setting of a sweep in one compiled loop (:mod:`jaxgrid.planning.loop`), and
 returns a :class:`PlanningResult` with the cumulative reward and episodes per time step
-(and the updates made, for prioritized sweeping)::
+(and the updates made, for prioritized sweeping). :mod:`jaxgrid.planning.trajectory` is
+Figure 8.8's trajectory sampling on random tasks drawn per run::
 
     from jaxgrid import planning
     res = planning.run("dyna_q_plus", planning.World.blocking(), n_steps=3000, n=10,
@@ -14,9 +15,9 @@ returns a :class:`PlanningResult` with the cumulative reward and episodes per ti
     print(res.summary())
 """
 
-from jaxgrid.planning import dyna
+from jaxgrid.planning import dyna, sweeping, trajectory
 from jaxgrid.planning.experiment import LEARNERS, run
 from jaxgrid.planning.result import PlanningResult
 from jaxgrid.planning.world import World
 
-__all__ = ["LEARNERS", "PlanningResult", "World", "dyna", "run"]
+__all__ = ["LEARNERS", "PlanningResult", "World", "dyna", "run", "sweeping", "trajectory"]
