@@ -120,6 +120,19 @@ def test_exact_figures_agree_with_the_book(gallery):
             assert v["supported"], v
 
 
+def test_the_gallery_page_shows_the_committed_full_run():
+    """The docs page's verdict and timing tables are those generated from the full run's
+    files committed beside it (so its numbers cannot drift from the data)."""
+    import tables
+
+    page = (BOOK.parents[1] / "docs" / "sutton-barto.md").read_text()
+    shown = page[page.index(tables.BEGIN):page.index(tables.END) + len(tables.END)]
+    assert shown == tables.tables(BOOK.parents[1] / "docs" / "sutton-barto")
+    verdicts = json.loads((BOOK.parents[1] / "docs" / "sutton-barto" /
+                           "verdicts.json").read_text())
+    assert {v["figure"] for v in verdicts} <= set(run_all.load())
+
+
 def test_bad_arguments_fail_before_running(capsys):
     with pytest.raises(SystemExit):
         run_all.main(["--figures", "4.3,9.9", "--out", "unused"])
