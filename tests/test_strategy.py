@@ -15,8 +15,8 @@ import pytest
 import jaxgrid
 from jaxgrid import host
 from jaxgrid.engine import lanes, strategy
-from jaxgrid.layout import tables
 from jaxgrid.envs import TabularMDP
+from jaxgrid.layout import tables
 from tests.bitwise import assert_bitwise
 
 
