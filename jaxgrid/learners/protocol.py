@@ -182,10 +182,10 @@ class Context:
     select_max: int = 64  # tables of at most this many entries are lane-minor (the Strategy)
     choices: Mapping[str, tuple[str, ...]] = dataclasses.field(default_factory=dict)
     # the options of each choice hyperparameter (Hyperparam.choices), by name
-    drawn: tuple[Array, Array] | None = None
-    # (t, word): the policy's word (rng.AGENT) of the current step t, drawn by the engine
-    # at the end of the step before; word(t, rng.AGENT) returns it (the same number) when
-    # t is that very traced value, and draws any other step's word as usual
+    policy_word: Array | None = None
+    # uint32 [B], set by the step loop in the context that act receives: the behaviour
+    # policy's word word(t, rng.AGENT) of the step t being acted on, drawn ahead by the loop
+    # (docs/guides/performance.md, "The policy's word, drawn ahead"); None elsewhere
 
     # --- tables ---------------------------------------------------------------------------
     @property
@@ -230,10 +230,16 @@ class Context:
     # --- random numbers ---------------------------------------------------------------
     def word(self, t: Array, stream: int | Array) -> Array:
         """uint32 ``[B]``: the lanes' random word of ``stream`` at step ``t`` (uint32,
-        ``[]`` or ``[B]``)."""
-        if (self.drawn is not None and t is self.drawn[0] and isinstance(stream, int)
-                and stream == rng.AGENT):
-            return self.drawn[1]  # the same word, drawn ahead (see the step loop)
+        ``[]`` or ``[B]``).
+
+        In the context ``act`` receives from the step loop, :attr:`policy_word` is set:
+        ``act`` acts at its own step ``t``, and ``word(t, rng.AGENT)`` (what
+        ``epsilon_greedy`` and ``softmax`` draw by default) returns that word, the same
+        number, without drawing it again. ``act`` therefore draws ``rng.AGENT`` only at
+        its step ``t``; every other stream, and every draw outside ``act``, is drawn.
+        """
+        if self.policy_word is not None and isinstance(stream, int) and stream == rng.AGENT:
+            return self.policy_word
         return rng.random_word(self.k0, self.k1, t, stream)
 
     def uniform(self, t: Array, stream: int | Array) -> Array:
