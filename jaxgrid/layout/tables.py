@@ -17,6 +17,8 @@ import jax.numpy as jnp
 from jax import lax
 from jax.experimental.layout import Layout, with_layout_constraint
 
+from jaxgrid.layout.fusion import barrier
+
 #: The largest table stored lane-minor ``[n, B]`` and accessed with selects over all
 #: entries (vectorised over lanes, no scatter), where the CPU is fast at that; larger
 #: ones are stored lane-first ``[B, n]`` (a lane's Q-row is contiguous) and use gathers
@@ -219,6 +221,20 @@ class Table:
         delta = with_layout_constraint(delta, _ENTRIES_MAJOR)
         tiled = jnp.tile(delta.T, (self.n // width, 1))  # entry i gets delta[i % width]
         return T + jnp.where(rows // width == s[None], tiled, additive_identity(T))  # see add()
+
+    def fence(self, x: Any, one: jax.Array) -> Any:
+        """``x`` (a pytree of per-lane arrays), materialised where :meth:`get` reads this
+        table with a gather, else ``x`` itself; the same values either way.
+
+        For indices computed from this table's entries (a draw scaled to a count read from
+        it, the entry that count picks): XLA:CPU compiles a fusion that contains a gather
+        into a loop over the lanes, one at a time, and pulls the index arithmetic into that
+        loop; a :func:`~jaxgrid.layout.fusion.barrier` keeps it vectorised. With selects
+        there is no such loop and the barrier would only cost (performance guide:
+        "Gathers and computed indices"). ``one`` is the runtime 1 of the barrier
+        (``ctx.one``).
+        """
+        return barrier(x, one) if self.gathers else x
 
     # --- single entries ---------------------------------------------------------------
     def get(self, T: jax.Array, idx: jax.Array) -> jax.Array:

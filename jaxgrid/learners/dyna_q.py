@@ -76,31 +76,35 @@ def remember(ctx: Context, m: State, tr: Transition) -> State:
                       n_a=n_a, m_r=m_r, m_next=m_next)
 
 
+def draw(u: Array, n: Array) -> Array:
+    """int32 ``[B]``: ``floor(u * n)``, a uniform index below the count ``n`` (0 where
+    ``n`` is 0), clamped to ``n - 1`` against rounding up."""
+    return jnp.minimum((u * n.astype(jnp.float32)).astype(jnp.int32), jnp.maximum(n - 1, 0))
+
+
+def modelled_pair(ctx: Context, m: State, t: Array, j: Array) -> Array:
+    """int32 ``[B]``: the entry ``s * A + a`` of the j-th planning update of step ``t``: a
+    state ``s`` drawn uniformly from those observed (stream ``2j``), an action ``a`` drawn
+    uniformly from those taken in ``s`` (stream ``2j + 1``)."""
+    qt, st, A = ctx.q_table, ctx.state_table, ctx.n_actions
+    stream = ctx.learner_stream + 2 * j.astype(jnp.uint32)
+    # drawn and scaled before the look-ups, which they would otherwise be fused into
+    # (performance guide: "Gathers and computed indices")
+    k_s, u_a = ctx.barrier((draw(ctx.uniform(t, stream), m.n_s), ctx.uniform(t, stream + 1)))
+    s = st.get(m.obs_s, k_s)
+    s, n_a = st.fence((s, st.get(m.n_a, s)), ctx.one)
+    k_a = st.fence(draw(u_a, n_a), ctx.one)
+    return ctx.barrier(s * A + qt.get(m.obs_a, s * A + k_a))
+
+
 def plan(ctx: Context, m: State, tr: Transition) -> Array:
     """``planning_steps`` Q-learning updates of every learning lane, from the model."""
-    qt, st, A = ctx.q_table, ctx.state_table, ctx.n_actions
+    qt, A = ctx.q_table, ctx.n_actions
     n_plan = jnp.where(tr.learn, ctx.hp["planning_steps"], 0)
-
-    def draw(u, n):
-        return jnp.minimum((u * n.astype(jnp.float32)).astype(jnp.int32), jnp.maximum(n - 1, 0))
 
     def body(pc):
         j, q = pc
-        stream = ctx.learner_stream + 2 * j.astype(jnp.uint32)
-        # the draws before the look-ups: fused with a gather they would run one lane at a
-        # time (jaxgrid.layout.fusion.reads_tables, Table.gathers); the action's draw
-        # scaled to the state's count too where that count is gathered (10^4 seeds, Intel
-        # Xeon limited to AVX2, lane-first: 1.34x; with selects the barriers cost 0.91x)
-        k_s, u_a = ctx.barrier((draw(ctx.uniform(tr.t, stream), m.n_s),
-                                ctx.uniform(tr.t, stream + 1)))
-        s_p = st.get(m.obs_s, k_s)
-        n_a = st.get(m.n_a, s_p)
-        if st.gathers:
-            s_p, n_a = ctx.barrier((s_p, n_a))
-            k_a = ctx.barrier(draw(u_a, n_a))
-        else:
-            k_a = draw(u_a, n_a)
-        idx = ctx.barrier(s_p * A + qt.get(m.obs_a, s_p * A + k_a))
+        idx = modelled_pair(ctx, m, tr.t, j)
         nxt = qt.get(m.m_next, idx)
         discount = ctx.hp["gamma"] * (1.0 - (nxt & 1).astype(jnp.float32))
         target = td.q_learning_target(qt.get(m.m_r, idx), discount, qt.row(q, nxt >> 1, A))
