@@ -53,3 +53,22 @@ def test_every_access_matches_numpy(n, select_max):
     np.testing.assert_array_equal(t.to_lane_first(t.scale(T, dj)), x * d[:, None])
     np.testing.assert_array_equal(
         t.to_lane_first(t.select(jnp.asarray(mask), T, 0.0)), np.where(mask[:, None], x, 0.0))
+
+
+@pytest.mark.parametrize(("n", "select_max"), [(8, 64), (64, 64), (64, 0)])
+def test_fence_is_a_barrier_exactly_where_get_gathers(n, select_max):
+    """``fence`` is an identity on the values, and a barrier (a ``cond`` in the program)
+    only for a table that :meth:`Table.get` reads with a gather: lane-first, or lane-minor
+    beyond ``TAKE_SELECT_MAX_ENTRIES`` entries."""
+    import jax
+
+    t = Table(n, B, select_max)
+    assert t.gathers == (t.lane_first or n > tables.TAKE_SELECT_MAX_ENTRIES)
+    k = jnp.arange(B, dtype=jnp.int32) % n
+    u = jnp.linspace(0.0, 1.0, B, dtype=jnp.float32)
+    one = jnp.int32(1)
+    fenced = t.fence((k, u), one)
+    np.testing.assert_array_equal(fenced[0], k)
+    np.testing.assert_array_equal(fenced[1], u)
+    prims = {e.primitive.name for e in jax.make_jaxpr(lambda x: t.fence(x, one))((k, u)).eqns}
+    assert ("cond" in prims) == t.gathers, prims
