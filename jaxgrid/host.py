@@ -305,8 +305,8 @@ def enable_compilation_cache(
     """Keep compiled XLA programs on disk, so a rerun skips most compilation.
 
     Every distinct shape of a training loop takes one to three seconds to compile on a
-    CPU; with the cache, a rerun of the same experiment loads them instead (the learner
-    landscape: about 25 s warm instead of 39-52 s cold on 2 cores). The cache is JAX's own
+    CPU; with the cache, a rerun of the same experiment loads them instead (performance
+    guide, "Appendix: measurements"). The cache is JAX's own
     persistent compilation cache, keyed by program, jax version and XLA flags.
 
     ``path`` defaults to ``$JAXGRID_CACHE_DIR``, else ``$XDG_CACHE_HOME/jaxgrid/xla``, else

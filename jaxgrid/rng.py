@@ -11,12 +11,10 @@ comparisons between settings are paired by seed.
 One Threefry block gives two 32-bit words, ``x0`` and ``x1``; a single draw takes
 ``x0`` (:func:`random_word`). The environment's uniforms are taken two per block
 (:func:`env_uniforms`), because the block is the cost: 20 rounds on 8 lanes per AVX2
-instruction, two fifths of the stochastic grid's step, which runs 1.09x faster with its two
-slip uniforms from one block (AMD EPYC). Taking the policy's second number (below) or
-Dyna-Q's two planning draws from one block instead measured no faster there (Dyna-Q again
-0.97-0.98x on an Intel Xeon, with AVX-512 and limited to AVX2, after its draws were
-vectorised), so those keep a stream each. Streams, numbered here once for every loop and
-learner:
+instruction, a large part of the stochastic grid's step. Taking the policy's second number
+(below) or Dyna-Q's two planning draws from one block instead measured no faster, so those
+keep a stream each (performance guide, "Appendix: measurements"). Streams, numbered here
+once for every loop and learner:
 
 * ``AGENT`` (0): the behaviour policy; epsilon-greedy takes the epsilon coin from bits
   31..8 and the random action from bits 7..0 (when the number of actions divides 256),
@@ -38,10 +36,9 @@ learner:
 2011), bit-identical to :func:`jax.extend.random.threefry_2x32` (tested). It is
 written here as plain unrolled ``uint32`` arithmetic because that lowers to a single
 vectorised loop fusion on CPU, whereas the library primitive lowers to a rolled loop
-that cannot fuse with the training step. It is not what bounds the loop: with the block
-replaced by a four-multiplication hash (other numbers; an upper bound of any cheaper
-generator), the step loops ran 0.99-1.24x as fast on a first-generation AMD EPYC (the
-stochastic grid, two blocks per step, 1.21-1.85x): not enough to reach the Numba loop there.
+that cannot fuse with the training step. It is not what bounds the loop: a cheaper
+generator (measured as an upper bound, with other numbers) would gain little (performance
+guide, "Appendix: measurements").
 """
 
 from __future__ import annotations

@@ -30,11 +30,10 @@ try:  # NumPy >= 2
 except ImportError:  # pragma: no cover - NumPy 1.x
     from numpy.core import multiarray as _np_multiarray
 
-#: Lanes per block. Each block's step loop compiles to one hoisted XLA:CPU kernel (see
-#: ``jaxgrid.host.XLA_OPTIONS``), whose cost per step is about a fixed 50-100 ns plus a
-#: few ns per lane; 64 lanes keep a 4x4 grid's Q-tables (16 KiB) in L1. Measured against
-#: the Numba loop, 10^4 seeds: 32 lanes 0.4-0.8x, 64 lanes 1.0-1.3x, 128 lanes 0.55-0.85x
-#: (Dyna-Q and the 4x4 grid).
+#: Lanes per block. Each block's step loop compiles to one XLA:CPU kernel (see
+#: ``jaxgrid.host.XLA_OPTIONS``), whose cost per step is a fixed part plus a little per
+#: lane; 64 lanes keep a 4x4 grid's Q-tables (16 KiB) in L1 (performance guide: "Lanes
+#: per block").
 LANES_PER_BLOCK = 64
 
 
@@ -174,7 +173,7 @@ def visit_bits(s: jax.Array, n_states: int, seen: jax.Array | None = None) -> ja
 
     One comparison of the words' index with ``s // 32``: built as a stack of one select per
     word, the words were a concatenation, which XLA:CPU computes element by element with a
-    choice among its operands (the 32x32 grid 1.2x faster this way; AMD EPYC)."""
+    choice among its operands (performance guide, "Appendix: measurements")."""
     bit = jnp.left_shift(jnp.uint32(1), (s & 31).astype(jnp.uint32))
     if seen is not None:
         bit = jnp.where(seen, bit, jnp.uint32(0))
@@ -189,8 +188,8 @@ def count_visited(visited: jax.Array) -> jax.Array:
 
 def component_major(params: Any) -> Any:
     """Vector-valued env params ``[B, k]`` (the wind) kept ``[k, B]`` for the loop, so
-    that reading component j is a contiguous load, not a strided one (windy grid: 1.26x
-    the Numba loop instead of 0.93x); ``from_component_major`` gives the env its view."""
+    that reading component j is a contiguous load, not a strided one (performance guide,
+    "Appendix: measurements"); ``from_component_major`` gives the env its view."""
     return jax.tree.map(lambda v: lax.optimization_barrier(v.T) if v.ndim == 2 else v, params)
 
 
@@ -280,10 +279,10 @@ def host_empty(shape: tuple[int, ...], dtype: Any) -> np.ndarray:
     """``np.empty`` without NumPy's transparent-huge-page advice for this allocation.
 
     NumPy advises the kernel to back large arrays with huge pages. Where the kernel then
-    compacts memory synchronously at each fault and gets none (THP ``defrag=madvise`` on
-    the development VMs), first touch of fresh memory is 5x slower: 400 MB filled in
-    0.93 s with the advice, 0.18 s without. Result arrays are written once, front to
-    back, so they gain little from huge pages anyway.
+    compacts memory synchronously at each fault and gets none (THP ``defrag=madvise``),
+    first touch of fresh memory is several times slower (performance guide, "Appendix:
+    measurements"). Result arrays are written once, front to back, so they gain little
+    from huge pages anyway.
     """
     toggle = getattr(_np_multiarray, "_set_madvise_hugepage", None)
     if toggle is None:

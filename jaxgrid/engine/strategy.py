@@ -2,14 +2,13 @@
 
 A :class:`Strategy` is part of a compiled loop's static structure. Every strategy gives
 bitwise the same numbers (tested): it changes only how fast they come. Which is fastest
-depends on the CPU, not on the numbers, and was measured to differ by 2x:
+depends on the CPU, not on the numbers (performance guide: "Table layouts"; by 2x, in
+either direction, on the CPUs measured):
 
 * tables of at most 64 entries (the 4x4 grid's Q-table) stored lane-minor ``[n, B]`` and
-  accessed with selects over all entries: 1.27x the Numba loop on an Intel Xeon with
-  AVX-512, but 0.30x on an AMD EPYC with AVX2 only, where the selects compile to masked
-  moves (``vpmaskmovd``), which that CPU executes slowly;
-* every table lane-first ``[B, n]`` with gathers and scatters: 2.2x faster than the
-  selects on that AMD EPYC (4x4 grid, Q-learning, 10^4 seeds, same run).
+  accessed with selects over all entries: fast with AVX-512, slow where the selects
+  compile to masked moves (``vpmaskmovd``) that the CPU executes slowly (AMD, AVX2);
+* every table lane-first ``[B, n]`` with gathers and scatters.
 
 The default (``JAXGRID_AUTOTUNE=0``) follows the ISA: selects with AVX-512, lane-first
 otherwise. By default (``JAXGRID_AUTOTUNE=1``) the first call of a large configuration
@@ -24,8 +23,8 @@ beside it, keyed by CPU model and ISA, jaxlib version, ``XLA_FLAGS``, device cou
 configuration's shape. :func:`jaxgrid.host.describe` lists the choices.
 
 Lanes per block are not tuned: they set the padding unit of every call (and of the
-shares across processes), and 32, 64, 128 and 256 lanes measured within noise of each
-other on the AMD EPYC (64 is the fastest on the Intel Xeon).
+shares across processes), and other counts gained nothing measurable (performance guide:
+"Lanes per block").
 """
 
 from __future__ import annotations
@@ -68,10 +67,9 @@ MARGIN = 1.05
 #: Timed runs stop after this many seconds in all (at least one run of each candidate),
 #: or after :data:`ROUNDS` runs of each.
 TIME_BUDGET = 3.0
-#: Alternating runs of each candidate at most. A block's run takes 10-20 ms on the 4x4
-#: grid; with 5 runs and their median, Double Q-learning chose selects in 1 of 3
-#: processes on an AMD EPYC (lane-first measured 14.5 ms there, 11.1 ms in the others),
-#: which run it 1.19x slower (10^4 seeds).
+#: Alternating runs of each candidate at most: a block's run is short (milliseconds on
+#: the 4x4 grid), and the median of fewer runs chose the slower candidate in some
+#: processes (performance guide, "Appendix: measurements").
 ROUNDS = 15
 CACHE_FILE = "jaxgrid-autotune.json"
 

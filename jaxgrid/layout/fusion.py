@@ -2,28 +2,25 @@
 
 Why :func:`barrier`: XLA's CPU fusion happily duplicates cheap elementwise producers into
 every consumer. Without a boundary, the random-number and environment chain of a step is
-recomputed once per Q-table entry (64 times on the 4x4 grid, 10x slower). A conditional
-with a runtime predicate is a boundary fusion cannot cross (``optimization_barrier`` is
-no substitute: measured 0.07x).
+recomputed once per Q-table entry (64 times on the 4x4 grid). A conditional with a
+runtime predicate is a boundary fusion cannot cross (``optimization_barrier`` is no
+substitute). Performance guide: "Fusion barriers".
 
 Why :func:`reads_tables`: XLA:CPU compiles a fusion that contains a gather into a scalar
 loop over its elements. An environment that reads its dynamics from tables
 (:class:`~jaxgrid.envs.TabularMDP`, everything from ``from_gymnasium``) would then pull
 the policy and its Threefry rounds, fused with its look-ups, into one lane at a time; the
-loops put a barrier between the policy and such an environment's step. Measured on an
-AMD EPYC (Zen 3, AVX2), Q-learning, 10^4 seeds, same run: Taxi 1.47x, FrozenLake 8x8
-1.78x, CliffWalking 1.53x faster with it; the built-in grids, computed arithmetically,
-0.87-1.10x, so they go without.
+loops put a barrier between the policy and such an environment's step. The built-in
+grids, computed arithmetically, go without (performance guide: "Fusion barriers").
 
 Why :class:`RowStore`: a learner works on rows ``[B, A]`` (actions last, as
 :mod:`jaxgrid.learners.td` takes them), but an array the engine materialises (the
 learner's state between steps, what ``act`` and ``evaluate`` hand on, ``ctx.barrier``)
 is best stored actions-first ``[A, B]``, where each action's values of a block's lanes
-are contiguous and the next phase reads them vectorised over lanes. Carried as ``[B, A]``
-they are read at a stride of ``A``: Q-learning on the 4x4 grid 15-20% slower (AMD EPYC,
-Zen 3). Only the storage is turned: the transposes become index arithmetic inside the
-fusions next to them (Q-learning and double Q-learning compiled this way run at 1.01x
-the speed of the same learners written actions-first, same process, same CPU).
+are contiguous and the next phase reads them vectorised over lanes; carried as ``[B, A]``
+they are read at a stride of ``A``. Only the storage is turned: the transposes become
+index arithmetic inside the fusions next to them (performance guide: "Rows
+actions-first").
 """
 
 from __future__ import annotations
@@ -80,8 +77,8 @@ class RowStore:
     transposes free by giving the carry the lane-strided layout instead
     (``tests/engine/test_fusion.py`` checks the carry). Across a :meth:`barrier` the
     layout stays XLA's choice: a row gathered from a lane-first table crosses it as
-    gathered (forcing the row-major layout there cost Q-learning 8% on the 4x4 grid,
-    AMD EPYC, Zen 3).
+    gathered (forcing the row-major layout there was slower; performance guide, "Rows
+    actions-first").
     """
 
     B: int  # lanes of a block

@@ -22,27 +22,25 @@ from jaxgrid.layout.fusion import barrier
 #: The largest table stored lane-minor ``[n, B]`` and accessed with selects over all
 #: entries (vectorised over lanes, no scatter), where the CPU is fast at that; larger
 #: ones are stored lane-first ``[B, n]`` (a lane's Q-row is contiguous) and use gathers
-#: and per-lane updates, whose cost does not grow with the table (windy grid, 280 entries:
-#: 1.26x Numba lane-first vs 1.09x lane-minor, Intel AVX-512). Which of the two a run
-#: uses for its small tables is its :class:`jaxgrid.engine.strategy.Strategy`.
+#: and per-lane updates, whose cost does not grow with the table. Which of the two a run
+#: uses for its small tables is its :class:`jaxgrid.engine.strategy.Strategy`
+#: (performance guide: "Table layouts").
 SELECT_MAX_ENTRIES = 64
 #: Lane-first updates are loops over the block's lanes of ``dynamic_update_slice`` s,
 #: unrolled by this much, rather than XLA's scatter (which XLA:CPU expands into a loop that
-#: keeps its counter and indices in memory): Q-learning, 10^4 seeds, AMD EPYC (Zen 3),
-#: same run, 1.16x on Taxi and CliffWalking, 1.23x on the 4x4 grid stored lane-first.
-#: Unrolled fully (64) they ran 1.04x faster again but compiled Dyna-Q in 9.0 s, not 2.8 s.
+#: keeps its counter and indices in memory); unrolled further they ran a little faster
+#: but compiled much longer (performance guide: "Table layouts").
 UPDATE_UNROLL = 8
 #: Single entries of lane-minor tables larger than this are gathered (one load per lane)
-#: rather than selected (one select per entry): Dyna-Q's model look-ups, 1.0x vs 0.24x.
+#: rather than selected (one select per entry, which grows with the table).
 TAKE_SELECT_MAX_ENTRIES = 16
 
 #: A lane-first table whose lanes are a multiple of this many entries apart (8 cache lines
 #: of float32) gets :data:`PAD_ENTRIES` more per lane. Otherwise the same entry of every
 #: lane falls in at most 8 of the L1 cache's 64 sets, 8 or more lanes per 8-way set, and
-#: reading it for the whole block (as the start state's row is read at every step) missed
-#: the cache: with the padding, 16x16 grid 1.9x, 32x32 1.7x, 8x8 1.26x and FrozenLake 8x8
-#: 1.14x faster (AMD EPYC); tables of other sizes gain nothing (Taxi's 3000 entries ran
-#: 0.97x padded), so they are left as they are.
+#: reading it for the whole block (as the start state's row is read at every step) misses
+#: the cache; tables of other sizes gain nothing from padding, so they are left as they
+#: are (performance guide: "Cache sets").
 PAD_EVERY_ENTRIES = 128
 PAD_ENTRIES = 16
 
@@ -108,10 +106,9 @@ class Table:
     def _entry(self, idx: jax.Array) -> jax.Array:
         """``idx`` as the unsigned index of a single entry, masked to the bits of ``n - 1``:
         a no-op for the entries of a table, but it tells the compiler the index is not
-        negative, so a gather's clamp of every lane's index loses its lower half (Dyna-Q's
-        model look-ups, 10^4 seeds, Intel Xeon limited to AVX2: 1.06-1.12x; neutral with
-        AVX-512 and on the other rows). Masking row and update starts the same way ran the
-        4x4 grid 0.78x, so they are left alone."""
+        negative, so a gather's clamp of every lane's index loses its lower half. Row and
+        update starts are left alone: masked the same way they ran slower (performance
+        guide, "Appendix: measurements")."""
         return idx.astype(jnp.uint32) & jnp.uint32((1 << (self.n - 1).bit_length()) - 1)
 
     def _lanes(self) -> jax.Array:
@@ -184,8 +181,8 @@ class Table:
             ``[B, width]``: lane ``l``'s row in ``out[l]``.
         """
         if self.lane_first:
-            # one gather of B rows; one gather per entry ([B] each, so that the rows need no
-            # transpose where the engine keeps them) ran 0.72-0.87x (AMD EPYC, Zen 3)
+            # one gather of B rows: one gather per entry ([B] each, so that the rows need no
+            # transpose where the engine keeps them) was slower (guide: "Table layouts")
             base = (s * width).astype(jnp.uint32)
             return jax.vmap(lambda t, b: lax.dynamic_slice(t, (b,), (width,)))(T, base)
         n_rows = self.n // width
@@ -217,7 +214,7 @@ class Table:
             return self._update_lanes(T, s * width, width, lambda l, old: old + delta[l][None])
         rows = jnp.arange(self.n, dtype=jnp.int32)[:, None]
         # laid out as the table is: left to XLA, the softmax learners' gradient rows were
-        # computed lane-strided (actor-critic 1.14x, REINFORCE 1.7x with it; AMD EPYC)
+        # computed lane-strided (performance guide: "Rows actions-first")
         delta = with_layout_constraint(delta, _ENTRIES_MAJOR)
         tiled = jnp.tile(delta.T, (self.n // width, 1))  # entry i gets delta[i % width]
         return T + jnp.where(rows // width == s[None], tiled, additive_identity(T))  # see add()
@@ -261,8 +258,8 @@ class Table:
             return self._update_lanes(T, idx, 1, lambda l, old: old + delta[l])
         # T + (delta or -0.0), not where(hit, T + delta, T): the same bits (x + -0.0 is x
         # for every x, -0.0 included), but a select between a new value and the table
-        # itself compiles to masked stores, which AMD Zen CPUs execute slowly: 4x4 grid
-        # 2.1x faster on an AMD EPYC (AVX2), the same on Intel.
+        # itself compiles to masked stores, which AMD Zen CPUs execute slowly (performance
+        # guide: "Table layouts").
         rows = jnp.arange(self.n, dtype=jnp.int32)[:, None]
         return T + jnp.where(rows == idx[None], delta[None], additive_identity(T))
 

@@ -57,8 +57,8 @@ def remember(ctx: Context, m: State, tr: Transition) -> State:
 
     Block-wide conditionals skip the masked writes (a pass over each whole table) when no
     lane discovers a state or pair, and when no lane's transition differs from its model
-    entry: most steps, once a deterministic grid is explored (Dyna-Q, 10^4 seeds: 0.9-1.0x
-    -> 1.2-1.3x the Numba loop).
+    entry: most steps, once a deterministic grid is explored (performance guide,
+    "Appendix: measurements").
     """
     qt, st, A = ctx.q_table, ctx.state_table, ctx.n_actions
     idx, nxt = tr.s * A + tr.a, tr.s2 * 2 + tr.terminated.astype(jnp.int32)
