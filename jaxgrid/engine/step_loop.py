@@ -209,9 +209,9 @@ def run_block(spec: StepSpec, x: LaneInputs, eps_table: Array, max_steps, one) -
     """Train every lane of one block to completion; arrays have a lane axis of size B.
 
     Two nested loops: :func:`run_until_flush` steps every lane until some lane has filled
-    its ``RECORD_SLOTS`` episode records (or every lane is done); the outer loop
-    :func:`preload` s the next episodes' epsilons and starts before it and :func:`flush`
-    es the records into the ``[B, E]`` record arrays after it.
+    its ``RECORD_SLOTS`` episode records (or every lane is done); around it, the outer
+    loop preloads the next episodes' epsilons and starts (:func:`preload`) and flushes
+    the records into the ``[B, E]`` record arrays (:func:`flush`).
     """
     E, K, B = spec.n_episodes, RECORD_SLOTS, x.k0.shape[0]
     slots = jnp.arange(K, dtype=jnp.int32)[:, None]
@@ -252,16 +252,17 @@ def step(b: Block, c: Carry) -> Carry:
 def act(b: Block, c: Carry, st: Any, eps: Array, p: Any) -> tuple:
     """The policy, then the environment's step: ``(a, explore, event, s', extra)``."""
     ctx = dataclasses.replace(b.ctx, policy_word=c.word)  # drawn ahead (see record)
-    act = b.learner.act(ctx, st, c.s, c.t, eps)
+    action = b.learner.act(ctx, st, c.s, c.t, eps)
     u = rng.env_uniforms(ctx.k0, ctx.k1, c.t, b.env.n_uniforms)
-    if b.env_gathers:  # a gather would pull the policy into its per-lane loop
-        act, u = b.rows.barrier((act, u), b.one)
-    s2, event = b.env.transition(c.s, act.a, u, p)
+    # barriers (performance guide: "Fusion barriers"): before an environment that reads
+    # tables, whose gathers would pull the policy into a per-lane loop; after the step,
+    # else XLA recomputes its random numbers and environment in every table entry's update
+    if b.env_gathers:
+        action, u = b.rows.barrier((action, u), b.one)
+    s2, event = b.env.transition(c.s, action.a, u, p)
     packing = Packing.of(b.env)
-    # the barrier after act: else XLA recomputes the step's random numbers and the
-    # environment in the update of every table entry (performance guide: "Fusion barriers")
-    packed, extra = b.rows.barrier((packing.pack(act.a, act.explore, event, s2), act.extra),
-                                   b.one)
+    packed, extra = b.rows.barrier(
+        (packing.pack(action.a, action.explore, event, s2), action.extra), b.one)
     a, explore, event, s2 = packing.unpack(packed)
     return a, explore, event, s2, extra
 
