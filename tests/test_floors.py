@@ -357,7 +357,6 @@ MAX_MODULE_LINES = 500
 MAX_FUNCTION_LINES = 80
 #: Functions allowed to be longer, each with its reason.
 KNOWN_LONG: dict[str, str] = {
-    "jaxgrid.engine.step_loop.run_block": "the step loop before its split into phases",
 }
 
 
