@@ -27,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from jaxgrid import solvers
 from jaxgrid.envs.base import STEPS
 from jaxgrid.envs.maze import BLOCKING_MAZE, SHORTCUT_MAZE, Maze, MazeParams
 from jaxgrid.validation import check_finite_scalar, check_int
@@ -177,8 +178,6 @@ class World:
     def optimal_values(self, gamma: float = 0.95) -> np.ndarray:
         """``V*`` float64 ``[phase, S]`` of each map, by value iteration on the maze's
         exact model (wall and goal cells are terminal there, value 0)."""
-        from jaxgrid import solvers
-
         params = MazeParams(goal_reward=np.float32(self.goal_reward),
                             step_reward=np.float32(self.step_reward),
                             cliff_reward=np.float32(self.cliff_reward))
