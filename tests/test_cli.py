@@ -39,6 +39,10 @@ def _help(argv: list[str], capsys) -> str:
 # --- entry points ---------------------------------------------------------------------------
 def test_python_m_jaxgrid_is_the_command(capsys, monkeypatch):
     monkeypatch.setenv("COLUMNS", "100")  # argparse wraps the help at the terminal's width
+    # the fresh process knows the built-in learners only; learners that other tests of this
+    # worker registered would add their hyperparameters' flags to this one's help
+    for name in [n for n in learners.REGISTRY if n not in learners.BUILTINS]:
+        monkeypatch.delitem(learners.REGISTRY, name)
     in_process = _help(["sweep", "--help"], capsys)
     env = {**os.environ, "COLUMNS": "100", "PYTHONPATH": str(ROOT)}
     proc = subprocess.run([sys.executable, "-m", "jaxgrid", "sweep", "--help"], cwd=ROOT,

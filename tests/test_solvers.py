@@ -624,8 +624,13 @@ def test_value_iteration_is_the_linear_solve_of_the_optimal_policy(env):
 def _built_in_models():
     """Every registered environment with its default construction and parameters, and the
     variants whose ties differ: slippery FrozenLake 8x8 and its other slip rates, slippery
-    CliffWalking, the perpendicular slip of the stochastic grid."""
-    models = {name: jaxgrid_envs.make(name).model() for name in jaxgrid_envs.REGISTRY}
+    CliffWalking, the perpendicular slip of the stochastic grid. ``maze`` needs its map: the
+    book's mazes (``dyna_maze``, ``blocking_maze``, ``shortcut_maze``) stand for it, and the
+    blocking and shortcut mazes' other phase is added."""
+    models = {name: jaxgrid_envs.make(name).model() for name in jaxgrid_envs.REGISTRY
+              if name != "maze"}
+    models["blocking_maze-after"] = jaxgrid_envs.make("blocking_maze", phase="after").model()
+    models["shortcut_maze-after"] = jaxgrid_envs.make("shortcut_maze", phase="after").model()
     fl8 = jaxgrid_envs.FrozenLake(map_name="8x8")
     models["frozenlake-8x8"] = fl8.model()
     models["frozenlake-8x8-0.8"] = fl8.model(fl8.make_params(success_rate=0.8))
