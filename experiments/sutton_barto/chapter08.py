@@ -87,9 +87,84 @@ def figure_8_2(size: B.Size) -> B.Figure:
                     units=len(PLANNING) * more * EPISODES)
 
 
+# %% [markdown]
+# ## Figures 8.4 and 8.5: the blocking and shortcut mazes
+#
+# Dyna-Q against Dyna-Q+ in continuing time (`jaxgrid.planning`): the wall changes exactly
+# after time step 1000 of 3000 (8.4, n = 10, kappa = 1e-4) or 3000 of 6000 (8.5, n = 50,
+# kappa = 1e-3), not at the end of the episode running then; alpha = 1.0, epsilon = 0.1,
+# gamma = 0.95; the kappa sqrt(tau) bonus in planning only; actions never tried from a
+# state enter Dyna-Q+'s model as leading back to it with reward 0, last tried at time 1
+# (the book's footnote). The cumulative reward at step t counts the rewards received up to
+# t. The book does not give its run count; the reference code averages 10 runs; here 10
+# and 100.
+
+# %%
+from jaxgrid import planning  # noqa: E402
+
+CHANGING = {"8.4": ("blocking", 3000, 1000, 10, 1e-4), "8.5": ("shortcut", 6000, 3000, 50, 1e-3)}
+
+
+def changing_maze(fid: str, size: B.Size) -> B.Figure:
+    kind, n_steps, switch, n, kappa = CHANGING[fid]
+    book, more = size.runs(10, quick=4), size.runs(100, quick=16)
+    world = getattr(planning.World, kind)(switch_at=switch)
+    common = dict(n_steps=n_steps, n=n, alpha=1.0, epsilon=0.1, gamma=0.95, n_runs=more,
+                  seed=84 if fid == "8.4" else 85)
+    res = {"dyna_q": planning.run("dyna_q", world, **common),
+           "dyna_q_plus": planning.run("dyna_q_plus", world, kappa=kappa, **common)}
+    curves = B.Curves(fid)
+    steps = list(range(1, n_steps + 1))
+    for method, r in res.items():
+        cum = r.cum_reward.reshape(more, -1)
+        curves.runs("cumulative_reward", B.series_label(method=method), steps, cum[:book])
+        curves.runs("cumulative_reward", B.series_label(method=method, runs=more), steps, cum)
+    from scipy import stats as sst
+
+    end = {m: r.at(n_steps).reshape(-1) for m, r in res.items()}
+    after = {m: (r.at(n_steps) - r.at(switch)).reshape(-1) for m, r in res.items()}
+    p = sst.ttest_rel(end["dyna_q_plus"], end["dyna_q"], alternative="greater").pvalue
+    verdicts = [
+        B.verdict(f"Dyna-Q+ ends with more reward than Dyna-Q ({n_steps} steps; paired by "
+                  "run)", end["dyna_q_plus"].mean() > end["dyna_q"].mean() and p < 0.05,
+                  f"{end['dyna_q_plus'].mean():.1f} against {end['dyna_q'].mean():.1f}",
+                  p=float(p)),
+        B.verdict(f"after the change (steps {switch + 1}-{n_steps}) Dyna-Q+ collects more "
+                  "reward than Dyna-Q (it finds the new path sooner)",
+                  after["dyna_q_plus"].mean() > after["dyna_q"].mean(),
+                  f"{after['dyna_q_plus'].mean():.1f} against {after['dyna_q'].mean():.1f}"),
+    ]
+    fig, ax = plt.subplots(figsize=(6.5, 4.5), constrained_layout=True)
+    for method in res:
+        series = B.series_label(method=method, runs=more)
+        sel = [r for r in curves.rows if r[2] == series]
+        x = [float(r[3]) for r in sel]
+        line, = ax.plot(x, [r[4] for r in sel], label=method)
+        ax.fill_between(x, [r[5] for r in sel], [r[6] for r in sel], alpha=0.25,
+                        color=line.get_color())
+    ax.axvline(switch, color="0.6", lw=0.8)
+    ax.set_xlabel("Time steps")
+    ax.set_ylabel("Cumulative reward")
+    ax.legend()
+    ax.set_title(f"Figure {fid}: the {kind} maze ({more} runs; 95% CI bands)")
+    return B.Figure(curves, verdicts, fig, runs=more, steps=2 * more * n_steps,
+                    units=2 * more * n_steps / 1000)
+
+
+@B.figure("8.4", 8, "blocking maze: Dyna-Q against Dyna-Q+", book_runs=10)
+def figure_8_4(size: B.Size) -> B.Figure:
+    return changing_maze("8.4", size)
+
+
+@B.figure("8.5", 8, "shortcut maze: Dyna-Q against Dyna-Q+", book_runs=10)
+def figure_8_5(size: B.Size) -> B.Figure:
+    return changing_maze("8.5", size)
+
+
 # %% tags=["parameters"]
 QUICK = False
 
 # %%
 if __name__ == "__main__":
-    B.run(B.REGISTRY["8.2"], B.Size(quick=QUICK), None)
+    for fid in ("8.2", "8.4", "8.5"):
+        B.run(B.REGISTRY[fid], B.Size(quick=QUICK), None)
