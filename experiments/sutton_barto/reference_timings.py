@@ -115,13 +115,17 @@ def main(argv: list[str] | None = None) -> list[dict]:
     return rows
 
 
+def _ratio(x: float) -> str:
+    return f"{x:,.0f}x" if x >= 10 else f"{x:.2g}x"
+
+
 def markdown(rows: list[dict]) -> str:
     lines = ["| figure | book's runs | reference code: timed | its time | jaxgrid: runs | "
              "its time | per unit |", "| --- | ---: | --- | ---: | ---: | ---: | ---: |"]
     for r in rows:
         lines.append(f"| {r['figure']} | {r['book_runs']:,} | {r['reference_settings']} | "
                      f"{r['reference_s']:.1f} s | {r['jaxgrid_runs']:,} | {r['jaxgrid_s']:.1f} s "
-                     f"| {r['ratio_per_unit']:,.0f}x |")
+                     f"| {_ratio(r['ratio_per_unit'])} |")
     return "\n".join(lines) + "\n"
 
 

@@ -45,9 +45,16 @@ def tables(folder: Path) -> str:
     verdicts = json.loads((folder / "verdicts.json").read_text())
     timings = json.loads((folder / "timings.json").read_text())
     n_ok = sum(v["supported"] for v in verdicts)
-    return "\n".join([BEGIN, "", f"{n_ok} of {len(verdicts)} verdicts SUPPORTED.", "",
-                      verdict_table(verdicts), "", "Timings:", "", timing_table(timings), "",
-                      END])
+    parts = [BEGIN, "", f"{n_ok} of {len(verdicts)} verdicts SUPPORTED.", "",
+             verdict_table(verdicts), "", "Timings:", "", timing_table(timings), ""]
+    if (folder / "reference.json").exists():  # reference_timings.py's comparison
+        from reference_timings import markdown
+
+        rows = json.loads((folder / "reference.json").read_text())
+        parts += ["Against the reference code, same machine (`reference_timings.py`; a unit is "
+                  "an episode of one setting, or one exact solve; jaxgrid's time includes "
+                  "its compilation):", "", markdown(rows).rstrip("\n"), ""]
+    return "\n".join([*parts, END])
 
 
 def write_into(page: Path, text: str) -> None:
