@@ -120,6 +120,17 @@ class Curves:
         v = float(value)
         self.rows.append((self.figure, measure, series, x_text(x), v, v, v, n))
 
+    def band(self, ax: Any, measure: str, series: str, *style: str, alpha: float = 0.2,
+             **plot: Any) -> Any:
+        """Draw one curve on ``ax``, its mean as a line and its 95% interval as a band of
+        the line's color; returns the line."""
+        sel = [r for r in self.rows if r[1] == measure and r[2] == series]
+        x = [float(r[3]) for r in sel]
+        line, = ax.plot(x, [r[4] for r in sel], *style, **plot)
+        ax.fill_between(x, [r[5] for r in sel], [r[6] for r in sel], alpha=alpha,
+                        color=line.get_color(), lw=0)
+        return line
+
     def lookup(self, measure: str, series: str) -> tuple[np.ndarray, np.ndarray]:
         """``(x, mean)`` of one curve, for verdicts and plots."""
         sel = [r for r in self.rows if r[1] == measure and r[2] == series]

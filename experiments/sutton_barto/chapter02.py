@@ -46,11 +46,7 @@ def add_curves(curves: B.Curves, res, series: list[str], quantities=("reward", "
 
 def plot_steps(curves: B.Curves, measure: str, series: list[str], ax, labels=None) -> None:
     for j, s in enumerate(series):
-        sel = [r for r in curves.rows if r[1] == measure and r[2] == s]
-        x = [float(r[3]) for r in sel]
-        line, = ax.plot(x, [r[4] for r in sel], lw=1, label=labels[j] if labels else s)
-        ax.fill_between(x, [r[5] for r in sel], [r[6] for r in sel], alpha=0.2,
-                        color=line.get_color(), lw=0)
+        curves.band(ax, measure, s, lw=1, label=labels[j] if labels else s)
     ax.set_xlabel("Steps")
     ax.set_ylabel({"average_reward": "Average reward",
                    "optimal_action": "% Optimal action (fraction)"}[measure])
@@ -246,11 +242,8 @@ def figure_2_6(size: B.Size) -> B.Figure:
     ]
     fig, ax = plt.subplots(figsize=(7, 4.5), constrained_layout=True)
     for method in STUDY:
-        sel = [r for r in curves.rows if r[2] == B.series_label(method=method)]
-        x = [float(r[3]) for r in sel]
-        line, = ax.plot(x, [r[4] for r in sel], marker="o", ms=3, label=method)
-        ax.fill_between(x, [r[5] for r in sel], [r[6] for r in sel], alpha=0.2,
-                        color=line.get_color())
+        curves.band(ax, "average_reward", B.series_label(method=method), marker="o", ms=3,
+                    label=method)
     ax.set_xscale("log", base=2)
     ax.set_xlabel("ε   α   c   Q1")
     ax.set_ylabel("Average reward over first 1000 steps")

@@ -194,12 +194,8 @@ def figure_5_3(size: B.Size) -> B.Figure:
     ]
     fig, ax = plt.subplots(figsize=(7, 4.5), constrained_layout=True)
     for method in ("ordinary", "weighted"):
-        sel = [r for r in curves.rows if r[1] == "mse_exact"
-               and r[2] == B.series_label(method=method, runs=more)]
-        x = [float(r[3]) for r in sel]
-        line, = ax.plot(x, [r[4] for r in sel], label=f"{method} importance sampling")
-        ax.fill_between(x, [r[5] for r in sel], [r[6] for r in sel], alpha=0.25,
-                        color=line.get_color())
+        curves.band(ax, "mse_exact", B.series_label(method=method, runs=more), alpha=0.25,
+                    label=f"{method} importance sampling")
     ax.set_xscale("log")
     ax.set_ylim(0, 5)
     ax.set_xlabel("Episodes (log scale)")

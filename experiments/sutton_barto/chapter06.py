@@ -128,16 +128,11 @@ def _verdicts_6_3(interim, asym, episodes) -> list[dict]:
 def _plot_6_3(curves: B.Curves, asym_runs: dict) -> plt.Figure:
     fig, ax = plt.subplots(figsize=(7, 5), constrained_layout=True)
     colors = dict(zip(METHODS, ("tab:blue", "tab:red", "k"), strict=True))
-    rows = curves.rows
     for algo in METHODS:
         for measure, style in (("interim", "--"), ("asymptotic", "-")):
-            series = B.series_label(method=algo)
-            sel = [r for r in rows if r[1] == measure and r[2] == series]
-            x = [float(r[3]) for r in sel]
-            ax.plot(x, [r[4] for r in sel], style, color=colors[algo],
-                    label=f"{algo} ({measure})", marker="o" if measure == "interim" else "v")
-            ax.fill_between(x, [r[5] for r in sel], [r[6] for r in sel], color=colors[algo],
-                            alpha=0.2)
+            curves.band(ax, measure, B.series_label(method=algo), style, color=colors[algo],
+                        label=f"{algo} ({measure})",
+                        marker="o" if measure == "interim" else "v")
     ax.set_xlabel("alpha")
     ax.set_ylabel("Sum of rewards per episode")
     ax.set_ylim(-160, 0)
@@ -251,11 +246,8 @@ def example_6_6(size: B.Size) -> B.Figure:
         f"(median {np.median(paths['sarsa']):.0f} steps)"))
     fig, ax = plt.subplots(figsize=(6, 4.5), constrained_layout=True)
     for algo, color in (("sarsa", "tab:blue"), ("q_learning", "tab:red")):
-        series = B.series_label(method=algo)
-        sel = [r for r in curves.rows if r[2] == series]
-        x = [float(r[3]) for r in sel]
-        ax.plot(x, [r[4] for r in sel], color=color, label=algo)
-        ax.fill_between(x, [r[5] for r in sel], [r[6] for r in sel], color=color, alpha=0.25)
+        curves.band(ax, "sum_of_rewards", B.series_label(method=algo), alpha=0.25,
+                    color=color, label=algo)
     ax.set_ylim(-100, 0)
     ax.set_xlabel("Episodes")
     ax.set_ylabel("Sum of rewards during episode")
@@ -354,13 +346,9 @@ def _plot_6_2(curves, runs, v_true) -> plt.Figure:
     left.set_title("TD(0), alpha = 0.1, one run")
     for method, alphas, style in (("td", TD_ALPHAS, "-"), ("mc", MC_ALPHAS, "--")):
         for alpha in alphas:
-            series = B.series_label(method=method, alpha=alpha, runs=runs)
-            sel = [r for r in curves.rows if r[2] == series]
-            x = [float(r[3]) for r in sel]
-            line, = right.plot(x, [r[4] for r in sel], style,
-                               label=f"{method.upper()} alpha={alpha}")
-            right.fill_between(x, [r[5] for r in sel], [r[6] for r in sel], alpha=0.2,
-                               color=line.get_color())
+            curves.band(right, "rms_error", B.series_label(method=method, alpha=alpha,
+                                                           runs=runs), style,
+                        label=f"{method.upper()} alpha={alpha}")
     right.set_xlabel("Walks / Episodes")
     right.set_ylabel("Empirical RMS error, averaged over states")
     right.legend(fontsize=7)

@@ -53,12 +53,7 @@ def figure_7_2(size: B.Size) -> B.Figure:
     ]
     fig, ax = plt.subplots(figsize=(6.5, 4.5), constrained_layout=True)
     for n in NS:
-        series = B.series_label(n=n, runs=more)
-        sel = [r for r in curves.rows if r[2] == series]
-        x = [float(r[3]) for r in sel]
-        line, = ax.plot(x, [r[4] for r in sel], label=f"n={n}")
-        ax.fill_between(x, [r[5] for r in sel], [r[6] for r in sel], alpha=0.2,
-                        color=line.get_color())
+        curves.band(ax, "rms_error", B.series_label(n=n, runs=more), label=f"n={n}")
     ax.set_ylim(0.25, 0.55)
     ax.set_xlabel("alpha")
     ax.set_ylabel("Average RMS error over 19 states and first 10 episodes")

@@ -71,12 +71,8 @@ def figure_8_2(size: B.Size) -> B.Figure:
     ]
     fig, ax = plt.subplots(figsize=(6.5, 4.5), constrained_layout=True)
     for n in PLANNING:
-        series = B.series_label(planning_steps=n, runs=more)
-        sel = [r for r in curves.rows if r[2] == series]
-        x = [float(r[3]) for r in sel]
-        line, = ax.plot(x, [r[4] for r in sel], label=f"{n} planning steps")
-        ax.fill_between(x, [r[5] for r in sel], [r[6] for r in sel], alpha=0.25,
-                        color=line.get_color())
+        curves.band(ax, "steps_per_episode", B.series_label(planning_steps=n, runs=more),
+                    alpha=0.25, label=f"{n} planning steps")
     ax.set_ylim(0, 800)
     ax.set_xlabel("Episodes")
     ax.set_ylabel("Steps per episode")
@@ -136,12 +132,8 @@ def changing_maze(fid: str, size: B.Size) -> B.Figure:
     ]
     fig, ax = plt.subplots(figsize=(6.5, 4.5), constrained_layout=True)
     for method in res:
-        series = B.series_label(method=method, runs=more)
-        sel = [r for r in curves.rows if r[2] == series]
-        x = [float(r[3]) for r in sel]
-        line, = ax.plot(x, [r[4] for r in sel], label=method)
-        ax.fill_between(x, [r[5] for r in sel], [r[6] for r in sel], alpha=0.25,
-                        color=line.get_color())
+        curves.band(ax, "cumulative_reward", B.series_label(method=method, runs=more),
+                    alpha=0.25, label=method)
     ax.axvline(switch, color="0.6", lw=0.8)
     ax.set_xlabel("Time steps")
     ax.set_ylabel("Cumulative reward")

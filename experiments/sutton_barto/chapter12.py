@@ -59,12 +59,8 @@ def lambda_study(fid: str, size: B.Size) -> tuple[B.Curves, int, int, int]:
 def plot(fid: str, curves: B.Curves, runs: int) -> plt.Figure:
     fig, ax = plt.subplots(figsize=(6.5, 4.5), constrained_layout=True)
     for lam in LAMBDAS:
-        series = B.series_label(**{"lambda": lam, "runs": runs})
-        sel = [r for r in curves.rows if r[2] == series]
-        x = [float(r[3]) for r in sel]
-        line, = ax.plot(x, [r[4] for r in sel], label=f"λ={lam}")
-        ax.fill_between(x, [r[5] for r in sel], [r[6] for r in sel], alpha=0.2,
-                        color=line.get_color())
+        curves.band(ax, "rms_error", B.series_label(**{"lambda": lam, "runs": runs}),
+                    label=f"λ={lam}")
     ax.set_ylim(0.25, 0.55)
     ax.set_xlabel("alpha")
     ax.set_ylabel("RMS error at the end of the episode\nover the first 10 episodes")
