@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import platform
 import time
 from pathlib import Path
 
@@ -32,6 +31,7 @@ from numba import njit, prange
 
 from jaxgrid import bandits
 from jaxgrid.bandits.experiment import records_mode
+from jaxgrid.host import cpu_info
 
 K, STEPS = 10, 1000
 LEARNERS = ("epsilon_greedy", "ucb", "gradient")
@@ -218,16 +218,6 @@ def figure_2_2_time() -> float:
     return time.perf_counter() - t
 
 
-def cpu_name() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor()
-
-
 def main(argv: list[str] | None = None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--runs", default="2000,100000,1000000")
@@ -235,7 +225,7 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--out", default=None, help="write the rows to this JSON file")
     args = parser.parse_args(argv)
     rows = []
-    print(f"CPU: {cpu_name()}")
+    print(f"CPU: {cpu_info().model}")
     print(f"Figure 2.2 (3 x 2,000 runs x {STEPS} steps, full records): "
           f"{figure_2_2_time():.3f} s after compilation")
     for learner in args.learners.split(","):
@@ -255,7 +245,7 @@ def main(argv: list[str] | None = None) -> dict:
                   f"ratio {row['ratio']:.2f}x (CPU time {row['cpu_ratio']:.2f}x)  "
                   f"compile {row['compile_s']:.1f} s  agreement max|z| "
                   f"{row['max_abs_z']:.1f}", flush=True)
-    report = {"cpu": cpu_name(), "rows": rows}
+    report = {"cpu": cpu_info().model, "rows": rows}
     if args.out:
         Path(args.out).write_text(json.dumps(report, indent=1))
     return report

@@ -25,7 +25,6 @@
 from __future__ import annotations
 
 import argparse
-import platform
 import sys
 import time
 from pathlib import Path
@@ -34,6 +33,7 @@ import numpy as np
 from numba import njit, prange
 
 import jaxgrid
+from jaxgrid.host import cpu_info
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
@@ -174,17 +174,6 @@ def record_cost(name: str, n_runs: int, repeats: int) -> float:
     return float(np.median(ratios))
 
 
-def cpu_name() -> str:
-    try:
-        with open("/proc/cpuinfo") as f:
-            for line in f:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown CPU"
-
-
 def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(description=__doc__)
     p.add_argument("--runs", default="10000,100000", help="run counts (comma-separated)")
@@ -195,7 +184,7 @@ def main(argv: list[str] | None = None) -> None:
     runs = [1000] if args.quick else [int(x) for x in args.runs.split(",")]
     repeats = 1 if args.quick else args.repeats
     names = args.rows.split(",")
-    print(f"{cpu_name()}, JAX devices: {len(jaxgrid.devices())}")
+    print(f"{cpu_info().model}, JAX devices: {len(jaxgrid.devices())}")
     print("| configuration | runs | jaxgrid steps/s | Numba steps/s | jaxgrid / Numba | "
           "z (final RMS) | first call |")
     print("| --- | ---: | ---: | ---: | ---: | ---: | ---: |")

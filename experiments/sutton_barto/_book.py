@@ -102,18 +102,6 @@ class Curves:
             self.rows.append((self.figure, measure, series, x_text(x), float(ci.estimate[j]),
                               float(ci.lo[j]), float(ci.hi[j]), n))
 
-    def moments(self, measure: str, series: str, xs: Sequence[Any], mean: Any, var: Any,
-                n: int):
-        """From the mean and (ddof=1) variance over ``n`` runs (streamed summaries): the
-        same t interval as :meth:`runs`."""
-        from scipy import stats as sst
-
-        mean, var = np.asarray(mean, np.float64), np.asarray(var, np.float64)
-        half = sst.t.ppf(0.975, n - 1) * np.sqrt(var / n) if n > 1 else np.full_like(mean, 0)
-        for j, x in enumerate(xs):
-            self.rows.append((self.figure, measure, series, x_text(x), float(mean[j]),
-                              float(mean[j] - half[j]), float(mean[j] + half[j]), n))
-
     def constant(self, measure: str, series: str, x: Any, value: float, n: int):
         """A point every run has the same value at (e.g. alpha = 0: no learning):
         ``lo = hi = mean`` with ``n`` runs behind it."""

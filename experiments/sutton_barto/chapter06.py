@@ -10,9 +10,9 @@
 #
 # Settings (binding, as the book): epsilon = 0.1, gamma = 1, Q0 = 0, greedy ties broken at
 # random (Expected Sarsa's expectation is the same whichever tied maximiser gets the
-# greedy share: they have equal values), Expected
-# Sarsa's next action chosen after the update (the book's order; the reference code chooses
-# it before). Interim: the mean return of the first 100 episodes; asymptotic: the mean
+# greedy share: they have equal values), Expected Sarsa's next action chosen after the
+# update (the book's order; the reference code chooses it before). Interim: the mean
+# return of the first 100 episodes; asymptotic: the mean
 # return of all 100,000 episodes, the first 100 included. No step cap in the book: the
 # interim runs cap episodes at 10^6 steps and the asymptotic ones at 20,000 (jaxgrid's
 # n_episodes x max_steps < 2^31 per run); the script counts the episodes that hit the cap.
