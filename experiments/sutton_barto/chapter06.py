@@ -356,10 +356,64 @@ def _plot_6_2(curves, runs, v_true) -> plt.Figure:
     return fig
 
 
+
+# %% [markdown]
+# ## Figure 6.2: batch updating on the random walk
+#
+# Batch TD(0) against batch Monte Carlo (section 6.3) on Example 6.2's walk, V0 = 0.5:
+# after every episode, all episodes so far are presented again and again, the increments
+# of a presentation summed and applied at once, until the values converge
+# (`jaxgrid.prediction`'s `batch_td0` / `batch_mc`). The book says only that alpha was
+# "sufficiently small"; as the reference code, alpha = 0.001 and a presentation is the last
+# when it would change the values by less than 1e-3 in sum (that one is not applied).
+# That rule stops batch TD before it moves after a first episode (its first sweep would
+# change the values by 5e-4), so the figure uses the values the sweeps converge to, which
+# the book says are independent of alpha: solved directly (`batch="limit"`, the default;
+# `tests/prediction/test_batch.py` checks the sweeps converge to them). RMS over the five
+# states against episodes (x = 0 before any episode), the book's 100 runs and 1,000.
+
+# %%
+@B.figure("6.2", 6, "random walk: batch TD(0) against batch Monte Carlo", book_runs=100)
+def figure_6_2(size: B.Size) -> B.Figure:
+    book, more = size.runs(100, quick=16), size.runs(1_000, quick=64)
+    episodes = size.pick(100, 30)
+    curves, steps, rms = B.Curves("6.2"), 0, {}
+    for method in ("td", "mc"):
+        res = jaxgrid.predict("random_walk", f"batch_{'td0' if method == 'td' else 'mc'}",
+                              alpha=0.001, tolerance=1e-3, gamma=1.0, v_init=0.5,
+                              n_episodes=episodes, n_runs=more, seed=620)
+        steps += int(res.steps.sum())
+        rms[method] = res.rms  # [run, episode]
+        xs = list(range(episodes + 1))
+        curves.runs("rms_error", B.series_label(method=method), xs, res.rms[:book])
+        curves.runs("rms_error", B.series_label(method=method, runs=more), xs, res.rms)
+    # paired (the runs share their episodes), from episode 2: after one episode both limits
+    # are that episode's outcome at every state it visited (one terminal reached)
+    gap = (rms["mc"] - rms["td"])[:, 2:]
+    lo = gap.mean(0) - 1.96 * gap.std(0, ddof=1) / np.sqrt(more)
+    same = float(np.abs(rms["mc"][:, 1] - rms["td"][:, 1]).max())
+    verdicts = [B.verdict(
+        "batch TD is consistently better than batch Monte Carlo: its mean RMS error is "
+        "below batch MC's after every episode from the second on (paired 95% intervals of "
+        "the gap above 0)", bool(np.all(lo > 0)),
+        f"gap MC - TD {gap.mean(0).min():.4f} .. {gap.mean(0).max():.4f}; smallest lower "
+        f"bound {lo.min():.4f} (episode {int(np.argmin(lo)) + 2}); after episode 1 the two "
+        f"differ by at most {same:.1e} in any run")]
+    fig, ax = plt.subplots(figsize=(6.5, 4.5), constrained_layout=True)
+    for method, label in (("td", "TD"), ("mc", "MC")):
+        curves.band(ax, "rms_error", B.series_label(method=method, runs=more), label=label)
+    ax.set_xlabel("Walks / Episodes")
+    ax.set_ylabel("RMS error, averaged over states")
+    ax.set_ylim(0, 0.25)
+    ax.legend()
+    ax.set_title(f"Figure 6.2: batch training ({more} runs; 95% CI bands)")
+    return B.Figure(curves, verdicts, fig, runs=more, steps=steps, units=2 * more * episodes)
+
+
 # %% tags=["parameters"]
 QUICK = False
 
 # %%
 if __name__ == "__main__":
-    for fid in ("6.2ex", "6.3", "6.5ex", "6.6ex"):
+    for fid in ("6.2ex", "6.2", "6.3", "6.5ex", "6.6ex"):
         B.run(B.REGISTRY[fid], B.Size(quick=QUICK), None)

@@ -13,6 +13,7 @@ from jaxgrid import rng, solvers
 from jaxgrid.envs import Environment, make
 from jaxgrid.learners.protocol import real
 from jaxgrid.prediction import loop, policies
+from jaxgrid.prediction.batch import LEARNERS as _BATCH
 from jaxgrid.prediction.mc import LEARNERS as _MC
 from jaxgrid.prediction.protocol import ValueLearner
 from jaxgrid.prediction.result import PredictionResult
@@ -20,7 +21,7 @@ from jaxgrid.prediction.td import LEARNERS as _TD
 from jaxgrid.validation import as_sweep_list, check_choice, check_int
 
 #: The built-in value learners by name.
-LEARNERS: dict[str, ValueLearner] = {**_TD, **_MC}
+LEARNERS: dict[str, ValueLearner] = {**_TD, **_MC, **_BATCH}
 WEIGHTINGS = ("uniform", "on_policy")
 _ALPHA = real(0.0, 1.0, lo_open=True)
 _GAMMA = real(0.0, 1.0)

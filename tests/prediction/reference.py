@@ -198,3 +198,53 @@ def off_policy_mc(eps: list[Ep], S: int, gamma: float, v0: float, rho_right: flo
 
 def rms(values: np.ndarray, v_true: np.ndarray, w: np.ndarray) -> np.ndarray:
     return np.sqrt(((values - v_true) ** 2 * w).sum(axis=-1))
+
+
+def batch(eps: list[Ep], S: int, alpha: float, gamma: float, v0: float, method: str,
+          tolerance: float, max_sweeps: int) -> np.ndarray:
+    """Batch TD(0) / batch every-visit MC (section 6.3) as the book describes it: after each
+    episode, sweep over every stored transition, sum the increments, change the values by
+    the sum, until a sweep's summed change is below ``tolerance`` (that sweep not applied)."""
+    V, out, seen = np.full(S, v0), [], []
+    for ep in eps:
+        seen.append(ep)
+        for _ in range(max_sweeps):
+            inc = np.zeros(S)
+            for states, rewards, term in seen:
+                g = returns(rewards, gamma)
+                for k, r in enumerate(rewards):
+                    target = (r + gamma * _boot(V, states, term, k + 1) if method == "td"
+                              else g[k])
+                    inc[states[k]] += target - V[states[k]]
+            if np.abs(alpha * inc).sum() < tolerance:
+                break
+            V = V + alpha * inc
+        out.append(V.copy())
+    return np.asarray(out)
+
+
+def certainty_equivalence(eps: list[Ep], S: int, gamma: float, v0: float) -> np.ndarray:
+    """Batch TD(0)'s limit: the exact values of the maximum-likelihood model of the
+    episodes (unvisited states keep ``v0``)."""
+    N, R, C = np.zeros(S), np.zeros(S), np.zeros((S, S))
+    for states, rewards, term in eps:
+        for k, r in enumerate(rewards):
+            N[states[k]] += 1
+            R[states[k]] += r
+            if not (term and k == len(rewards) - 1):
+                C[states[k], states[k + 1]] += 1
+    seen = N > 0
+    V = np.full(S, v0, dtype=float)
+    A = np.diag(N[seen]) - gamma * C[np.ix_(seen, seen)]
+    V[seen] = np.linalg.solve(A, R[seen] + gamma * C[np.ix_(seen, ~seen)] @ V[~seen])
+    return V
+
+
+def mean_returns(eps: list[Ep], S: int, gamma: float, v0: float) -> np.ndarray:
+    """Batch Monte Carlo's limit: the mean of the every-visit returns from each state."""
+    total, n = np.zeros(S), np.zeros(S)
+    for states, rewards, _ in eps:
+        for k, g in enumerate(returns(rewards, gamma)):
+            total[states[k]] += g
+            n[states[k]] += 1
+    return np.where(n > 0, total / np.maximum(n, 1), v0)
