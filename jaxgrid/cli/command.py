@@ -13,7 +13,7 @@ import warnings
 
 import jaxgrid
 from jaxgrid import distributed
-from jaxgrid.cli import merge, plan_seeds, processes, report, sweep
+from jaxgrid.cli import merge, plan_seeds, predict, processes, report, sweep
 from jaxgrid.cli.common import (
     RAW,
     CLIError,
@@ -52,6 +52,7 @@ def build_parser(algo: str | None = None) -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"jaxgrid {jaxgrid.__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=Parser)
     sweep.add_parser(sub, algo)
+    predict.add_parser(sub)
     report.add_parser(sub)
     merge.add_parser(sub)
     plan_seeds.add_parser(sub)
@@ -61,6 +62,8 @@ def build_parser(algo: str | None = None) -> argparse.ArgumentParser:
 def _dispatch(args: argparse.Namespace, extra: list[str]) -> int:
     if args.command == "sweep":
         return sweep.run(args, extra)
+    if args.command == "predict":
+        return predict.run(args, extra)
     if args.command == "merge":
         return merge.run(args)
     if args.command == "plan-seeds":
@@ -114,7 +117,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.command is None:
         parser.print_help()
         return 2
-    if extra and args.command != "sweep":
+    if extra and args.command not in ("sweep", "predict"):
         known = option_strings(subparsers(parser)[args.command])
         hint = did_you_mean(extra[0], known) if extra[0].startswith("--") else ""
         parser.error(f"unrecognized arguments: {' '.join(extra)}{hint}")
@@ -123,4 +126,6 @@ def main(argv: list[str] | None = None) -> int:
         if status is not None:
             return status
         jaxgrid.enable_compilation_cache()  # JAXGRID_CACHE_DIR=0 turns it off
+    if args.command == "predict":
+        jaxgrid.enable_compilation_cache()
     return _run(args, extra)

@@ -36,6 +36,10 @@ def run(args: argparse.Namespace) -> int:
     """``jaxgrid merge DIR``: :func:`~jaxgrid.sweep.merge`."""
     from jaxgrid import sweep
 
+    if sweep.is_prediction_sweep(args.dir):
+        sweep.merge_prediction(args.dir)
+        print(f"wrote {Path(args.dir) / sweep.PREDICTION_RESULT}")
+        return 0
     result = sweep.merge(args.dir, lazy=True, progress=not args.no_progress)
     name = sweep.SUMMARY if isinstance(result, Mapping) else sweep.RESULT
     print(f"wrote {Path(args.dir) / name}")

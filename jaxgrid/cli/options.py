@@ -92,7 +92,7 @@ def _literal(text: str) -> Any:
         return text
 
 
-def _key_value(item: str, what: str) -> tuple[str, str]:
+def key_value(item: str, what: str) -> tuple[str, str]:
     if "=" not in item:
         raise CLIError(f"{what} must look like NAME=VALUE, got {item!r}")
     key, value = item.split("=", 1)
@@ -151,7 +151,7 @@ def environment(opts: dict[str, Any], args: argparse.Namespace) -> tuple[Any, st
     """The environment ``opts`` and ``--env-arg`` name (default ``simple``), and its name."""
     env_args = dict(opts.pop("env_args", {}) or {})
     for item in args.env_arg:
-        k, v = _key_value(item, "--env-arg")
+        k, v = key_value(item, "--env-arg")
         env_args[k] = _literal(v)
     name = opts.pop("env", None) or "simple"
     if name not in REGISTRY:
@@ -169,7 +169,7 @@ def env_params(env: Any, name: str, opts: dict[str, Any], args: argparse.Namespa
     tokens; ``flags``: the command's own, for did-you-mean."""
     params = dict(opts.pop("env_params", {}) or {})
     known = env.param_names()
-    for key, value in [_key_value(item, "--param") for item in args.param] + _extra_params(extra):
+    for key, value in [key_value(item, "--param") for item in args.param] + _extra_params(extra):
         if key not in known:
             listed = ", ".join(known) or "none"
             flag = f"--{key.replace('_', '-')}"

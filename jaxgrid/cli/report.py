@@ -28,6 +28,10 @@ The result is read in one pass over blocks of seeds (about 64 MiB, one in memory
 time), keeping 28 bytes a seed and setting, and, for the greedy gap, a second pass over
 the Q-tables alone: sweeps larger than memory are reported too.
 A complete sweep folder without result.nc is merged first (chunk by chunk).
+
+A prediction study (`jaxgrid predict`): per setting, the mean RMS error against the exact
+v_pi at a few episodes and the area under the error curve, with 95% t-intervals across
+runs, and figures/error_curves.png.
 """
 
 
@@ -68,6 +72,22 @@ def _load_for_report(path: Path, progress: bool) -> tuple[Any, Path]:
     raise CLIError(f"{path} holds no jaxgrid result (no result.nc or manifest.json)")
 
 
+def _report_prediction(result: Any, args: argparse.Namespace) -> int:
+    """A prediction study: its error table, and its error curves as a figure."""
+    print(result.summary())
+    if not args.no_figures:
+        import matplotlib.pyplot as plt
+
+        path = Path(args.dir)
+        folder = (path.parent if path.is_file() else path) / "figures"
+        folder.mkdir(exist_ok=True)
+        ax = result.plot()
+        ax.figure.savefig(folder / "error_curves.png", dpi=120)
+        plt.close(ax.figure)
+        print(f"wrote {folder / 'error_curves.png'}")
+    return 0
+
+
 def run(args: argparse.Namespace) -> int:
     """``jaxgrid report DIR``."""
     from jaxgrid.report import data, figures, reference, tables
@@ -77,6 +97,10 @@ def run(args: argparse.Namespace) -> int:
     if args.window is not None and args.window < 1:
         raise CLIError(f"--window must be a positive integer, got {args.window}")
     progress = not args.no_progress
+    from jaxgrid import sweep
+
+    if sweep.is_prediction_sweep(args.dir) or args.dir.endswith(".npz"):
+        return _report_prediction(sweep.load_folder(args.dir), args)
     from jaxgrid.cli import adaptive
 
     if adaptive.report_if_adaptive(Path(args.dir), figures=not args.no_figures):

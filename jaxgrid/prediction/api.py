@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 from collections.abc import Sequence
 from typing import Any
@@ -12,6 +13,7 @@ import numpy as np
 from jaxgrid import rng, solvers
 from jaxgrid.envs import Environment, make
 from jaxgrid.learners.protocol import real
+from jaxgrid.memory import require
 from jaxgrid.prediction import loop, policies
 from jaxgrid.prediction.batch import LEARNERS as _BATCH
 from jaxgrid.prediction.mc import LEARNERS as _MC
@@ -141,11 +143,30 @@ def predict(env: Environment | str = "random_walk", learner: str | ValueLearner 
         is a sweep axis.
 
     Every argument is checked before anything compiles; a bad one raises a one-line
-    ``ValueError``/``TypeError`` naming it.
+    ``ValueError``/``TypeError`` naming it. ``predict(...)`` is ``prepare(...).run()``.
     """
+    return prepare(env, learner, policy=policy, target_policy=target_policy, alpha=alpha,
+                   gamma=gamma, v_init=v_init, n_episodes=n_episodes, n_runs=n_runs,
+                   seed=seed, first_run=first_run, max_steps=max_steps, weighting=weighting,
+                   states=states, env_params=env_params, record=record, devices=devices,
+                   **hyperparams).run(chunk=chunk)
+
+
+def prepare(env: Environment | str = "random_walk", learner: str | ValueLearner = "td0", *,
+            policy: Any = "uniform", target_policy: Any = None, alpha: Any = None,
+            gamma: Any = 1.0, v_init: Any = 0.0, n_episodes: int = 100, n_runs: int = 100,
+            seed: int = 0, first_run: int = 0, max_steps: int = 1000,
+            weighting: Any = "uniform", states: Sequence[int] | None = None,
+            env_params: dict[str, Any] | None = None, record: bool = True,
+            devices: int | None = None, **hyperparams: Any) -> PredictionPlan:
+    """A checked :func:`predict` call, not yet run: every argument validated and the exact
+    ``v_pi`` of every setting computed, nothing compiled. ``plan.run()`` runs it;
+    ``plan.run(first_run=i, n_runs=n)`` runs only runs ``i .. i + n - 1`` of it (the
+    numbers of those runs in the whole call, bit for bit: what resumable sweeps use)."""
     env, vl = _env(env), _learner(learner)
     n_episodes, n_runs, max_steps, first_run = _counts(n_episodes, n_runs, max_steps,
                                                        first_run)
+    seed = check_int("seed", seed, minimum=0)
     _check_keywords(vl, hyperparams, target_policy)
     params = env.make_params(**(env_params or {}))
     model = _model(env, params)
@@ -158,16 +179,84 @@ def predict(env: Environment | str = "random_walk", learner: str | ValueLearner 
     spec = loop.Spec(env, vl, n_episodes, max_steps,
                      all(policies.state_free(t, term) for t in tables), bool(record), named,
                      tuple((h.name, h.choices) for h in vl.hyperparams if h.choices))
+    if devices is not None:
+        devices = check_int("devices", devices, minimum=1)
     devs = tuple(jax.local_devices()[:devices]) if devices else tuple(jax.local_devices())
-    lane_in = _LaneBuilder(spec, seed, first_run, n_runs, tables, target,
-                           _hp_arrays(vl, axes, settings), v0, v_true, weights)
-    out = _run(spec, devs, lane_in, len(settings) * n_runs, chunk, params)
     config = dict(env=repr(env), learner=vl.name, n_episodes=n_episodes, n_runs=n_runs,
                   seed=seed, first_run=first_run, max_steps=max_steps, record=bool(record),
                   weighting=weighting if isinstance(weighting, str) else "given",
                   **{name: values[0] for name, values, sweep in axes
                      if not sweep and name != "policy"})
-    return _result(out, axes, policy, v_true, named, n_runs, first_run, config)
+    return PredictionPlan(spec, devs, params, axes, settings, policy, tables, target, v0,
+                          v_true, weights, _hp_arrays(vl, axes, settings), config)
+
+
+@dataclasses.dataclass(frozen=True)
+class PredictionPlan:
+    """A checked prediction call (:func:`prepare`): its compiled loop's structure, its
+    settings and their exact values; :meth:`run` runs all or some of its runs."""
+
+    spec: loop.Spec
+    devices: tuple[jax.Device, ...]
+    params: Any
+    axes: list[tuple[str, list[Any], bool]]  # (name, values, is a sweep axis)
+    settings: list[tuple]
+    policy: Any  # as given (its labels name the policy axis)
+    tables: list[np.ndarray]  # the behaviour policies [S, A]
+    target: np.ndarray | None
+    v0: np.ndarray
+    v_true: np.ndarray  # float64 [n_settings, S]
+    weights: np.ndarray  # float64 [n_settings, S]
+    hp: dict[str, np.ndarray]
+    config: dict[str, Any]
+
+    @property
+    def n_runs(self) -> int:
+        return int(self.config["n_runs"])
+
+    @property
+    def first_run(self) -> int:
+        return int(self.config["first_run"])
+
+    @property
+    def sweep_axes(self) -> dict[str, list[Any]]:
+        """The sweep axes and their values, in the result's order."""
+        return {name: values for name, values, sweep in self.axes if sweep}
+
+    def lane_bytes(self) -> tuple[int, int]:
+        """``(host, device)`` bytes a lane needs: its records on the host; its records,
+        episode buffers and tables on the device."""
+        spec = self.spec
+        records = (spec.n_episodes + 1 if spec.record else 2) * (1 + len(spec.states))
+        host = 4 * (records + spec.env.n_states + 1)
+        return host, host + 4 * (4 * spec.max_steps + 8 * spec.env.n_states)
+
+    def run(self, first_run: int | None = None, n_runs: int | None = None,
+            chunk: int | None = None, call_lanes: int | None = None) -> PredictionResult:
+        """Runs ``first_run .. first_run + n_runs - 1`` (default: the plan's) of every
+        setting, in compiled calls of at most ``chunk`` lanes (``call_lanes``: pad every
+        call to that many, so that calls of fewer runs reuse one compilation). The memory
+        they need is checked first (:func:`jaxgrid.memory.require`)."""
+        first = self.first_run if first_run is None else check_int("first_run", first_run,
+                                                                   minimum=0)
+        n = self.n_runs if n_runs is None else check_int("n_runs", n_runs, minimum=1)
+        if first + n > 2**32:
+            raise ValueError(f"first_run + n_runs must be at most 2**32, got {first + n}")
+        n_lanes = len(self.settings) * n
+        host, device = self.lane_bytes()
+        per_call = loop.pad_to(max(call_lanes or 0, min(chunk or n_lanes, n_lanes)),
+                               loop.lane_unit(self.devices))
+        require(n_lanes * host + per_call * device,
+                f"predict() of {len(self.settings)} settings x {n} runs x "
+                f"{self.spec.n_episodes} episodes", "lower n_runs (or run a resumable "
+                "prediction sweep, `jaxgrid predict --chunk-runs`), or give chunk= or "
+                "record=False")
+        lane_in = _LaneBuilder(self.spec, int(self.config["seed"]), first, n, self.tables,
+                               self.target, self.hp, self.v0, self.v_true, self.weights)
+        out = _run(self.spec, self.devices, lane_in, n_lanes, chunk, self.params, call_lanes)
+        config = dict(self.config, n_runs=n, first_run=first)
+        return _result(out, self.axes, self.policy, self.v_true, self.spec.states, n, first,
+                       config)
 
 
 def _counts(n_episodes: Any, n_runs: Any, max_steps: Any, first_run: Any) -> tuple[int, ...]:
@@ -321,11 +410,12 @@ class _LaneBuilder:
 
 
 def _run(spec: loop.Spec, devices: tuple, lanes: _LaneBuilder, n_lanes: int,
-         chunk: int | None, params: Any) -> dict[str, np.ndarray]:
+         chunk: int | None, params: Any, call_lanes: int | None = None
+         ) -> dict[str, np.ndarray]:
     """Every lane, in calls of one padded size (one compilation)."""
     unit = loop.lane_unit(devices)
     per_call = n_lanes if chunk is None else check_int("chunk", chunk, minimum=1)
-    size = loop.pad_to(min(per_call, n_lanes), unit)
+    size = loop.pad_to(max(min(per_call, n_lanes), call_lanes or 0), unit)
     policy_of = _policy_of(lanes, n_lanes)
     fn = loop.compiled(spec, devices)
     parts: dict[str, list[np.ndarray]] = {"rms": [], "named": [], "values": [], "steps": []}

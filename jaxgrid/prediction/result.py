@@ -3,13 +3,23 @@
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Mapping
+import os
+from collections.abc import Mapping, Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from jaxgrid import stats
+from jaxgrid.fileformat import DamagedFileError, NotAResultError, check_format_version, dumps, loads
 from jaxgrid.result import _label_positions, _merge_indexers, _positions
+from jaxgrid.util import atomic_write
+
+#: The file format of a saved :class:`PredictionResult` (an ``.npz`` of its arrays and a
+#: JSON header): its name and version.
+FORMAT, FORMAT_VERSION = "jaxgrid-prediction", 1
+#: The arrays of a result and the position of their run axis from the end.
+RUN_AXIS = {"rms": 2, "values": 2, "named": 3, "steps": 1}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -148,6 +158,40 @@ class PredictionResult:
         return xr.Dataset(data, coords=coords,
                           attrs={k: str(v) for k, v in self.config.items()})
 
+    def plot(self, ax: Any = None, level: float = 0.95) -> Any:
+        """Every setting's mean error curve with its ``level`` band (needs matplotlib);
+        returns the axes."""
+        import matplotlib.pyplot as plt
+
+        if ax is None:
+            ax = plt.subplots(figsize=(7, 4.5), constrained_layout=True)[1]
+        curve = self.curve(level)
+        x = np.arange(self.rms.shape[-1])
+        for idx in np.ndindex(*self.rms.shape[:-2]):
+            label = ", ".join(f"{d}={_fmt(self.coords[d][i])}"
+                              for d, i in zip(self.sweep_dims, idx, strict=True))
+            line, = ax.plot(x, curve.estimate[idx], label=label or self.config["learner"])
+            ax.fill_between(x, curve.lo[idx], curve.hi[idx], color=line.get_color(), alpha=0.2)
+        ax.set_xlabel("episodes")
+        ax.set_ylabel("RMS error against v_pi")
+        ax.set_title(f"{self.config['learner']} on {self.config['env']} ({self.n_runs} runs; "
+                     f"{level:.0%} bands)")
+        ax.legend(fontsize=8)
+        return ax
+
+    # --- files ------------------------------------------------------------------------
+    def save(self, path: str | os.PathLike) -> Path:
+        """Write the result to ``path`` (an ``.npz``, written atomically: a reader sees the
+        old file or the whole new one); :func:`load` reads it back exactly."""
+        header = {"format": FORMAT, "format_version": FORMAT_VERSION, "dims": self.dims,
+                  "coords": self.coords, "states": self.states, "config": self.config}
+        arrays = {k: getattr(self, k) for k in (*RUN_AXIS, "v_true", "runs")}
+
+        def write(tmp: str) -> None:
+            with open(tmp, "wb") as f:
+                np.savez(f, header=np.asarray(dumps(header)), **arrays)
+        return atomic_write(path, write)
+
     def __repr__(self) -> str:
         shape = ", ".join(f"{d}={n}" for d, n in zip(self.dims, self.rms.shape, strict=True))
         return f"PredictionResult({self.config['learner']}, rms: ({shape}))"
@@ -159,3 +203,37 @@ def _fmt(v: Any) -> str:
 
 def _ci(m: float, lo: float, hi: float) -> str:
     return f"{m:.4f} ±{(hi - lo) / 2:.4f}"
+
+
+def load(path: str | os.PathLike) -> PredictionResult:
+    """The :class:`PredictionResult` saved at ``path`` by :meth:`PredictionResult.save`."""
+    path = Path(path)
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            data = {k: z[k] for k in z.files}
+    except (OSError, ValueError) as err:
+        raise DamagedFileError(path, f"cannot be read as a prediction result ({err})") from None
+    if "header" not in data:
+        raise NotAResultError(path, "not a jaxgrid prediction result (no header)")
+    header = loads(str(data.pop("header")))
+    if header.get("format") != FORMAT:
+        raise NotAResultError(path, f"not a jaxgrid prediction result (format "
+                                    f"{header.get('format')!r})")
+    check_format_version(path, header.get("format_version"), FORMAT_VERSION,
+                         "this prediction result")
+    return PredictionResult(dims=tuple(header["dims"]), coords=dict(header["coords"]),
+                            states=tuple(header["states"]), config=dict(header["config"]),
+                            **data)
+
+
+def concat_runs(parts: Sequence[PredictionResult]) -> PredictionResult:
+    """The results of consecutive run ranges of one call as one result (its ``config``
+    counts all their runs)."""
+    first = parts[0]
+    runs = np.concatenate([p.runs for p in parts])
+    if (np.diff(runs) != 1).any():
+        raise ValueError("concat_runs: the parts' runs are not consecutive")
+    arrays = {k: np.concatenate([getattr(p, k) for p in parts], axis=-ax)
+              for k, ax in RUN_AXIS.items()}
+    config = dict(first.config, n_runs=len(runs), first_run=int(runs[0]))
+    return dataclasses.replace(first, runs=runs, config=config, **arrays)

@@ -29,12 +29,20 @@ from typing import Any
 import numpy as np
 
 from jaxgrid import config as cfg
-from jaxgrid import distributed, util
+from jaxgrid import distributed
 from jaxgrid import io as jio
 from jaxgrid.memory import require
 from jaxgrid.sweep import processes, storage
 from jaxgrid.sweep.adaptive import AdaptiveResult, run_adaptive
 from jaxgrid.sweep.chunks import ChunkPlan
+from jaxgrid.sweep.prediction import RESULT as PREDICTION_RESULT
+from jaxgrid.sweep.prediction import (
+    is_prediction_sweep,
+    load_folder,
+    merge_prediction,
+    run_prediction_sweep,
+)
+from jaxgrid.sweep.shards import parse_shard, progress_bar
 from jaxgrid.sweep.storage import (
     MANIFEST,
     RESULT,
@@ -47,34 +55,11 @@ from jaxgrid.sweep.storage import (
     write_chunk,
 )
 from jaxgrid.sweep.summary import chunk_summary, merge_summary
-from jaxgrid.validation import check_int
 
 __all__ = ["MANIFEST", "RESULT", "SUMMARY", "merge", "run_sweep", "sweep_status"]
 __all__ += ["AdaptiveResult", "run_adaptive"]
-
-
-def parse_shard(shard: Any) -> tuple[int, int]:
-    if isinstance(shard, str):
-        try:
-            i, n = (int(v) for v in shard.split("/"))
-        except ValueError:
-            raise ValueError(f"shard must look like 'i/N' (e.g. '0/4'), got {shard!r}") from None
-    else:
-        try:
-            i, n = shard
-        except (TypeError, ValueError):
-            raise ValueError(f"shard must be a pair (i, N), got {shard!r}") from None
-    n = check_int("shard count N", n, minimum=1)
-    i = check_int("shard index i", i, minimum=0)
-    if i >= n:
-        raise ValueError(f"shard index must be in [0, {n}), got {i}/{n}")
-    return i, n
-
-
-def progress_bar(total: int, initial: int, progress: bool, desc: str):
-    """A tqdm bar over chunks (see :func:`jaxgrid.util.progress_bar`)."""
-    return util.progress_bar(total, progress, desc, unit="chunk", initial=initial)
-
+__all__ += ["PREDICTION_RESULT", "is_prediction_sweep", "load_folder", "merge_prediction",
+            "run_prediction_sweep"]
 
 
 def run_sweep(
