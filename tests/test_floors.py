@@ -50,6 +50,8 @@ ALLOWED_FUNCTION_IMPORTS: dict[tuple[str, str], str] = {
     ("jaxgrid.cli.sweep", "jaxgrid.cli.adaptive"): "lazy subcommand load (adaptive sweep)",
     ("jaxgrid.cli.merge", "jaxgrid.sweep"): "lazy subcommand load (merge)",
     ("jaxgrid.cli.predict", "jaxgrid.sweep"): "lazy subcommand load (predict)",
+    ("jaxgrid.cli.predict", "jaxgrid.report.adaptive"):
+        "lazy subcommand load (an adaptive prediction study's table)",
     ("jaxgrid.cli.report", "jaxgrid.sweep"): "lazy subcommand load (report)",
     ("jaxgrid.cli.report", "jaxgrid.io"): "lazy subcommand load (report)",
     ("jaxgrid.cli.report", "jaxgrid.report.data"): "lazy subcommand load (report)",
@@ -73,13 +75,13 @@ KNOWN_UPWARD: dict[tuple[str, str], str] = {}
 #: Function-level import statements of jaxgrid modules when the floors were first
 #: declared (result.py 11, report/data.py 9, report/reference.py 6, lazy.py 5, scores.py 5,
 #: report/tables.py 5, config.py 4, io.py 4, cli.py 4, ...), and now (the cli package's
-#: subcommands 9: report 4, sweep 2, predict 1, merge 1, plan_seeds 1, each loading what it
-#: runs).
+#: subcommands 10: report 4, sweep 2, predict 2, merge 1, plan_seeds 1, each loading what
+#: it runs).
 #: The adaptive sweeps had brought the count from 6 to 31 (cli_adaptive.py 11,
 #: report/adaptive.py 5, sweep/adaptive.py 5, cli.py 4); all but the command line's are
 #: now at the top of their modules.
 FUNCTION_IMPORTS_BEFORE = 61
-FUNCTION_IMPORTS_NOW = 9
+FUNCTION_IMPORTS_NOW = 10
 
 #: The solvers' modules, each with the solvers' modules it may import: the backends never
 #: import each other and the NumPy backend imports no JAX.

@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from jaxgrid.cli import options
+from jaxgrid.cli import adaptive_flags, options
 from jaxgrid.cli.common import RAW, CLIError, did_you_mean
 from jaxgrid.envs import REGISTRY
 from jaxgrid.prediction import LEARNERS, WEIGHTINGS
@@ -57,7 +57,7 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
     p.add_argument("--gamma", default="1", help="discount(s) in [0, 1] (default 1)")
     p.add_argument("--v-init", default="0", help="initial values: a number or a .npy of [S]")
     p.add_argument("--episodes", default="100", help="episodes per run (default 100)")
-    p.add_argument("--runs", default="100", help="runs per setting (default 100)")
+    p.add_argument("--runs", help="runs per setting (default 100)")
     p.add_argument("--seed", default="0", help="root random seed (default 0)")
     p.add_argument("--max-steps", default="1000", help="step limit of an episode (default 1000)")
     p.add_argument("--weighting", default="uniform",
@@ -68,6 +68,18 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--shard", metavar="i/N", help="run only chunks with index %% N == i")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    a = p.add_argument_group("adaptive study (runs in rounds until decided; anytime-valid "
+                             "confidence sequences; lower errors are better)")
+    adaptive_flags.add_rule(a, "add runs")
+    a.add_argument("--max-runs", type=int, metavar="N", help="budget of runs per setting")
+    a.add_argument("--round-runs", type=int, default=100, metavar="N",
+                   help="runs per round (default 100)")
+    adaptive_flags.add(a, "--confidence")
+    adaptive_flags.add(a, "--bounds", help="range of a run's statistic, e.g. --bounds 0,1 "
+                       "(default: from the returns, for td0, nstep, mc, offline_lambda_return)")
+    a.add_argument("--statistic", choices=("area", "final"), default="area",
+                   help="a run's statistic: its mean RMS error over episodes 1..E (default) "
+                        "or its error after the last episode")
     return p
 
 
@@ -128,7 +140,6 @@ def arguments(args: argparse.Namespace, extra: list[str]) -> tuple[Any, dict[str
         gamma=options.values(args.gamma, float, "--gamma"),
         v_init=_array_or(args.v_init, float, "--v-init"),
         n_episodes=options.values(args.episodes, int, "--episodes"),
-        n_runs=options.values(args.runs, int, "--runs"),
         seed=options.values(args.seed, int, "--seed"),
         max_steps=options.values(args.max_steps, int, "--max-steps"),
         weighting=_array_or(args.weighting, str, "--weighting"),
@@ -143,10 +154,17 @@ def arguments(args: argparse.Namespace, extra: list[str]) -> tuple[Any, dict[str
 
 
 def run(args: argparse.Namespace, extra: list[str]) -> int:
-    """``jaxgrid predict ...``: :func:`~jaxgrid.sweep.run_prediction_sweep`."""
+    """``jaxgrid predict ...``: :func:`~jaxgrid.sweep.run_prediction_sweep`, or with a
+    stopping rule :func:`~jaxgrid.sweep.run_prediction_adaptive`."""
     from jaxgrid import sweep
 
     env, kw = arguments(args, extra)
+    if args.until_halfwidth is not None or args.decide is not None:
+        return _adaptive(args, env, kw, sweep)
+    if args.max_runs is not None:
+        raise CLIError("--max-runs is the budget of an adaptive study: give --until-halfwidth "
+                       "H or --decide best/ranking with it, or --runs N for a fixed one")
+    kw["n_runs"] = options.values(args.runs or "100", int, "--runs")
     result = sweep.run_prediction_sweep(args.out, env, shard=args.shard,
                                         progress=not args.no_progress, **kw)
     if result is None:
@@ -156,3 +174,23 @@ def run(args: argparse.Namespace, extra: list[str]) -> int:
     print(f"wrote {Path(args.out) / sweep.PREDICTION_RESULT}")
     return 0
 
+
+
+def _adaptive(args: argparse.Namespace, env: Any, kw: dict[str, Any], sweep: Any) -> int:
+    """An adaptive study into ``args.out`` (its state file; a rerun resumes it)."""
+    from jaxgrid.report.adaptive import adaptive_table
+
+    if args.max_runs is None:
+        raise CLIError("an adaptive study needs --max-runs N, its budget of runs per setting")
+    if args.runs is not None or args.shard is not None:
+        raise CLIError("--runs and --shard are for fixed studies; an adaptive one runs "
+                       "rounds of --round-runs up to --max-runs")
+    del kw["chunk_runs"]
+    result = sweep.run_prediction_adaptive(
+        env, out_dir=args.out, until_halfwidth=args.until_halfwidth, decide=args.decide,
+        max_runs=args.max_runs, round_runs=args.round_runs, level=args.confidence,
+        statistic=args.statistic, bounds=adaptive_flags.parse_bounds(args.bounds),
+        progress=not args.no_progress, **kw)
+    print(adaptive_table(result))
+    print(f"wrote {Path(args.out) / sweep.STATE}")
+    return 0

@@ -117,7 +117,7 @@ MC = ValueLearner(
     "mc", _mc_init, replay(mc_step), first_of,
     (Hyperparam("visits", "every", choice(VISITS), "Monte Carlo: update at every visit of a "
                 "state or at the first visit in each episode only", choices=VISITS),),
-    doc="constant-alpha Monte Carlo, sections 5.1 and 6.1", step=mc_step)
+    doc="constant-alpha Monte Carlo, sections 5.1 and 6.1", step=mc_step, bounded=True)
 MC_IS = ValueLearner(
     "mc_importance_sampling", _init_counts, is_update, _values,
     (Hyperparam("sampling", "ordinary", choice(SAMPLING), "off-policy Monte Carlo: ordinary "

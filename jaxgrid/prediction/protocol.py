@@ -139,6 +139,10 @@ class ValueLearner(NamedTuple):
     (:class:`jaxgrid.learners.Hyperparam`, e.g. ``n`` or ``lam``); ``off_policy``
     learners learn ``v_pi`` of a target policy from a behaviour policy's episodes and
     read ``Episode.rho``; ``uses_alpha`` is False for sample-average learners.
+    ``bounded`` says that every estimate is a convex combination of targets made of
+    rewards along a path and ``v_init`` or 0 where it stops (TD(0), n-step TD, Monte
+    Carlo, the offline lambda-return, for ``alpha <= 1``), so a run's error has a known
+    range (:func:`jaxgrid.sweep.prediction_adaptive.error_bounds`).
     """
 
     name: str
@@ -149,6 +153,7 @@ class ValueLearner(NamedTuple):
     off_policy: bool = False
     uses_alpha: bool = True
     doc: str = ""
+    bounded: bool = False
     step: Callable[[Context, Any, Step, Array], Any] | None = None
     # an online learner's update of one transition, step(ctx, state, step, first) with
     # first (bool [B]) the lanes whose transition starts an episode; update_episode is then

@@ -57,7 +57,7 @@ def td0_step(ctx: Context, V: Array, st: Step, first: Array) -> Array:
 
 
 TD0 = ValueLearner("td0", init_values, replay(td0_step), value_table,
-                   doc="TD(0), section 6.1", step=td0_step)
+                   doc="TD(0), section 6.1", step=td0_step, bounded=True)
 
 
 # --------------------------------------------------------------------------- n-step TD
@@ -102,7 +102,7 @@ NSTEP = ValueLearner(
     "nstep", init_values, nstep_update, value_table,
     (Hyperparam("n", 1, integer(1), "n-step TD: the number of rewards before bootstrapping "
                 "(n >= the episode's length: Monte Carlo)", dtype=jnp.int32),),
-    doc="n-step TD, section 7.1")
+    doc="n-step TD, section 7.1", bounded=True)
 
 LAM = Hyperparam("lam", 0.9, real(0.0, 1.0), "trace-decay parameter lambda in [0, 1]")
 
@@ -260,7 +260,8 @@ def offline_lambda_update(ctx: Context, V: Array, ep: Episode) -> Array:
 
 
 OFFLINE_LAMBDA = ValueLearner("offline_lambda_return", init_values, offline_lambda_update,
-                              value_table, (LAM,), doc="offline lambda-return, section 12.1")
+                              value_table, (LAM,), doc="offline lambda-return, section 12.1",
+                              bounded=True)
 
 LEARNERS: dict[str, Any] = {v.name: v for v in
                             (TD0, NSTEP, TD_LAMBDA, TRUE_ONLINE, OFFLINE_LAMBDA)}

@@ -31,7 +31,8 @@ def adaptive_table(result: Any, *, replayed: bool = False) -> str:
     says how many of its seeds would have sufficed."""
     r = result
     K = r.n_settings
-    head = ("setting", "seeds", "estimate", "CS low", "CS high", "decision")
+    unit = getattr(r, "unit", "seeds")
+    head = ("setting", unit, "estimate", "CS low", "CS high", "decision")
     rows = [(r.labels[i], str(int(r.seeds_used[i])), f"{r.estimate[i]:.4f}",
              f"{r.lo[i]:.4f}", f"{r.hi[i]:.4f}", r.decision[i]) for i in range(K)]
     widths = [max(len(x[j]) for x in [head, *rows]) for j in range(len(head))]
@@ -44,10 +45,10 @@ def adaptive_table(result: Any, *, replayed: bool = False) -> str:
     what = (f"the adaptive rule replayed on this fixed-budget sweep, seeds in their order: "
             f"how many would have sufficed {RULES.get(r.rule, r.rule)}" if replayed else
             f"adaptive sweep, {RULES.get(r.rule, r.rule)}")
-    budget = (f"{K * r.max_seeds} seeds the sweep trained ({r.max_seeds} per setting)"
+    budget = (f"{K * r.max_seeds} {unit} the sweep trained ({r.max_seeds} per setting)"
               if replayed else f"{K * r.max_seeds} for the budget of {r.max_seeds} per setting")
     out = [f"{what} (confidence {r.level:g}); statistic: {r.statistic}",
-           f"{len(r.history)} round(s) of {r.round_seeds} seeds; {r.total_seeds} seeds in all, "
+           f"{len(r.history)} round(s) of {r.round_seeds} {unit}; {r.total_seeds} {unit} in all, "
            f"against {budget} ({r.total_seeds / (K * r.max_seeds):.0%})",
            "", line(head), line(["-" * w for w in widths]), *map(line, rows), ""]
     if undecided:

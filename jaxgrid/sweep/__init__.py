@@ -33,7 +33,7 @@ from jaxgrid import distributed
 from jaxgrid import io as jio
 from jaxgrid.memory import require
 from jaxgrid.sweep import processes, storage
-from jaxgrid.sweep.adaptive import AdaptiveResult, run_adaptive
+from jaxgrid.sweep.adaptive import STATE, AdaptiveResult, run_adaptive
 from jaxgrid.sweep.chunks import ChunkPlan
 from jaxgrid.sweep.prediction import RESULT as PREDICTION_RESULT
 from jaxgrid.sweep.prediction import (
@@ -42,6 +42,7 @@ from jaxgrid.sweep.prediction import (
     merge_prediction,
     run_prediction_sweep,
 )
+from jaxgrid.sweep.prediction_adaptive import run_prediction_adaptive
 from jaxgrid.sweep.shards import parse_shard, progress_bar
 from jaxgrid.sweep.storage import (
     MANIFEST,
@@ -58,8 +59,8 @@ from jaxgrid.sweep.summary import chunk_summary, merge_summary
 
 __all__ = ["MANIFEST", "RESULT", "SUMMARY", "merge", "run_sweep", "sweep_status"]
 __all__ += ["AdaptiveResult", "run_adaptive"]
-__all__ += ["PREDICTION_RESULT", "is_prediction_sweep", "load_folder", "merge_prediction",
-            "run_prediction_sweep"]
+__all__ += ["PREDICTION_RESULT", "STATE", "is_prediction_sweep", "load_folder",
+            "merge_prediction", "run_prediction_adaptive", "run_prediction_sweep"]
 
 
 def run_sweep(

@@ -145,6 +145,7 @@ def decide_round(
     halfwidth: float | None = None,
     separated: dict[str, int] | None = None,
     method: str = "eb",
+    lower_is_better: bool = False,
 ) -> tuple[list[str], dict[str, Any]]:
     """One decision between rounds: the new status of every setting and the round's record.
 
@@ -159,6 +160,10 @@ def decide_round(
     leader's (highest mean) intervals against the others.  The true best can only go if
     one of its ``K - 1`` sequences misses, hence the guarantee of :func:`guarantee_text`.
     A setting still active after ``max_seeds`` seeds ends as ``'budget exhausted'``.
+
+    ``lower_is_better`` (an error, a cost): ``best`` and ``ranking`` order the settings by
+    their lowest means instead; they then run on the negated statistics, so
+    ``record['difference']`` holds how much lower the leader's mean is than each other's.
     """
     K = len(stats)
     status = list(status)
@@ -174,6 +179,10 @@ def decide_round(
     }
     done = f"after round {round_index}"
     lvl_pair = pair_level(rule, level, K)
+    if lower_is_better:  # the same rules on -x: the lowest mean leads
+        stats = [-s for s in stats]
+        cs = [c._replace(estimate=-c.estimate, lo=-c.hi, hi=-c.lo) for c in cs]
+        bounds = -np.asarray(bounds)[:, ::-1]
     if rule == "halfwidth":
         _stop_narrow(cs, active, status, halfwidth, done)
     elif rule == "best" and active:
@@ -189,8 +198,9 @@ def decide_round(
 
 
 def guarantee_text(rule: str, level: float, K: int, halfwidth: float | None,
-                   statistic: str) -> str:
-    """The guarantee of an adaptive run, in words."""
+                   statistic: str, lower_is_better: bool = False) -> str:
+    """The guarantee of an adaptive run, in words (``lower_is_better``: the best setting
+    is the one of the lowest true mean)."""
     a = 1.0 - level
     sim = (f"with probability at least {level:g}, every setting's true mean {statistic} "
            f"lies in its final interval at once (anytime-valid confidence sequences, "
@@ -203,7 +213,8 @@ def guarantee_text(rule: str, level: float, K: int, halfwidth: float | None,
     if rule == "best":
         return (f"Eliminated a setting once its paired-difference sequence against any "
                 f"surviving setting (same seeds, level {pl:.6g} each) excluded 0 in the "
-                f"survivor's favour: the best setting (highest true mean {statistic}) can "
+                f"survivor's favour: the best setting "
+                f"({'lowest' if lower_is_better else 'highest'} true mean {statistic}) can "
                 f"only be eliminated if one of its {K - 1} sequences against the others "
                 f"misses, so (Bonferroni over those {K - 1}) with probability at least "
                 f"{level:g} it is never eliminated, and a setting decided 'best' is the "

@@ -59,6 +59,7 @@ class AdaptiveResult:
     round_seeds: int
     statistic: str
     method: str = "eb"
+    unit: str = "seeds"  # what a replicate is called: seeds (training), runs (prediction)
 
     @property
     def n_settings(self) -> int:
@@ -79,6 +80,15 @@ class AdaptiveResult:
         (:func:`~jaxgrid.sweep.rule.setting_level` of ``level`` over the settings), the
         level its ``lo, hi`` have."""
         return setting_level(self.level, self.n_settings)
+
+
+#: What each statistic of an adaptive run is, in words (``{last}``: its argument).
+STATISTIC_TEXT = {
+    "final_return": "final return (a seed's mean over its last {last} episodes)",
+    "greedy_value": "greedy value (the exact expected return of a seed's final greedy policy)",
+    "area": "area RMS error (a run's mean RMS error after episodes 1 to E)",
+    "final": "final RMS error (a run's RMS error after its last episode)",
+}
 
 
 def write_state(path: Path, state: dict[str, Any]) -> None:
@@ -158,14 +168,14 @@ def result_from_state(state: dict[str, Any], plan: Any = None) -> AdaptiveResult
     hi = np.array(last_record["hi"]) if last_record else np.full(K, np.nan)
     est = np.array(last_record["estimate"]) if last_record else np.full(K, np.nan)
     rule, level = args["rule"], args["level"]
-    statistic = (f"final return (a seed's mean over its last {args['last']} episodes)"
-                 if args.get("statistic", "final_return") == "final_return" else
-                 "greedy value (the exact expected return of a seed's final greedy policy)")
+    statistic = STATISTIC_TEXT.get(args.get("statistic", "final_return"), "").format(**args)
+    lower = bool(args.get("lower_is_better", False))
     return AdaptiveResult(
         rule=rule, level=level, axes=axes, coordinates=coordinates, labels=labels,
         seeds_used=np.array([len(s) for s in stats], np.int64), estimate=est, lo=lo, hi=hi,
         decision=list(state["status"]), statistics=stats,
         bounds=np.asarray(args["bounds"], np.float64), history=list(state["history"]),
-        guarantee=guarantee_text(rule, level, K, args["halfwidth"], statistic),
+        guarantee=guarantee_text(rule, level, K, args["halfwidth"], statistic,
+                                 lower_is_better=lower),
         max_seeds=args["max_seeds"], round_seeds=args["round_seeds"], statistic=statistic,
-        method=args.get("method", "eb"))
+        method=args.get("method", "eb"), unit=args.get("unit", "seeds"))
