@@ -13,7 +13,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 API = ROOT / "docs" / "api"
 PACKAGES = ["jaxgrid", "jaxgrid.bandits", "jaxgrid.envs", "jaxgrid.learners", "jaxgrid.stats",
-            "jaxgrid.prediction", "jaxgrid.planning",
+            "jaxgrid.prediction", "jaxgrid.planning", "jaxgrid.policy_gradient",
             "jaxgrid.solvers", "jaxgrid.report", "jaxgrid.sweep", "jaxgrid.scores",
             "jaxgrid.distributed"]
 

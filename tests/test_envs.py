@@ -22,6 +22,7 @@ from jaxgrid.envs import (
     CliffWalking,
     ExplicitMDP,
     FrozenLake,
+    ShortCorridor,
     SimpleGridWorld,
     StochasticGridWorld,
     TabularMDP,
@@ -70,6 +71,7 @@ def _cases() -> list:
                 pytest.param(env, env.make_params(p_success=p), p == 1.0, id=f"stoch-{slip}-{p}")
             )
     cases.append(pytest.param(ExplicitMDP(), None, False, id="explicit"))
+    cases.append(pytest.param(ShortCorridor(), None, True, id="short-corridor"))
     cases.append(pytest.param(random_tabular_mdp(), None, False, id="tabular-random"))
     for map_name in ("4x4", "8x8"):
         for slippery in (True, False):

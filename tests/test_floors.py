@@ -34,10 +34,11 @@ FLOORS: list[tuple[str, tuple[str, ...]]] = [
     ("report", ("jaxgrid.report",)),
     ("store", ("jaxgrid.fileformat", "jaxgrid.result", "jaxgrid.lazy", "jaxgrid.io")),
     # the studies beside training: prediction of a fixed policy's values, bandits, planning
-    # in changing worlds, each with its own compiled loop over the engine's lanes
+    # in changing worlds, policy gradient over features, each with its own compiled loop
+    # over the engine's lanes
     ("engine, training and the studies", ("jaxgrid.engine", "jaxgrid.training",
                                           "jaxgrid.prediction", "jaxgrid.bandits",
-                                          "jaxgrid.planning")),
+                                          "jaxgrid.planning", "jaxgrid.policy_gradient")),
     ("scores", ("jaxgrid.scores",)),
     # cli: a package, one module per subcommand
     ("sweep, cli, launch", ("jaxgrid.sweep", "jaxgrid.cli", "jaxgrid.launch", "jaxgrid")),

@@ -6,6 +6,7 @@ from jaxgrid.envs.base import Environment, EnvState, TabularModel
 from jaxgrid.envs.blackjack import Blackjack
 from jaxgrid.envs.bridges import from_gymnasium, to_gymnasium
 from jaxgrid.envs.cliffwalking import CliffWalking
+from jaxgrid.envs.corridor import ShortCorridor
 from jaxgrid.envs.explicit import ExplicitMDP
 from jaxgrid.envs.frozenlake import FrozenLake
 from jaxgrid.envs.maze import BlockingMaze, DynaMaze, Maze, ShortcutMaze
@@ -32,6 +33,7 @@ __all__ = [
     "RandomWalk",
     "Maze",
     "OneStateMDP",
+    "ShortCorridor",
     "ShortcutMaze",
     "SimpleGridWorld",
     "StochasticGridWorld",

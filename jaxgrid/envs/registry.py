@@ -9,6 +9,7 @@ from typing import Any
 from jaxgrid.envs.base import Environment
 from jaxgrid.envs.blackjack import Blackjack
 from jaxgrid.envs.cliffwalking import CliffWalking
+from jaxgrid.envs.corridor import ShortCorridor
 from jaxgrid.envs.explicit import ExplicitMDP
 from jaxgrid.envs.frozenlake import FrozenLake
 from jaxgrid.envs.maze import BlockingMaze, DynaMaze, Maze, ShortcutMaze
@@ -29,6 +30,7 @@ REGISTRY: dict[str, type[Environment]] = {
     "random_walk": RandomWalk,
     "blackjack": Blackjack,
     "one_state": OneStateMDP,
+    "short_corridor": ShortCorridor,
     "maze": Maze,
     "dyna_maze": DynaMaze,
     "blocking_maze": BlockingMaze,
