@@ -22,7 +22,7 @@ sys.path.insert(0, str(BOOK))
 import run_all  # noqa: E402
 
 FIGURES = ("2.2", "2.6", "4.1", "4.2", "4.3", "5.2", "5.3", "6.2ex", "6.3", "6.5ex", "6.6ex",
-           "7.2", "8.2", "8.4", "12.3", "12.6", "12.8")
+           "7.2", "8.2", "8.4", "12.3", "12.6", "12.8", "13.1", "13.2")
 
 
 @pytest.fixture(scope="module")
@@ -84,6 +84,18 @@ def test_curves_follow_the_schema(gallery):
                   "0.81", "0.9"]
     xs, _, _ = curve(rows, "12.6", "rms_error", "lambda=1")
     assert xs[0] == "0.0" and xs[1] == "0.004" and xs[-1] == "0.04" and len(xs) == 11
+    # 13.1 and 13.2: the schema's (and the docs page's) series, episodes from 1, the total
+    # reward -steps (at most -3: the shortest way to the goal), p(right) clipped to 0.05
+    for fid, series in (("13.1", ("alpha=0.000244140625", "alpha=0.0001220703125",
+                                  "alpha=6.103515625e-05")),
+                        ("13.2", ("method=reinforce,alpha=0.0001220703125",
+                                  "method=reinforce_baseline,alpha=0.001953125,"
+                                  "alpha_w=0.015625"))):
+        for s in series:
+            xs, total, _ = curve(rows, fid, "total_reward", s)
+            assert xs == [str(e) for e in range(1, len(xs) + 1)] and np.all(total <= -3)
+            _, p, _ = curve(rows, fid, "p_right", s + ",runs=16")
+            assert np.all((p >= 0.05 - 1e-7) & (p <= 0.95 + 1e-7))
 
 
 def test_timings_and_verdicts_are_written(gallery):
@@ -115,6 +127,12 @@ def test_exact_figures_agree_with_the_book(gallery):
     # exact value of the Example 5.4 state is the book's to 4 decimals
     _, mse, _ = curve(rows, "5.3", "mse_exact", "method=weighted")
     assert np.all(np.isfinite(mse)) and mse[-1] < mse[0]
+    # 13.1: the exact value of the start state against p, and its optimum (the book's
+    # dashed line, v* ~ -11.6 at p ~ 0.59): -(6 + 4 sqrt 2) at 2 - sqrt 2
+    ps, v, _ = curve(rows, "13.1", "start_value", "exact=true")
+    p = np.array([float(x) for x in ps])
+    np.testing.assert_allclose(v, (2 * p - 4) / (p * (1 - p)), rtol=1e-12)
+    assert ps[58] == "0.59" and np.argmax(v) == 58 and -11.66 < v.max() < -11.65
     for v in report["verdicts"]:
         if v["figure"].startswith("4.") or v["figure"] == "5.2" or "exact value" in v["claim"]:
             assert v["supported"], v

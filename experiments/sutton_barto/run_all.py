@@ -31,7 +31,7 @@ from jaxgrid import host  # noqa: E402
 
 #: The chapters' scripts, each registering its figures when imported.
 CHAPTERS = ("chapter02", "chapter04", "chapter05", "chapter06", "chapter07", "chapter08",
-            "chapter12")
+            "chapter12", "chapter13")
 
 
 def load() -> dict[str, B.Spec]:
