@@ -92,7 +92,8 @@ def error(tab: Table, V: Array, v_true: Array, w: Array) -> Array:
     r"""float32 ``[B]``: :math:`\sqrt{\sum_s w(s) (V(s) - v_\pi(s))^2}` per lane (``w``
     normalised on the host; tables of ``tab``'s layout)."""
     d = V - v_true
-    return jnp.sqrt(tab.to_lane_first(w * d * d).sum(axis=1))
+    sq = w * d * d  # summed in the table's own layout: no transpose per record
+    return jnp.sqrt(sq[:, :tab.n].sum(axis=1) if tab.lane_first else sq.sum(axis=0))
 
 
 def _policy(spec: Spec, x: Inputs, B: int):
