@@ -78,7 +78,8 @@ def _label(v: Any) -> Any:
 
 def run(learner: str | bl.BanditLearner, *, testbed: Testbed | None = None,
         n_runs: int = 2000, n_steps: int = 1000, seed: int = 0, first_run: int = 0,
-        records: str = "auto", devices: Any = None, chunk_runs: int | None = None,
+        records: str = "auto", tail: int = 0, devices: Any = None,
+        chunk_runs: int | None = None,
         memory_budget: int = config.DEFAULT_MEMORY_BUDGET, **hyperparams: Any) -> BanditResult:
     """Run ``learner`` on ``n_runs`` fresh instances of ``testbed`` for every setting.
 
@@ -88,7 +89,10 @@ def run(learner: str | bl.BanditLearner, *, testbed: Testbed | None = None,
     sweep axis. ``records`` is ``"full"`` (per-run, per-step records ``[*sweep, run,
     step]``), ``"aggregate"`` (per-step mean and variance across runs, merged chunk by
     chunk, plus per-run means: for 10^5-10^6 runs) or ``"auto"`` (full up to
-    :data:`AUTO_FULL_LIMIT` run-steps). ``chunk_runs`` runs per compiled call (default:
+    :data:`AUTO_FULL_LIMIT` run-steps). ``tail`` (0 to ``n_steps``) also keeps each run's
+    means over its last ``tail`` steps, in any records mode (``BanditResult.tail_mean``,
+    ``study(last=tail)``): Exercise 2.11's measure, the mean reward over the last 100,000
+    of 200,000 steps, without per-step records. ``chunk_runs`` runs per compiled call (default:
     as many as ``memory_budget`` bytes allow); ``devices`` as in :func:`jaxgrid.train`.
     Every argument is checked before anything is compiled.
     """
@@ -107,13 +111,17 @@ def run(learner: str | bl.BanditLearner, *, testbed: Testbed | None = None,
         raise ValueError(f"n_steps must be below 2**24 (counts are exact float32), got "
                          f"{n_steps}")
     check_choice("records", records, ("auto", loop.FULL, loop.AGGREGATE))
+    tail = check_int("tail", tail, minimum=0)
+    if tail > n_steps:
+        raise ValueError(f"tail must be at most n_steps ({n_steps}: the steps it averages "
+                         f"are the last of the run), got {tail}")
     memory_budget = check_int("memory_budget", memory_budget, minimum=1)
     if chunk_runs is not None:
         chunk_runs = check_int("chunk_runs", chunk_runs, minimum=1)
     grid = Grid(learner, hyperparams)
     devs = resolve_devices(devices)
     mode = records_mode(records, grid.n_settings, n_runs, n_steps)
-    spec = loop.Spec(testbed, learner, n_steps, mode)
+    spec = loop.Spec(testbed, learner, n_steps, mode, tail=tail)
     k = testbed.k
     if mode == loop.FULL:
         host = grid.n_settings * n_runs * (n_steps * _FULL_STEP_BYTES + 8 * k + 12)
@@ -130,7 +138,7 @@ def run(learner: str | bl.BanditLearner, *, testbed: Testbed | None = None,
                    "run fewer runs or steps, or use records='aggregate'")
     cfg = {"learner": learner.name, "testbed": _testbed_record(testbed), "n_runs": n_runs,
            "n_steps": n_steps, "seed": seed, "first_run": first_run, "records": mode,
-           **grid.record()}
+           "tail": tail, **grid.record()}
     runner = _Runner(spec, devs, seed, grid.setting_values())
     if mode == loop.FULL:
         arrays = runner.full(grid.n_settings, n_runs, first_run, chunk)
@@ -208,9 +216,12 @@ class _Runner:
     def aggregate(self, n_settings: int, n_runs: int, first_run: int,
                   chunk: int) -> dict[str, np.ndarray]:
         T = self.spec.n_steps
-        per_run = {n: np.empty(n_settings * n_runs, d) for n, d in
-                   (("reward_total", np.float32), ("optimal_count", np.int32),
-                    ("regret_total", np.float32))}
+        names = [("reward_total", np.float32), ("optimal_count", np.int32),
+                 ("regret_total", np.float32)]
+        if self.spec.tail:
+            names += [("reward_tail", np.float32), ("optimal_tail", np.int32),
+                      ("regret_tail", np.float32)]
+        per_run = {n: np.empty(n_settings * n_runs, d) for n, d in names}
         moments = {n: np.zeros((n_settings, T)) for n in
                    ("reward_mean", "reward_m2", "regret_mean", "regret_m2", "optimal_mean")}
         for s in range(n_settings):

@@ -16,8 +16,10 @@ cache for all its steps), blocks sharded over the devices. In ``"full"`` mode it
 per-run, per-step records; in ``"aggregate"`` mode, per block and step the count of valid
 runs, the sums of rewards and regrets with their sums of squared deviations around the
 block's mean, and the count of optimal actions (merged on the host in float64), plus
-per-run totals. A run's numbers depend only on its key and hyperparameters: not on its
-block, the call's size or the devices (tested bitwise).
+per-run totals. In every mode a call with ``tail > 0`` also returns each run's totals over
+its last ``tail`` steps (steps ``n_steps - tail .. n_steps - 1``, 0-based), accumulated in
+the step like the totals over all steps. A run's numbers depend only on its key and
+hyperparameters: not on its block, the call's size or the devices (tested bitwise).
 """
 
 from __future__ import annotations
@@ -48,6 +50,7 @@ class Spec(NamedTuple):
     n_steps: int
     mode: str
     block: int = BLOCK
+    tail: int = 0  # also total the last `tail` steps of every run (0: no tail totals)
 
 
 class Inputs(NamedTuple):
@@ -74,7 +77,7 @@ def run_block(spec: Spec, x: Inputs, one: jax.Array) -> dict[str, jax.Array]:
     n_valid = jnp.sum(valid)
 
     def step(carry: tuple, t: jax.Array) -> tuple[tuple, tuple]:
-        state, q_star, totals = carry
+        state, q_star, totals, tails = carry
         x0, x1 = rng.random_words(x.k0, x.k1, t, rng.AGENT)
         z, _ = normal_pair(*rng.random_words(x.k0, x.k1, t, rng.ENV))
         z = barrier(z, one)
@@ -87,18 +90,25 @@ def run_block(spec: Spec, x: Inputs, one: jax.Array) -> dict[str, jax.Array]:
         state = learner.update(state, hp, t, action, reward)
         if not bed.stationary:
             q_star = q_star + np.float32(bed.walk_sd) * normals(x.k0, x.k1, t, WALK, k)
-        totals = (totals[0] + reward, totals[1] + optimal.astype(jnp.int32),
-                  totals[2] + regret)
+        totals = _add(totals, reward, optimal, regret)
+        if spec.tail:
+            late = t >= np.uint32(spec.n_steps - spec.tail)
+            tails = _add(tails, jnp.where(late, reward, 0.0), optimal & late,
+                         jnp.where(late, regret, 0.0))
         out = (reward, optimal, regret, action) if spec.mode == FULL else (
             reward, optimal, regret)
-        return (state, q_star, totals), out
+        return (state, q_star, totals, tails), out
 
     zeros = jnp.zeros(x.k0.shape, jnp.float32)
-    init = (learner.init(k, hp), q_star0, (zeros, jnp.zeros(x.k0.shape, jnp.int32), zeros))
+    nothing = (zeros, jnp.zeros(x.k0.shape, jnp.int32), zeros)
+    init = (learner.init(k, hp), q_star0, nothing, nothing if spec.tail else ())
     steps = jnp.arange(spec.n_steps, dtype=jnp.uint32)
-    (state, _, totals), out = lax.scan(step, init, steps)
+    (state, _, totals, tails), out = lax.scan(step, init, steps)
     per_run = {"reward_total": totals[0], "optimal_count": totals[1],
                "regret_total": totals[2]}
+    if spec.tail:
+        per_run |= {"reward_tail": tails[0], "optimal_tail": tails[1],
+                    "regret_tail": tails[2]}
     if spec.mode == FULL:
         names = ("reward", "optimal", "regret", "action")
         per_run |= {n: v.T for n, v in zip(names, out, strict=True)}  # [B, T]
@@ -114,6 +124,12 @@ def run_block(spec: Spec, x: Inputs, one: jax.Array) -> dict[str, jax.Array]:
         total, m2 = _moments(v, valid, n_valid)
         per_block[f"{name}_sum"], per_block[f"{name}_m2"] = total[None], m2[None]
     return per_run | per_block
+
+
+def _add(totals: tuple, reward: jax.Array, optimal: jax.Array,
+         regret: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """Per-run running totals of the reward, the optimal actions (int32) and the regret."""
+    return (totals[0] + reward, totals[1] + optimal.astype(jnp.int32), totals[2] + regret)
 
 
 def _moments(x: jax.Array, valid: jax.Array, n_valid: jax.Array) -> tuple[jax.Array, ...]:

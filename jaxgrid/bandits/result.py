@@ -11,7 +11,9 @@ learner's order), then ``run``, then ``step`` (or ``arm``):
   instance ``q*_0`` (the same for every setting); these arrays are read-only (with one
   compiled call they are its output buffers, not copied);
 * ``records="aggregate"``: per step across runs, ``step_mean[q]`` and ``step_var[q]``
-  (ddof 1) float64 ``(*sweep, step)`` for ``q`` in ``reward``, ``optimal``, ``regret``.
+  (ddof 1) float64 ``(*sweep, step)`` for ``q`` in ``reward``, ``optimal``, ``regret``;
+* ``tail > 0`` (any records mode): ``tail_mean[q]``, each run's mean of ``q`` over its
+  last ``tail`` steps, float64 ``(*sweep, run)``, like ``per_run`` over all steps.
 
 Confidence intervals are Student t across runs (:func:`jaxgrid.stats.mean_ci` where the
 runs are held; the same formula from the merged moments otherwise).
@@ -35,11 +37,13 @@ RECORD_FIELDS = ("reward", "optimal", "regret", "action", "values")
 
 class Study(dict):
     """The parameter study (:meth:`BanditResult.study`): ``{"mean", "lo", "hi"}`` arrays
-    over the sweep grid, with ``axes``, ``coords`` and ``first`` (the steps averaged)."""
+    over the sweep grid, with ``axes``, ``coords`` and the steps averaged: the first
+    ``first`` (``last`` None) or the last ``last`` (``first`` None)."""
 
     axes: tuple[str, ...]
     coords: dict[str, list[Any]]
-    first: int
+    first: int | None
+    last: int | None
 
 
 @dataclasses.dataclass
@@ -55,6 +59,7 @@ class BanditResult:
     q_star: np.ndarray | None = None
     step_mean: dict[str, np.ndarray] | None = None
     step_var: dict[str, np.ndarray] | None = None
+    tail_mean: dict[str, np.ndarray] | None = None
     wall_time: float = float("nan")
 
     # --- building ---------------------------------------------------------------------
@@ -68,6 +73,10 @@ class BanditResult:
                    "optimal": arrays["optimal_count"].astype(np.float64).reshape(lead) / T,
                    "regret": arrays["regret_total"].astype(np.float64).reshape(lead) / T}
         kw: dict[str, Any] = {}
+        tail = config.get("tail", 0)
+        if tail:
+            kw["tail_mean"] = {q: arrays[f"{q}_tail"].astype(np.float64).reshape(lead) / tail
+                               for q in QUANTITIES}
         if "reward" in arrays:
             kw["records"] = {n: arrays[n].reshape(*lead, -1) for n in RECORD_FIELDS}
             kw["q_star"] = arrays["q_star"][:R]
@@ -139,9 +148,10 @@ class BanditResult:
         def take(d: dict[str, np.ndarray] | None) -> dict[str, np.ndarray] | None:
             return None if d is None else {n: v[ix] for n, v in d.items()}
 
-        return dataclasses.replace(self, axes=tuple(axes), coords=coords, config=config,
-                                   per_run=take(self.per_run), records=take(self.records),
-                                   step_mean=take(self.step_mean), step_var=take(self.step_var))
+        return dataclasses.replace(
+            self, axes=tuple(axes), coords=coords, config=config, per_run=take(self.per_run),
+            records=take(self.records), step_mean=take(self.step_mean),
+            step_var=take(self.step_var), tail_mean=take(self.tail_mean))
 
     # --- statistics -------------------------------------------------------------------
     def curve(self, quantity: str = "reward", level: float = 0.95) -> stats.LearningCurve:
@@ -159,24 +169,37 @@ class BanditResult:
                                    mean + half)
 
     def study(self, first: int | None = None, quantity: str = "reward",
-              level: float = 0.95) -> Study:
+              level: float = 0.95, *, last: int | None = None) -> Study:
         """Figure 2.6's parameter study: per setting, the mean over runs of each run's mean
-        ``quantity`` over its first ``first`` steps (default all), with a t-interval
-        across runs. Aggregate results hold per-run means over all steps only."""
+        ``quantity`` over its first ``first`` steps (default all), or over its last
+        ``last`` steps (Exercise 2.11: ``last=100_000`` of 200,000), with a t-interval
+        across runs. Aggregate results hold per-run means over all steps, and over the
+        last ``tail`` steps where the run kept them (``bandits.run(..., tail=...)``)."""
         _check_quantity(quantity)
-        first = self.n_steps if first is None else int(first)
-        if not 1 <= first <= self.n_steps:
-            raise ValueError(f"first must be in [1, {self.n_steps}] (the steps), got {first}")
-        if first == self.n_steps:
+        if first is not None and last is not None:
+            raise ValueError("give first or last (the steps averaged), not both")
+        name = "first" if last is None else "last"
+        given = first if last is None else last
+        n = self.n_steps if given is None else int(given)
+        if not 1 <= n <= self.n_steps:
+            raise ValueError(f"{name} must be in [1, {self.n_steps}] (the steps), got {n}")
+        tail = int(self.config.get("tail", 0))
+        if n == self.n_steps:
             x = self.per_run[quantity]
+        elif name == "last" and n == tail:
+            x = self.tail_mean[quantity]
         elif self.records is not None:
-            x = self.records[quantity][..., :first].astype(np.float64).mean(axis=-1)
+            part = slice(None, n) if name == "first" else slice(self.n_steps - n, None)
+            x = self.records[quantity][..., part].astype(np.float64).mean(axis=-1)
         else:
-            raise ValueError(f"first={first}: an aggregate result holds per-run means over "
-                             f"all {self.n_steps} steps only; run n_steps={first} instead")
+            kept = f" and the last {tail}" if tail else ""
+            fix = f"n_steps={n}" if name == "first" else f"tail={n}"
+            raise ValueError(f"{name}={n}: an aggregate result holds per-run means over all "
+                             f"{self.n_steps} steps{kept} only; run with {fix} instead")
         ci = stats.mean_ci(x, axis=-1, level=level)
         out = Study(mean=np.asarray(ci.estimate), lo=np.asarray(ci.lo), hi=np.asarray(ci.hi))
-        out.axes, out.coords, out.first = self.axes, self.coords, first
+        out.axes, out.coords = self.axes, self.coords
+        out.first, out.last = (n, None) if last is None else (None, n)
         return out
 
     def summary(self, level: float = 0.95) -> str:

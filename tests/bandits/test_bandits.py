@@ -181,6 +181,37 @@ def test_aggregates_match_the_full_records(big):
         agg.study(first=10)
 
 
+def test_tail_means_are_the_last_steps_of_the_records(big):
+    """tail=n keeps each run's means over its last n steps: the records' last n steps (to
+    float32 summation), the same bitwise with aggregate records and chunking, and
+    study(last=n) their mean; the first steps' totals are untouched."""
+    tail = bandits.run(EG, epsilon=[0.0, 0.1], n_runs=192, n_steps=T, seed=3, tail=30)
+    for q in ("reward", "optimal", "regret"):
+        last = big.records[q][..., -30:].astype(np.float64).mean(-1)
+        np.testing.assert_allclose(tail.tail_mean[q], last, rtol=1e-5, atol=1e-6)
+        np.testing.assert_array_equal(tail.per_run[q], big.per_run[q])
+    np.testing.assert_array_equal(tail.tail_mean["optimal"],
+                                  big.records["optimal"][..., -30:].mean(-1))
+    agg = bandits.run(EG, epsilon=[0.0, 0.1], n_runs=192, n_steps=T, seed=3, tail=30,
+                      records="aggregate", chunk_runs=64)
+    for q in ("reward", "optimal", "regret"):
+        np.testing.assert_array_equal(agg.tail_mean[q], tail.tail_mean[q])
+    reward = big.records["reward"][..., -30:].astype(np.float64).mean(-1).mean(-1)
+    np.testing.assert_array_equal(agg.study(last=30)["mean"], tail.study(last=30)["mean"])
+    np.testing.assert_allclose(agg.study(last=30)["mean"], reward, rtol=1e-5)
+    s = big.study(last=30)  # full records: any window
+    assert (s.first, s.last) == (None, 30)
+    np.testing.assert_allclose(s["mean"], reward)
+    assert agg.sel(epsilon=0.1).tail_mean["reward"].shape == (192,)
+    with pytest.raises(ValueError, match="over all 100 steps and the last 30 only; run "
+                                         "with tail=20"):
+        agg.study(last=20)
+    with pytest.raises(ValueError, match="give first or last"):
+        big.study(first=10, last=10)
+    with pytest.raises(ValueError, match="tail must be at most n_steps"):
+        bandits.run(EG, n_steps=T, tail=T + 1)
+
+
 def test_nonstationary_walk_from_equal_values():
     res = bandits.run(EG, testbed=bandits.Testbed(walk_sd=0.05, start="equal"),
                       epsilon=0.1, alpha=0.1, n_runs=128, n_steps=T)
@@ -238,6 +269,7 @@ def test_records_auto_and_memory_planned_before_running():
     (lambda: bandits.run("softmax"), "unknown learner 'softmax'"),
     (lambda: bandits.run(EG, n_runs=1), "n_runs must be an integer >= 2"),
     (lambda: bandits.run(EG, records="some"), "unknown records 'some'"),
+    (lambda: bandits.run(EG, tail=-1), "tail must be an integer >= 0"),
 ])
 def test_bad_input_fails_fast_with_one_line(call, message):
     with pytest.raises((ValueError, TypeError)) as err:
