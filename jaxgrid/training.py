@@ -97,6 +97,14 @@ class Plan:
         S, A = env.n_states, env.n_actions
         self.n_lanes = self.grid.n_settings * n_seeds
         self.q0_all = _initial_tables(given["q_init"], S, A, self.n_lanes)
+        offered = env.available_actions()
+        if offered is not None:
+            if algo not in MASKED_ACTION_LEARNERS:
+                raise ValueError(
+                    f"{env!r} offers different actions in different states; algo={algo!r} "
+                    f"does not support that (use one of {', '.join(MASKED_ACTION_LEARNERS)})")
+            # an unavailable action is worth -inf: never greedy, never a max, never explored
+            self.q0_all = np.where(offered.reshape(-1), self.q0_all, -np.inf).astype(np.float32)
         default = strategy.default_strategy()
         # the loops call a checked copy of the learner: a hook that returns the wrong thing
         # fails while tracing with the learner's and the hook's names (learners.checks)
@@ -377,6 +385,13 @@ def _lane_bytes(n_episodes: int, n_entries: int, discounted: bool, episode_buffe
     of ``episode_buffer`` steps), counted twice for the loop's carried copy."""
     return (n_episodes * (8 + (4 if discounted else 0)) + n_entries * 8
             + 2 * 16 * episode_buffer)
+
+
+#: The learners that train on environments whose states offer different actions
+#: (:meth:`jaxgrid.envs.Environment.available_actions`): their policies are epsilon-greedy
+#: over the rows and their targets a max, an argmax or the action taken, all of which skip
+#: the unavailable actions' -inf (an expectation over the row, Expected Sarsa's, does not).
+MASKED_ACTION_LEARNERS = ("q_learning", "double_q_learning", "sarsa")
 
 
 def _initial_tables(q_init: Any, S: int, A: int, n_lanes: int) -> np.ndarray:

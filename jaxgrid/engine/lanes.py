@@ -165,7 +165,8 @@ def context(spec: Any, x: LaneInputs, eps0: jax.Array, one: jax.Array) -> Any:
         start_state=env.start_state, s0=start_states(env, x, jnp.uint32(0), x.env_params),
         hp=HyperparamValues(x.hp, spec.learner.name), q0=x.q0, k0=x.k0, k1=x.k1,
         tie_break=spec.tie_break, learner_stream=rng.learner_stream(env.n_uniforms),
-        one=one, eps0=eps0, select_max=spec.strategy.select_max,
+        one=one, eps0=eps0, masked_actions=env.available_actions() is not None,
+        select_max=spec.strategy.select_max,
         choices={h.name: h.choices for h in spec.learner.hyperparams if h.choices})
 
 

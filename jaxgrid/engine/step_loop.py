@@ -416,4 +416,13 @@ def outputs(b: Block, c: Carry, out: tuple) -> LaneOutputs:
         returns=returns, lengths=lengths, discounted_returns=disc, q=q,
         explore_counts=c.explore, states_visited=count_visited(c.visited), steps=c.steps,
         finite_returns=jnp.all(jnp.isfinite(returns), axis=1),
-        finite_q=jnp.all(jnp.isfinite(q), axis=1))
+        finite_q=jnp.all(finite_entries(b.spec.env, q), axis=1))
+
+
+def finite_entries(env: Environment, q: Array) -> Array:
+    """bool ``[B, S * A]``: the entries of ``q`` that are finite or an unavailable action's
+    (``-inf`` by design, :meth:`~jaxgrid.envs.Environment.available_actions`)."""
+    offered = env.available_actions()
+    if offered is None:
+        return jnp.isfinite(q)
+    return jnp.isfinite(q) | ~jnp.asarray(offered.reshape(-1))[None]

@@ -8,6 +8,7 @@ from jaxgrid.envs.bridges import from_gymnasium, to_gymnasium
 from jaxgrid.envs.cliffwalking import CliffWalking
 from jaxgrid.envs.explicit import ExplicitMDP
 from jaxgrid.envs.frozenlake import FrozenLake
+from jaxgrid.envs.maximization_bias import MaximizationBias
 from jaxgrid.envs.maze import BlockingMaze, DynaMaze, Maze, ShortcutMaze
 from jaxgrid.envs.one_state import OneStateMDP
 from jaxgrid.envs.random_walk import RandomWalk
@@ -30,6 +31,7 @@ __all__ = [
     "ExplicitMDP",
     "FrozenLake",
     "RandomWalk",
+    "MaximizationBias",
     "Maze",
     "OneStateMDP",
     "ShortcutMaze",

@@ -233,6 +233,17 @@ class Environment:
         """Boolean ``[S]`` array of terminal states."""
         raise NotImplementedError
 
+    def available_actions(self) -> np.ndarray | None:
+        """Boolean ``[S, A]``: the actions each state offers, or ``None`` (the default)
+        when every state offers all ``n_actions`` (an MDP whose states have different
+        action sets, e.g. Example 6.7's two actions in A and many in B, pads the smaller
+        sets). :func:`jaxgrid.train` gives an unavailable action the value ``-inf``, so
+        no greedy choice or ``max`` picks it, and epsilon-greedy explores among the
+        available ones only; the sampler and the model still define every action (an
+        unavailable one as a copy of an available one, so the solvers' ``max`` is
+        unchanged)."""
+        return None
+
     # --- start state ------------------------------------------------------------------
     def initial_state(self, u: tuple[Array, ...], params: Any) -> Array:
         """Start state drawn from ``n_start_uniforms`` uniforms ``u`` in [0, 1) (int32).

@@ -11,6 +11,7 @@ from jaxgrid.envs.blackjack import Blackjack
 from jaxgrid.envs.cliffwalking import CliffWalking
 from jaxgrid.envs.explicit import ExplicitMDP
 from jaxgrid.envs.frozenlake import FrozenLake
+from jaxgrid.envs.maximization_bias import MaximizationBias
 from jaxgrid.envs.maze import BlockingMaze, DynaMaze, Maze, ShortcutMaze
 from jaxgrid.envs.one_state import OneStateMDP
 from jaxgrid.envs.random_walk import RandomWalk
@@ -29,6 +30,7 @@ REGISTRY: dict[str, type[Environment]] = {
     "random_walk": RandomWalk,
     "blackjack": Blackjack,
     "one_state": OneStateMDP,
+    "maximization_bias": MaximizationBias,
     "maze": Maze,
     "dyna_maze": DynaMaze,
     "blocking_maze": BlockingMaze,

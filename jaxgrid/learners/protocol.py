@@ -197,6 +197,10 @@ class Context:
         one: int32 ``[]``, a 1 the compiler cannot see, for the fusion barrier.
         eps0: float32 ``[B]``, epsilon of each lane's first episode (SARSA's ``init``
             chooses the first action with it).
+        masked_actions: whether the environment's states offer different actions
+            (:meth:`~jaxgrid.envs.Environment.available_actions`): the unavailable ones
+            hold ``-inf`` in the tables, and :meth:`epsilon_greedy` explores among the
+            finite entries of ``rows`` only.
         select_max: the run's table strategy: tables of at most this many entries are
             stored lane-minor (for :class:`~jaxgrid.layout.tables.Table`; a learner does
             not need it).
@@ -218,6 +222,7 @@ class Context:
     learner_stream: int  # first random stream the learner may draw from
     one: Array  # int32 []: a runtime 1 for the fusion barrier
     eps0: Array  # float32 [B]: epsilon of the lanes' first episode
+    masked_actions: bool = False  # unavailable actions are -inf in the rows (see below)
     select_max: int = 64  # tables of at most this many entries are lane-minor (the Strategy)
     choices: Mapping[str, tuple[str, ...]] = dataclasses.field(default_factory=dict)
     # the options of each choice hyperparameter (Hyperparam.choices), by name
@@ -313,12 +318,17 @@ class Context:
         Returns:
             ``(a, explore)``: int32 ``[B]`` and bool ``[B]``. The coin is ``u < eps``
             with ``u`` a 24-bit uniform; when it comes up the action is uniform over all
-            actions and counts as an exploration action even if it equals the greedy one.
+            actions (with :attr:`masked_actions`: over the finite entries of ``rows``,
+            from ``action_stream``) and counts as an exploration action even if it equals
+            the greedy one.
         """
         A = self.n_actions
         w = self.word(t, stream) if word is None else word
         explore = rng.uniform24(w) < eps
-        if 256 % A == 0:
+        if self.masked_actions:
+            offered = jnp.where(jnp.isfinite(rows), 0.0, -jnp.inf)
+            rand_a = td.argmax_random(offered, self.uniform(t, action_stream))
+        elif 256 % A == 0:
             rand_a = ((w & np.uint32(0xFF)) * np.uint32(A) >> np.uint32(8)).astype(jnp.int32)
         else:
             u = self.uniform(t, action_stream)
