@@ -288,10 +288,132 @@ def exercise_2_5(size: B.Size) -> B.Figure:
                     units=2 * runs * n_steps / 1000)
 
 
+# %% [markdown]
+# ## Exercise 2.11: the parameter study on the walking testbed
+#
+# Figure 2.6's study on Exercise 2.5's nonstationary testbed (every q*(a) starts at 0 and
+# takes an independent N(0, 0.01^2) step after every step): each method's mean reward over
+# the last 100,000 of 200,000 steps (`bandits.run(..., tail=100_000)`: per-run means over
+# the last steps, no per-step records), against its parameter on Figure 2.6's log2 grids,
+# plus the exercise's addition, epsilon-greedy with a constant step alpha = 0.1. The other
+# methods are Figure 2.6's: epsilon-greedy with sample averages, UCB with sample averages,
+# the gradient bandit (constant alpha on the preferences, with the "including" baseline,
+# a sample average of the rewards) and the greedy method with optimistic Q1 and
+# alpha = 0.1. The exercise gives no run count and the reference code has no script for
+# it: 128 runs here (two blocks of 64), which keeps the full size to about three minutes
+# on two cores. The runs' means spread widely (the walks drift apart: the best arm's
+# value after 10^5 steps is several units from 0), so one setting's 95% CI is about
+# +-0.3 to +-0.55; but every setting plays the same 128 walks (common random numbers),
+# and the comparisons below are paired by run, with CIs of about +-0.1 to +-0.25. The same
+# grids on the stationary testbed (1000 steps, Figure 2.6's measure) give the ranking to
+# compare with.
+
+# %%
+WALK_STUDY = {"epsilon_greedy,alpha=0.1": ("epsilon", STUDY["epsilon_greedy"][1],
+                                           {"alpha": 0.1}), **STUDY}
+
+
+def _study_runs(testbed: bandits.Testbed, runs: int, n_steps: int, tail: int,
+                seed: int) -> dict[str, tuple[list[float], np.ndarray]]:
+    """Per method ``(values, per-run means [value, run])`` over the last ``tail`` steps."""
+    out = {}
+    for method, (param, values, fixed) in WALK_STUDY.items():
+        learner = method.split(",")[0]
+        learner = "epsilon_greedy" if learner == "greedy_optimistic" else learner
+        res = bandits.run(learner, testbed=testbed, n_runs=runs, n_steps=n_steps, seed=seed,
+                          records="aggregate", tail=tail if tail < n_steps else 0,
+                          **{param: values}, **fixed)
+        out[method] = (values, res.tail_mean["reward"] if tail < n_steps
+                       else res.per_run["reward"])
+    return out
+
+
+def _best(study: dict[str, tuple[list[float], np.ndarray]]) -> dict[str, tuple[float, float]]:
+    """Per method, its best parameter value and mean."""
+    return {m: (v[int(np.argmax(x.mean(-1)))], float(x.mean(-1).max()))
+            for m, (v, x) in study.items()}
+
+
+def _at_best(study: dict[str, tuple[list[float], np.ndarray]], method: str) -> np.ndarray:
+    """The per-run means of ``method`` at its best parameter value."""
+    x = study[method][1]
+    return x[int(np.argmax(x.mean(-1)))]
+
+
+@B.figure("2.11ex", 2, "parameter study on the walking testbed (last 100,000 steps)",
+          book_runs=128)
+def exercise_2_11(size: B.Size) -> B.Figure:
+    runs = size.runs(128, quick=64)
+    n_steps = size.pick(200_000, 1_000)
+    tail = n_steps // 2
+    walk = _study_runs(bandits.Testbed(walk_sd=0.01, start="equal"), runs, n_steps, tail,
+                       seed=211)
+    # at quick size Figure 2.6's run count, so that its compiled loops are reused
+    still_runs = size.runs(128, quick=200)
+    still = _study_runs(bandits.Testbed(), still_runs, 1000, 1000, seed=211)
+    curves = B.Curves("2.11ex")
+    for method, (values, x) in walk.items():
+        series = ("method=epsilon_greedy,alpha=1/N" if method == "epsilon_greedy"
+                  else f"method={method}")
+        curves.runs("average_reward", series, values, x.T)
+    best, best_still = _best(walk), _best(still)
+    rank, rank_still = (sorted(b, key=lambda m: -b[m][1]) for b in (best, best_still))
+    const, avg = walk["epsilon_greedy,alpha=0.1"][1], walk["epsilon_greedy"][1]
+    diff = B.stats.mean_ci(const - avg, axis=-1)  # paired by run, per epsilon
+    lead = B.stats.mean_ci(_at_best(walk, rank[0]) - _at_best(walk, rank[1]))
+    gaps = {f"{c} - {a}": B.stats.mean_ci(_at_best(walk, c) - _at_best(walk, a))
+            for c in ("epsilon_greedy,alpha=0.1", "greedy_optimistic")
+            for a in ("epsilon_greedy", "ucb")}
+    eps = STUDY["epsilon_greedy"][1]
+    verdicts = [
+        B.verdict(f"on the walking testbed (the last {tail} of {n_steps} steps) "
+                  "epsilon-greedy with a constant step alpha = 0.1 beats sample averages at "
+                  "every epsilon of the grid (paired 95% CIs of the difference above 0)",
+                  bool(np.all(np.asarray(diff.lo) > 0)),
+                  ", ".join(f"eps={e:g}: {d:+.3f} [{lo:+.3f}, {hi:+.3f}]" for e, d, lo, hi
+                            in zip(eps, diff.estimate, diff.lo, diff.hi, strict=True))),
+        B.verdict("the constant-step methods (epsilon-greedy with alpha = 0.1, optimistic "
+                  "greedy with alpha = 0.1) beat the sample-average ones (epsilon-greedy, UCB) "
+                  "at their best parameters (paired 95% CIs of the differences above 0)",
+                  all(ci.lo > 0 for ci in gaps.values()),
+                  "; ".join(f"{m} {b[1]:.3f} (at {b[0]:g})" for m, b in best.items())
+                  + "; " + ", ".join(f"{k}: {B.ci_text(c.estimate, c.lo, c.hi, 3)}"
+                                     for k, c in gaps.items()),
+                  why=("" if all(ci.lo > 0 for ci in gaps.values()) else
+                       "the optimistic greedy method (epsilon = 0) explores only while its "
+                       "optimism lasts, and then tracks the walk no better than sample "
+                       "averages with exploration")),
+        B.verdict("the ranking of the methods' best settings differs from the stationary "
+                  "study's (Figure 2.6's measure, the first 1000 steps)",
+                  rank != rank_still,
+                  f"walking: {' > '.join(rank)}; best {rank[0]} at {best[rank[0]][0]:g}, "
+                  f"ahead of {rank[1]} by {B.ci_text(lead.estimate, lead.lo, lead.hi, 3)} "
+                  f"(paired); stationary: {' > '.join(rank_still)}",
+                  why="the exercise's question, not a claim of the book"),
+    ]
+    fig, ax = plt.subplots(figsize=(7, 4.5), constrained_layout=True)
+    for series in dict.fromkeys(r[2] for r in curves.rows):
+        curves.band(ax, "average_reward", series, marker="o", ms=3,
+                    label=series.removeprefix("method="))
+    ax.set_xscale("log", base=2)
+    ax.set_xlabel("ε   α   c   Q1")
+    ax.set_ylabel(f"Average reward over the last {tail} steps")
+    ax.legend(fontsize=8)
+    ax.set_title(f"Exercise 2.11: walking testbed ({runs} runs)")
+    settings = sum(len(v[1]) for v in WALK_STUDY.values())
+    edges = [m for m, b in best.items() if b[0] in (WALK_STUDY[m][1][0], WALK_STUDY[m][1][-1])]
+    notes = ["stationary best: " + ", ".join(f"{m} {b[1]:.3f} at {b[0]:g}"
+                                             for m, b in best_still.items()),
+             "best at an end of the grid on the walk: " + (", ".join(edges) or "none")]
+    return B.Figure(curves, verdicts, fig, runs=runs,
+                    steps=settings * (runs * n_steps + still_runs * 1000),
+                    units=settings * runs * n_steps / 1000, notes=notes)
+
+
 # %% tags=["parameters"]
 QUICK = False
 
 # %%
 if __name__ == "__main__":
-    for fid in ("2.2", "2.3", "2.4", "2.5", "2.6", "2.5ex"):
+    for fid in ("2.2", "2.3", "2.4", "2.5", "2.6", "2.5ex", "2.11ex"):
         B.run(B.REGISTRY[fid], B.Size(quick=QUICK), None)

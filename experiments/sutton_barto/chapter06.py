@@ -34,6 +34,7 @@ sys.path.insert(0, str(HERE))
 import _book as B  # noqa: E402
 
 import jaxgrid  # noqa: E402
+from jaxgrid import solvers  # noqa: E402
 
 METHODS = ("sarsa", "expected_sarsa", "q_learning")
 ALPHAS = [round(0.1 * k, 1) for k in range(1, 11)]
@@ -356,10 +357,106 @@ def _plot_6_2(curves, runs, v_true) -> plt.Figure:
     return fig
 
 
+# %% [markdown]
+# ## Figure 6.5: maximization bias (Example 6.7)
+#
+# The MDP of Example 6.7 (`jaxgrid.make("maximization_bias")`): A offers left and right,
+# right ends the episode with 0, left leads to B with 0; B's 10 actions (the book says
+# "many", the reference code uses 10) end it with a reward drawn from N(-0.1, 1). The
+# book's settings: epsilon = 0.1, alpha = 0.1, gamma = 1, Q0 = 0, 300 episodes, 10,000
+# runs; greedy ties at random (the reference code's choice too). An episode that went
+# left from A takes two steps, one that went right one step: the % of left actions from A
+# at episode k is the fraction of runs whose k-th episode has length 2. The environment
+# offers two actions in A (`available_actions`), so epsilon-greedy explores A as a
+# two-action state and the optimum (always right) still goes left with probability
+# epsilon / 2 = 5%. Differences from the reference code (chapter06/maximization_bias.py):
+# it averages 1,000 runs, not the book's 10,000; its Double Q-learning breaks ties of the
+# target's argmax at random, jaxgrid's takes the first maximiser (ties happen only while
+# B's estimates are equal, before its actions have been tried); its rewards are float64
+# normals, jaxgrid's the 2^23 midpoint quantiles of the normal (float32).
+
+# %%
+BIAS_EPISODES, BIAS_EPSILON = 300, 0.1
+
+
+@B.figure("6.5", 6, "maximization bias: Q-learning against Double Q-learning",
+          book_runs=10_000)
+def figure_6_5(size: B.Size) -> B.Figure:
+    runs = size.runs(10_000, quick=256)
+    env = jaxgrid.make("maximization_bias", n_b_actions=10)
+    model = env.model()
+    V = np.asarray(solvers.value_iteration(model.P, model.R, model.terminal, 1.0)[0])
+    curves, left, steps = B.Curves("6.5"), {}, 0
+    episodes = range(1, BIAS_EPISODES + 1)
+    for i, algo in enumerate(("q_learning", "double_q_learning")):
+        res = jaxgrid.train(env, algo=algo, alpha=0.1, gamma=1.0, epsilon=BIAS_EPSILON,
+                            q_init=0.0, tie_break="random", n_episodes=BIAS_EPISODES,
+                            max_steps=2, n_seeds=runs, seed=65 + i, progress=False)
+        if not np.isin(res.lengths, (1, 2)).all():
+            raise AssertionError("an episode of Example 6.7 takes one step or two")
+        left[algo] = (res.lengths == 2).astype(np.float64)  # [run, episode]
+        curves.runs("left_from_a", B.series_label(method=algo), episodes, left[algo])
+        steps += res.total_steps
+    optimum = BIAS_EPSILON / 2
+    curves.exact("left_from_a", "optimal", episodes, np.full(BIAS_EPISODES, optimum))
+    verdicts = _verdicts_6_5(curves, V, optimum)
+    fig, ax = plt.subplots(figsize=(6.5, 4.5), constrained_layout=True)
+    for algo, color in (("q_learning", "tab:red"), ("double_q_learning", "tab:green")):
+        curves.band(ax, "left_from_a", B.series_label(method=algo), color=color, label=algo)
+    ax.plot(episodes, np.full(BIAS_EPISODES, optimum), "k--", lw=1, label="optimal (ε/2)")
+    ax.set_xlabel("Episodes")
+    ax.set_ylabel("% left actions from A (fraction)")
+    ax.set_ylim(0, 1)
+    ax.legend()
+    ax.set_title(f"Figure 6.5 ({runs} runs; 95% CI bands)")
+    notes = ["the reference code (chapter06/maximization_bias.py, its settings, 1,000 runs, "
+             "seed 0) gives Q-learning's peak 0.949 at episode 21 and 0.122 over episodes "
+             "251-300, Double Q-learning 0.070 over episodes 251-300"]
+    return B.Figure(curves, verdicts, fig, runs=runs, steps=steps, notes=notes,
+                    units=2 * runs * BIAS_EPISODES)
+
+
+def _verdicts_6_5(curves: B.Curves, V: np.ndarray, optimum: float) -> list[dict]:
+    def band(algo: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        sel = [r for r in curves.rows if r[1] == "left_from_a"
+               and r[2] == B.series_label(method=algo)]
+        return tuple(np.array([r[k] for r in sel]) for k in (4, 5, 6))
+
+    q, q_lo, _ = band("q_learning")
+    d, d_lo, d_hi = band("double_q_learning")
+    peak = int(np.argmax(q))
+    late = slice(-50, None)
+    return [
+        B.verdict("the exact values: right is optimal in A (V*(A) = 0, V*(B) = -0.1)",
+                  bool(np.allclose(V[:2], [0.0, -0.1], atol=1e-6)),
+                  f"V*(A) = {V[0]:.6f}, V*(B) = {V[1]:.6f}"),
+        B.verdict("Q-learning initially learns to take the left action much more often than "
+                  "the right action (its left rate rises above 50%: the CI of its peak above "
+                  "0.5)", q_lo[peak] > 0.5,
+                  f"peak {q[peak]:.3f} (lo {q_lo[peak]:.3f}) at episode {peak + 1}; episode "
+                  f"1: {q[0]:.3f}"),
+        B.verdict("Q-learning always takes left significantly more often than the 5% of "
+                  "epsilon-greedy (the CI above 0.05 at every episode)",
+                  bool(np.all(q_lo > optimum)),
+                  f"lowest lower bound {q_lo.min():.3f}; episodes 251-300: "
+                  f"{q[late].mean():.3f}"),
+        B.verdict("Double Q-learning is essentially unaffected by maximization bias: its left "
+                  "rate never rises above its first episode's (the initial coin flip between "
+                  "equal values), is below Q-learning's at every episode from the 10th on, "
+                  "and over episodes 251-300 exceeds the 5% optimum by less than half as "
+                  "much as Q-learning's",
+                  bool(np.all(d_lo[1:] <= d_hi[0]) and np.all(d[9:] < q[9:])
+                       and d[late].mean() - optimum < 0.5 * (q[late].mean() - optimum)),
+                  f"episode 1: {d[0]:.3f}, highest later {d[1:].max():.3f}; episodes 251-300: "
+                  f"{d[late].mean():.3f} (Q-learning {q[late].mean():.3f}); Q-learning - "
+                  f"Double Q-learning from episode 10 on: at least {np.min(q[9:] - d[9:]):.3f}"),
+    ]
+
+
 # %% tags=["parameters"]
 QUICK = False
 
 # %%
 if __name__ == "__main__":
-    for fid in ("6.2ex", "6.3", "6.5ex", "6.6ex"):
+    for fid in ("6.2ex", "6.3", "6.5ex", "6.6ex", "6.5"):
         B.run(B.REGISTRY[fid], B.Size(quick=QUICK), None)
