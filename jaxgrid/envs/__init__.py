@@ -9,6 +9,7 @@ from jaxgrid.envs.cliffwalking import CliffWalking
 from jaxgrid.envs.corridor import ShortCorridor
 from jaxgrid.envs.explicit import ExplicitMDP
 from jaxgrid.envs.frozenlake import FrozenLake
+from jaxgrid.envs.maximization_bias import MaximizationBias
 from jaxgrid.envs.maze import BlockingMaze, DynaMaze, Maze, ShortcutMaze
 from jaxgrid.envs.one_state import OneStateMDP
 from jaxgrid.envs.random_walk import RandomWalk
@@ -31,6 +32,7 @@ __all__ = [
     "ExplicitMDP",
     "FrozenLake",
     "RandomWalk",
+    "MaximizationBias",
     "Maze",
     "OneStateMDP",
     "ShortCorridor",
