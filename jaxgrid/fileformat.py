@@ -21,7 +21,7 @@ import numpy as np
 
 from jaxgrid._version import __version__
 from jaxgrid.report.data import SweepHeader
-from jaxgrid.util import coord_array, require_extra
+from jaxgrid.util import atomic_write, coord_array, require_extra
 from jaxgrid.validation import check_int
 
 if TYPE_CHECKING:
@@ -113,6 +113,40 @@ def dumps(obj: Any) -> str:
 
 def loads(text: str) -> Any:
     return from_json_data(json.loads(text))
+
+
+# --- the studies' files: arrays and a JSON header in one .npz ---------------------------
+def save_arrays(path: str | os.PathLike, fmt: str, version: int, header: dict[str, Any],
+                arrays: dict[str, np.ndarray]) -> Path:
+    """Write ``arrays`` and ``header`` (JSON, tuples and arrays kept by :func:`dumps`) to
+    ``path`` as one ``.npz``, atomically (a reader sees the old file or the whole new one);
+    :func:`load_arrays` reads them back exactly. The studies' results are saved so
+    (prediction, bandits, planning), with their format's name and version in the header."""
+    text = dumps({"format": fmt, "format_version": version, **header})
+
+    def write(tmp: str) -> None:
+        with open(tmp, "wb") as f:
+            np.savez(f, header=np.asarray(text), **arrays)
+    return atomic_write(path, write)
+
+
+def load_arrays(path: str | os.PathLike, fmt: str, version: int,
+                what: str) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+    """``(header, arrays)`` of a file of :func:`save_arrays` in format ``fmt``; a file of
+    another kind, a damaged one or a newer version is refused naming ``what`` it is not."""
+    path = Path(path)
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            arrays = {k: z[k] for k in z.files}
+    except (OSError, ValueError) as err:
+        raise DamagedFileError(path, f"cannot be read as {what} ({err})") from None
+    if "header" not in arrays:
+        raise NotAResultError(path, f"not {what} (no header)")
+    header = loads(str(arrays.pop("header")))
+    if header.get("format") != fmt:
+        raise NotAResultError(path, f"not {what} (format {header.get('format')!r})")
+    check_format_version(path, header.get("format_version"), version, what)
+    return header, arrays
 
 
 def to_xarray(result: Result):

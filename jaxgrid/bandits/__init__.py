@@ -17,8 +17,8 @@ merged chunk by chunk for 10^5-10^6 runs::
 from jaxgrid.bandits import learners
 from jaxgrid.bandits.experiment import AUTO_FULL_LIMIT, run
 from jaxgrid.bandits.learners import BanditLearner
-from jaxgrid.bandits.result import BanditResult, Study
+from jaxgrid.bandits.result import BanditResult, Study, load
 from jaxgrid.bandits.testbed import Testbed
 
 __all__ = ["AUTO_FULL_LIMIT", "BanditLearner", "BanditResult", "Study", "Testbed",
-           "learners", "run"]
+           "learners", "load", "run"]

@@ -22,12 +22,15 @@ runs are held; the same formula from the merged moments otherwise).
 from __future__ import annotations
 
 import dataclasses
+import os
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from jaxgrid import stats
 from jaxgrid.bandits.testbed import Testbed
+from jaxgrid.fileformat import load_arrays, save_arrays
 from jaxgrid.util import require_extra
 from jaxgrid.validation import suggest
 
@@ -243,11 +246,67 @@ class BanditResult:
             ax.legend()
         return ax
 
+    def plot_study(self, first: int | None = None, quantity: str = "reward", ax: Any = None,
+                   level: float = 0.95) -> Any:
+        """Figure 2.6's parameter study of a sweep over one hyperparameter: the mean of
+        :meth:`study` with its CI band against the parameter on a log2 axis (matplotlib)."""
+        if len(self.axes) != 1:
+            raise ValueError(f"plot_study needs a sweep over one hyperparameter, got axes "
+                             f"{self.axes}")
+        plt = require_extra("matplotlib.pyplot", "plot_study")
+        if ax is None:
+            ax = plt.subplots()[1]
+        st = self.study(first, quantity, level)
+        x = np.asarray(self.coords[self.axes[0]], np.float64)
+        line, = ax.plot(x, st["mean"], marker="o", label=self.config["learner"])
+        ax.fill_between(x, st["lo"], st["hi"], color=line.get_color(), alpha=0.25)
+        ax.set_xscale("log", base=2)
+        ax.set_xlabel(self.axes[0])
+        ax.set_ylabel(f"average {quantity} over the first {st.first} steps")
+        return ax
+
+    # --- files ------------------------------------------------------------------------
+    def save(self, path: str | os.PathLike) -> Path:
+        """Write the result to ``path`` (an ``.npz``, atomically); :func:`load` reads it
+        back exactly (the testbed rebuilt from the config)."""
+        arrays = {}
+        for group in _GROUPS:
+            for name, arr in (getattr(self, group) or {}).items():
+                arrays[f"{group}.{name}"] = arr
+        if self.q_star is not None:
+            arrays["q_star"] = self.q_star
+        header = {"axes": self.axes, "coords": self.coords, "config": self.config,
+                  "wall_time": self.wall_time}
+        return save_arrays(path, FORMAT, FORMAT_VERSION, header, arrays)
+
     def __repr__(self) -> str:
         sweep = ", ".join(f"{a}={len(self.coords[a])}" for a in self.axes) or "no sweep"
         mode = "full" if self.records is not None else "aggregate"
         return (f"BanditResult({self.config['learner']}; {sweep}; runs={self.n_runs}, "
                 f"steps={self.n_steps}, k={self.testbed.k}, {mode} records)")
+
+
+#: The file format of a saved :class:`BanditResult`, and its groups of arrays.
+FORMAT, FORMAT_VERSION = "jaxgrid-bandits", 1
+_GROUPS = ("per_run", "records", "step_mean", "step_var", "tail_mean")
+
+
+def load(path: str | os.PathLike) -> BanditResult:
+    """The :class:`BanditResult` saved at ``path`` by :meth:`BanditResult.save`."""
+    header, arrays = load_arrays(path, FORMAT, FORMAT_VERSION, "a jaxgrid bandit result")
+    groups: dict[str, Any] = {g: {} for g in _GROUPS}
+    for key, arr in arrays.items():
+        if "." in key:
+            group, name = key.split(".", 1)
+            groups[group][name] = arr
+    config = dict(header["config"])
+    return BanditResult(tuple(header["axes"]), dict(header["coords"]), config,
+                        Testbed(**config["testbed"]), groups["per_run"],
+                        records=groups["records"] or None, q_star=arrays.get("q_star"),
+                        step_mean=groups["step_mean"] or None,
+                        step_var=groups["step_var"] or None,
+                        tail_mean=groups["tail_mean"] or None,
+                        wall_time=float(header["wall_time"]))
 
 
 def _check_quantity(quantity: str) -> None:

@@ -1,8 +1,10 @@
-"""Command line: ``jaxgrid sweep``, ``report``, ``merge`` and ``plan-seeds`` (also run as
-``python -m jaxgrid``).
+"""Command line: ``jaxgrid sweep``, ``predict``, ``bandit``, ``plan``, ``report``, ``merge``
+and ``plan-seeds`` (also run as ``python -m jaxgrid``).
 
-One module per subcommand (:mod:`~jaxgrid.cli.sweep`, :mod:`~jaxgrid.cli.report`,
-:mod:`~jaxgrid.cli.merge`, :mod:`~jaxgrid.cli.plan_seeds`), each with its parser and the
+One module per subcommand (:mod:`~jaxgrid.cli.sweep`, :mod:`~jaxgrid.cli.predict`,
+:mod:`~jaxgrid.cli.report`, :mod:`~jaxgrid.cli.merge`, :mod:`~jaxgrid.cli.plan_seeds`; the
+two studies of chapters 2 and 8, ``bandit`` and ``plan``, share
+:mod:`~jaxgrid.cli.studies`), each with its parser and the
 function that runs it; :mod:`~jaxgrid.cli.command` builds the parser and dispatches. The
 flags of adaptive sweeps are defined once (:mod:`~jaxgrid.cli.adaptive_flags`) and added
 to each subcommand that takes them; what runs them is :mod:`~jaxgrid.cli.adaptive`.

@@ -13,7 +13,7 @@ import warnings
 
 import jaxgrid
 from jaxgrid import distributed
-from jaxgrid.cli import merge, plan_seeds, predict, processes, report, sweep
+from jaxgrid.cli import merge, plan_seeds, predict, processes, report, studies, sweep
 from jaxgrid.cli.common import (
     RAW,
     CLIError,
@@ -53,6 +53,8 @@ def build_parser(algo: str | None = None) -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=Parser)
     sweep.add_parser(sub, algo)
     predict.add_parser(sub)
+    studies.add_bandit_parser(sub)
+    studies.add_plan_parser(sub)
     report.add_parser(sub)
     merge.add_parser(sub)
     plan_seeds.add_parser(sub)
@@ -64,6 +66,10 @@ def _dispatch(args: argparse.Namespace, extra: list[str]) -> int:
         return sweep.run(args, extra)
     if args.command == "predict":
         return predict.run(args, extra)
+    if args.command == "bandit":
+        return studies.run_bandit(args)
+    if args.command == "plan":
+        return studies.run_plan(args)
     if args.command == "merge":
         return merge.run(args)
     if args.command == "plan-seeds":

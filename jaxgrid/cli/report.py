@@ -7,7 +7,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from jaxgrid.cli import adaptive_flags
+from jaxgrid.cli import adaptive_flags, studies
 from jaxgrid.cli.common import RAW, CLIError
 
 REPORT_EXAMPLES = """\
@@ -29,6 +29,9 @@ time), keeping 28 bytes a seed and setting, and, for the greedy gap, a second pa
 the Q-tables alone: sweeps larger than memory are reported too.
 A complete sweep folder without result.nc is merged first (chunk by chunk).
 
+A bandit or planning study (`jaxgrid bandit`, `jaxgrid plan`): its table (means with 95%
+t-intervals across runs) and figures/<quantity>.png (curves with bands; for a bandit sweep
+over one hyperparameter, parameter_study.png on a log2 axis, as Figure 2.6).
 A prediction study (`jaxgrid predict`): per setting, the mean RMS error against the exact
 v_pi at a few episodes and the area under the error curve, with 95% t-intervals across
 runs, and figures/error_curves.png.
@@ -72,6 +75,42 @@ def _load_for_report(path: Path, progress: bool) -> tuple[Any, Path]:
     raise CLIError(f"{path} holds no jaxgrid result (no result.nc or manifest.json)")
 
 
+def _study_file(path: Path) -> Path | None:
+    """The bandit or planning result of ``path`` (a folder of ``jaxgrid bandit`` or ``plan``,
+    or the file itself), else ``None``."""
+    names = (studies.BANDIT_RESULT, studies.PLANNING_RESULT)
+    if path.is_file():
+        return path if path.name in names else None
+    return next((path / n for n in names if (path / n).is_file()), None)
+
+
+def _report_study(path: Path, args: argparse.Namespace) -> int:
+    """A bandit or planning study: its table, and its curves (and, for a bandit sweep over
+    one numeric hyperparameter, the parameter study on a log2 axis) as figures."""
+    bandit = path.name == studies.BANDIT_RESULT
+    result = studies.load_study(path)
+    print(result.summary())
+    if args.no_figures:
+        return 0
+    import matplotlib.pyplot as plt
+
+    folder = path.parent / "figures"
+    folder.mkdir(exist_ok=True)
+    quantities = ("reward", "optimal") if bandit else ("cum_reward",)
+    for q in quantities:
+        ax = result.plot(q)
+        ax.figure.savefig(folder / f"{q}.png", dpi=120)
+        plt.close(ax.figure)
+        print(f"wrote {folder / f'{q}.png'}")
+    if bandit and len(result.axes) == 1 and all(
+            isinstance(v, int | float) and v > 0 for v in result.coords[result.axes[0]]):
+        ax = result.plot_study()
+        ax.figure.savefig(folder / "parameter_study.png", dpi=120)
+        plt.close(ax.figure)
+        print(f"wrote {folder / 'parameter_study.png'}")
+    return 0
+
+
 def _report_prediction(result: Any, args: argparse.Namespace) -> int:
     """A prediction study: its error table, and its error curves as a figure."""
     print(result.summary())
@@ -99,6 +138,9 @@ def run(args: argparse.Namespace) -> int:
     progress = not args.no_progress
     from jaxgrid import sweep
 
+    study = _study_file(Path(args.dir))
+    if study is not None:
+        return _report_study(study, args)
     if sweep.is_prediction_sweep(args.dir) or args.dir.endswith(".npz"):
         return _report_prediction(sweep.load_folder(args.dir), args)
     from jaxgrid.cli import adaptive

@@ -17,7 +17,8 @@ Figure 8.8's trajectory sampling on random tasks drawn per run::
 
 from jaxgrid.planning import dyna, sweeping, trajectory
 from jaxgrid.planning.experiment import LEARNERS, run
-from jaxgrid.planning.result import PlanningResult
+from jaxgrid.planning.result import PlanningResult, load
 from jaxgrid.planning.world import World
 
-__all__ = ["LEARNERS", "PlanningResult", "World", "dyna", "run", "sweeping", "trajectory"]
+__all__ = ["LEARNERS", "PlanningResult", "World", "dyna", "load", "run", "sweeping",
+           "trajectory"]

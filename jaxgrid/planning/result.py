@@ -17,15 +17,21 @@ Confidence intervals are Student t across runs (:func:`jaxgrid.stats.learning_cu
 from __future__ import annotations
 
 import dataclasses
+import os
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from jaxgrid import stats
+from jaxgrid.fileformat import load_arrays, save_arrays
 from jaxgrid.planning.world import World
 from jaxgrid.util import require_extra
 
 QUANTITIES = ("cum_reward", "episodes", "updates")
+#: The file format of a saved :class:`PlanningResult`, and its arrays.
+FORMAT, FORMAT_VERSION = "jaxgrid-planning", 1
+_ARRAYS = ("cum_reward", "episodes", "q", "updates", "solved_updates")
 
 
 @dataclasses.dataclass
@@ -114,10 +120,30 @@ class PlanningResult:
         ax.legend()
         return ax
 
+    def save(self, path: str | os.PathLike) -> Path:
+        """Write the result to ``path`` (an ``.npz``, atomically); :func:`load` reads it
+        back exactly (the world rebuilt from the config)."""
+        arrays = {k: getattr(self, k) for k in _ARRAYS if getattr(self, k) is not None}
+        header = {"axes": self.axes, "coords": self.coords, "config": self.config,
+                  "wall_time": self.wall_time}
+        return save_arrays(path, FORMAT, FORMAT_VERSION, header, arrays)
+
     def __repr__(self) -> str:
         sweep = ", ".join(f"{a}={len(self.coords[a])}" for a in self.axes) or "no sweep"
         return (f"PlanningResult({self.config['learner']}; {sweep}; runs={self.n_runs}, "
                 f"steps={self.config['n_steps']})")
+
+
+def load(path: str | os.PathLike) -> PlanningResult:
+    """The :class:`PlanningResult` saved at ``path`` by :meth:`PlanningResult.save`."""
+    header, arrays = load_arrays(path, FORMAT, FORMAT_VERSION, "a jaxgrid planning result")
+    config = dict(header["config"])
+    w = config["world"]
+    world = World(w["maps"], w["switch_at"], goal_reward=w["goal_reward"],
+                  step_reward=w["step_reward"], cliff_reward=w["cliff_reward"])
+    return PlanningResult(axes=tuple(header["axes"]), coords=dict(header["coords"]),
+                          config=config, world=world, wall_time=float(header["wall_time"]),
+                          **arrays)
 
 
 def _check_quantity(quantity: str, result: PlanningResult | None = None) -> None:

@@ -11,9 +11,8 @@ from typing import Any
 import numpy as np
 
 from jaxgrid import stats
-from jaxgrid.fileformat import DamagedFileError, NotAResultError, check_format_version, dumps, loads
+from jaxgrid.fileformat import load_arrays, save_arrays
 from jaxgrid.result import _label_positions, _merge_indexers, _positions
-from jaxgrid.util import atomic_write
 
 #: The file format of a saved :class:`PredictionResult` (an ``.npz`` of its arrays and a
 #: JSON header): its name and version.
@@ -183,14 +182,10 @@ class PredictionResult:
     def save(self, path: str | os.PathLike) -> Path:
         """Write the result to ``path`` (an ``.npz``, written atomically: a reader sees the
         old file or the whole new one); :func:`load` reads it back exactly."""
-        header = {"format": FORMAT, "format_version": FORMAT_VERSION, "dims": self.dims,
-                  "coords": self.coords, "states": self.states, "config": self.config}
-        arrays = {k: getattr(self, k) for k in (*RUN_AXIS, "v_true", "runs")}
-
-        def write(tmp: str) -> None:
-            with open(tmp, "wb") as f:
-                np.savez(f, header=np.asarray(dumps(header)), **arrays)
-        return atomic_write(path, write)
+        header = {"dims": self.dims, "coords": self.coords, "states": self.states,
+                  "config": self.config}
+        return save_arrays(path, FORMAT, FORMAT_VERSION, header,
+                           {k: getattr(self, k) for k in (*RUN_AXIS, "v_true", "runs")})
 
     def __repr__(self) -> str:
         shape = ", ".join(f"{d}={n}" for d, n in zip(self.dims, self.rms.shape, strict=True))
@@ -207,20 +202,7 @@ def _ci(m: float, lo: float, hi: float) -> str:
 
 def load(path: str | os.PathLike) -> PredictionResult:
     """The :class:`PredictionResult` saved at ``path`` by :meth:`PredictionResult.save`."""
-    path = Path(path)
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            data = {k: z[k] for k in z.files}
-    except (OSError, ValueError) as err:
-        raise DamagedFileError(path, f"cannot be read as a prediction result ({err})") from None
-    if "header" not in data:
-        raise NotAResultError(path, "not a jaxgrid prediction result (no header)")
-    header = loads(str(data.pop("header")))
-    if header.get("format") != FORMAT:
-        raise NotAResultError(path, f"not a jaxgrid prediction result (format "
-                                    f"{header.get('format')!r})")
-    check_format_version(path, header.get("format_version"), FORMAT_VERSION,
-                         "this prediction result")
+    header, data = load_arrays(path, FORMAT, FORMAT_VERSION, "a jaxgrid prediction result")
     return PredictionResult(dims=tuple(header["dims"]), coords=dict(header["coords"]),
                             states=tuple(header["states"]), config=dict(header["config"]),
                             **data)
