@@ -128,6 +128,8 @@ def dyna_q_plus_native(nxt, rew, goal, switch, start, n_steps, n, alpha, gamma, 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--runs", type=int, default=10_000)
+    parser.add_argument("--repeats", type=int, default=3,
+                        help="alternating pairs timed (the ratio is their median)")
     args = parser.parse_args()
     world = planning.World.blocking(switch_at=SWITCH)
     nxt, rew, goal = world.tables()
@@ -153,18 +155,24 @@ def main() -> None:
     jax_run(args.runs, 1)  # compiles (the same call shapes as the timed call)
     compile_s = time.perf_counter() - t
     native(64, 1)  # compiles the Numba kernel
-    t = time.perf_counter()
-    ours = jax_run(args.runs, 0)
-    t_jax = time.perf_counter() - t
-    t = time.perf_counter()
-    theirs = native(args.runs, 0)
-    t_native = time.perf_counter() - t
+    pairs = []
+    for _ in range(args.repeats):  # alternating, so that load hits both alike
+        t = time.perf_counter()
+        ours = jax_run(args.runs, 0)
+        t_jax = time.perf_counter() - t
+        t = time.perf_counter()
+        theirs = native(args.runs, 0)
+        pairs.append((t_jax, time.perf_counter() - t))
+    t_jax, t_native = (float(np.median([p[i] for p in pairs])) for i in (0, 1))
+    ratio = float(np.median([n / j for j, n in pairs]))
     steps = args.runs * STEPS
-    print(f"Dyna-Q+ blocking maze, {args.runs} runs x {STEPS} steps, n = {N}")
+    print(f"Dyna-Q+ blocking maze, {args.runs} runs x {STEPS} steps, n = {N}; medians of "
+          f"{args.repeats} alternating pairs")
     print(f"  jaxgrid: {steps / t_jax:,.0f} steps/s ({t_jax:.2f} s; first call with "
           f"compilation {compile_s:.2f} s)")
     print(f"  numba:   {steps / t_native:,.0f} steps/s ({t_native:.2f} s)")
-    print(f"  ratio jaxgrid / numba: {t_native / t_jax:.2f}")
+    print(f"  ratio jaxgrid / numba: {ratio:.2f} (per pair: "
+          f"{', '.join(f'{n / j:.2f}' for j, n in pairs)})")
     for j in range(STEPS // RECORD):
         w = stats.welch_t(ours[:, j].astype(np.float64), theirs[:, j].astype(np.float64))
         print(f"  cumulative reward after {(j + 1) * RECORD} steps: jaxgrid "

@@ -186,8 +186,9 @@ def _execute(spec: loop.Spec, devices: tuple[jax.Device, ...], tables: loop.Tabl
     fn = loop.compiled(spec, devices)
     n_lanes = len(settings["n"]) * n_runs
     n_calls = -(-n_lanes // chunk_runs)
-    unit = LANES * len(devices)
     per_call = -(-n_lanes // n_calls)
+    # whole blocks of loop.BLOCK runs per device where there are that many
+    unit = (loop.BLOCK if per_call >= loop.BLOCK * len(devices) else LANES) * len(devices)
     size = -(-per_call // unit) * unit
     out: dict[str, np.ndarray] = {}
     for start in range(0, n_lanes, size):

@@ -115,12 +115,29 @@ def run_one(spec: Spec, x: Inputs, w: Tables) -> dict[str, jax.Array]:
 _COMPILED: dict[Any, Any] = {}
 
 
+#: Runs per block: a device's runs go through the time steps a block at a time
+#: (``lax.map``), so that a block's tables (Q and the model, about 5 KB a run on the
+#: blocking maze) stay in cache; all of a device's runs at once, 10^4 of them, put 50 MB
+#: of tables behind every random access (Dyna-Q+ on the blocking maze, 2,048 runs:
+#: 3.0 s -> 1.2 s, AMD EPYC Zen 3). The numbers do not depend on it (tested bitwise).
+BLOCK = 64
+
+
 def compiled(spec: Spec, devices: tuple[jax.Device, ...]) -> Any:
     """``f(inputs, tables) -> outputs`` over every run of a call, runs split over
-    ``devices``; outputs run-first."""
+    ``devices`` and each device's runs in blocks of :data:`BLOCK` (or of 8 where they are
+    fewer or not a multiple of it); outputs run-first."""
     key = (spec, devices)
     if key not in _COMPILED:
-        local = jax.vmap(lambda x, w: run_one(spec, x, w), in_axes=(0, None))
+        one = jax.vmap(lambda x, w: run_one(spec, x, w), in_axes=(0, None))
+
+        def local(x: Inputs, w: Tables) -> dict[str, jax.Array]:
+            n = x.k0.shape[0]
+            b = BLOCK if n % BLOCK == 0 else 8 if n % 8 == 0 else n
+            blocks = jax.tree.map(lambda a: a.reshape(n // b, b, *a.shape[1:]), x)
+            out = lax.map(lambda xb: one(xb, w), blocks)
+            return jax.tree.map(lambda a: a.reshape(n, *a.shape[2:]), out)
+
         _COMPILED[key] = jax.jit(shard_lanes(local, devices))
     return _COMPILED[key]
 
