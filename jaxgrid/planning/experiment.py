@@ -64,8 +64,8 @@ LANES = 8
 
 def run(learner: str, world: World, *, n_steps: int, n_runs: int = 20, seed: int = 0,
         first_run: int = 0, record_every: int = 1, untried: bool | None = None,
-        queue_size: int | None = None, solved_within: float = 1.0, devices: Any = None,
-        chunk_runs: int = 4096,
+        queue_size: int | None = None, solved_within: float | None = None,
+        snapshot_at: Any = None, devices: Any = None, chunk_runs: int = 4096,
         **hyperparams: Any) -> PlanningResult:
     """Run ``learner`` for ``n_steps`` continuing time steps in ``world``, ``n_runs`` runs per
     setting (:mod:`jaxgrid.planning.dyna` gives the algorithm and its random draws).
@@ -74,8 +74,15 @@ def run(learner: str, world: World, *, n_steps: int, n_runs: int = 20, seed: int
     ``"dyna_q_plus"`` (and ``kappa``, the exploration bonus ``kappa sqrt(tau)`` of
     planning) or ``"prioritized_sweeping"`` (:mod:`jaxgrid.planning.sweeping`: ``n``
     updates at most per step, the threshold ``theta``, a queue of at most ``queue_size``
-    pairs, default all ``S * 4``; ``solved_updates`` counts the updates until the greedy
-    policy's path is at most ``solved_within >= 1`` times the shortest). ``untried``
+    pairs, default all ``S * 4``). ``solved_within >= 1`` (prioritized sweeping's default
+    1; the Dyna learners note nothing unless it is given) notes ``solved_step``, the time
+    steps played when the greedy policy's path first is at most ``solved_within`` times the
+    shortest, and ``solved_updates``, the updates made by then: prioritized sweeping's
+    counted pops; ``(n + 1) solved_step`` for Dyna (the real update and ``n`` planning
+    updates per step). ``snapshot_at`` keeps copies of ``Q``: ``K`` time steps in
+    ``1..n_steps`` (after that many steps), one list for every run ``(K,)`` or one per run
+    ``(*sweep, n_runs, K)``; the result's ``q_snapshots`` is ``(*sweep, run, K, S, 4)``.
+    ``untried``
     (Dyna-Q+ only; default True) lets planning try actions never taken, modelled as
     self-loops of reward 0 (the book's footnote).
     Each hyperparameter is one value or a list (a sweep axis); ``n`` is an integer ``>=
@@ -106,20 +113,25 @@ def run(learner: str, world: World, *, n_steps: int, n_runs: int = 20, seed: int
         raise ValueError(f"record_every must divide n_steps = {n_steps}, got {record_every}")
     chunk_runs = check_int("chunk_runs", chunk_runs, minimum=1)
     untried, algorithm, queue_size = _options(learner, untried, queue_size, world)
-    solved_within = check_in_range("solved_within", solved_within, 1.0, np.inf, hi_open=True)
+    track = solved_within is not None or algorithm == loop.SWEEPING
+    solved_within = check_in_range("solved_within", 1.0 if solved_within is None
+                                   else solved_within, 1.0, np.inf, hi_open=True)
     names = LEARNER_PARAMS[learner]
     axes, coords, settings = _grid(learner, names, hyperparams)
     shape = tuple(len(coords[a]) for a in axes)
+    snaps = _snapshots(snapshot_at, (*shape, n_runs), n_steps)
     spec = loop.Spec(world.n_states, n_steps, record_every, untried, algorithm, queue_size,
                      int(loop.solved_lengths(world, solved_within).max()),
-                     int(settings["n"].max()))
+                     int(settings["n"].max()), track and algorithm == loop.DYNA,
+                     0 if snaps is None else snaps.shape[-1])
     devs = resolve_devices(devices)
     arrays = _execute(spec, devs, loop.tables(world, solved_within), seed, settings, n_runs,
-                      first_run, chunk_runs)
+                      first_run, chunk_runs, snaps)
     config = {"learner": learner, "world": world.record(), "n_runs": n_runs,
               "n_steps": n_steps, "seed": seed, "first_run": first_run,
               "record_every": record_every, "untried": untried, "queue_size": queue_size,
-              "solved_within": solved_within,
+              "solved_within": solved_within if track else None,
+              "snapshot_at": None if snaps is None else snaps.tolist(),
               **{n: (coords[n] if n in axes else
                      coordinate(np.asarray(settings[n][0], np.float32))) for n in names}}
     lead = (*shape, n_runs)
@@ -127,12 +139,40 @@ def run(learner: str, world: World, *, n_steps: int, n_runs: int = 20, seed: int
     if algorithm == loop.SWEEPING:
         extra = {"updates": arrays["updates"].reshape(*lead, -1),
                  "solved_updates": arrays["solved_updates"].reshape(lead)}
+    if track:
+        step = arrays["solved_step"].reshape(lead)
+        extra["solved_step"] = step
+        if algorithm == loop.DYNA:  # n + 1 updates per step
+            n_of = settings["n"].astype(np.int64).reshape(*shape, 1)
+            extra["solved_updates"] = np.where(step < 0, -1, step * (n_of + 1))
+    if snaps is not None:
+        q = arrays["q_snapshots"]
+        extra["q_snapshots"] = q.reshape(*lead, *q.shape[1:])
     return PlanningResult(
         axes=tuple(axes), coords={a: coords[a] for a in axes}, config=config, world=world,
         cum_reward=arrays["cum_reward"].reshape(*lead, -1),
         episodes=arrays["episodes"].reshape(*lead, -1),
         q=arrays["q"].reshape(*lead, *arrays["q"].shape[1:]),
         wall_time=time.perf_counter() - t_start, **extra)
+
+
+def _snapshots(snapshot_at: Any, lead: tuple[int, ...], n_steps: int) -> np.ndarray | None:
+    """``snapshot_at`` as int32 ``(K,)`` or ``lead + (K,)``, every step in ``1..n_steps``."""
+    if snapshot_at is None:
+        return None
+    arr = np.asarray(snapshot_at)
+    if arr.dtype == object or not (np.issubdtype(arr.dtype, np.integer) or arr.size == 0):
+        raise TypeError(f"snapshot_at must hold integer time steps, got {snapshot_at!r}")
+    if arr.ndim == 0:
+        arr = arr[None]
+    if arr.size == 0 or (arr.ndim != 1 and arr.shape[:-1] != lead):
+        raise ValueError(f"snapshot_at must be K >= 1 time steps for every run, shape (K,), "
+                         f"or K per run, shape {(*lead, 'K')}; got shape {arr.shape}")
+    if arr.min() < 1 or arr.max() > n_steps:
+        bad = arr[(arr < 1) | (arr > n_steps)].reshape(-1)[0]
+        raise ValueError(f"snapshot_at must be time steps in 1..n_steps = {n_steps} (after "
+                         f"that many steps), got {int(bad)}")
+    return arr.astype(np.int32)
 
 
 def _options(learner: str, untried: Any, queue_size: Any,
@@ -178,13 +218,19 @@ def _grid(learner: str, names: tuple[str, ...], given: dict[str, Any]
 
 def _execute(spec: loop.Spec, devices: tuple[jax.Device, ...], tables: loop.Tables,
              seed: int, settings: dict[str, np.ndarray], n_runs: int, first_run: int,
-             chunk_runs: int) -> dict[str, np.ndarray]:
+             chunk_runs: int, snaps: np.ndarray | None) -> dict[str, np.ndarray]:
     """Every (setting, run) lane in calls of equal padded size (one compilation), padded to
     whole groups of :data:`LANES` per device: with a single lane per device XLA compiles
     scalar code whose float32 rounding differs from the vectorised code's in the last bit,
     and a run's numbers must not depend on the call."""
     fn = loop.compiled(spec, devices)
     n_lanes = len(settings["n"]) * n_runs
+    # each lane's snapshot steps, lane order (setting, run); -1: no snapshot (never played)
+    if snaps is None:
+        per_lane = np.full((n_lanes, 1), -1, np.int32)
+    else:
+        per_lane = np.broadcast_to(snaps, (n_lanes, snaps.shape[-1])) if snaps.ndim == 1 \
+            else snaps.reshape(n_lanes, -1)
     n_calls = -(-n_lanes // chunk_runs)
     unit = LANES * len(devices)
     per_call = -(-n_lanes // n_calls)
@@ -196,7 +242,8 @@ def _execute(spec: loop.Spec, devices: tuple[jax.Device, ...], tables: loop.Tabl
         setting, run = pad // n_runs, first_run + pad % n_runs
         keys = rng.lane_keys(seed, run)
         hp = dyna.Hyper(*(settings[p.name][setting] for p in PARAMS))
-        got = jax.device_get(fn(loop.Inputs(keys[:, 0], keys[:, 1], hp), tables))
+        snap = per_lane[pad]
+        got = jax.device_get(fn(loop.Inputs(keys[:, 0], keys[:, 1], hp, snap), tables))
         for name, v in got.items():
             if name not in out:
                 out[name] = np.empty((n_lanes, *v.shape[1:]), v.dtype)

@@ -11,11 +11,14 @@ At time step ``t`` (0-based) each run in state ``S_t``
 4. every ``record_every`` steps records the cumulative reward and the episodes completed
    *up to and including* step ``t`` (the book's y axis at ``t + 1`` time steps), and for
    prioritized sweeping the updates made so far;
-5. prioritized sweeping only: after the step, if the greedy policy (ties: the lowest
-   action) now reaches the goal of the map in force within ``solved_within`` times its
-   shortest number of steps (rounded down; 1: a shortest path), and had not before, notes
-   the updates made so far (``solved_updates``; -1 if never: Example 8.4's "updates until
-   optimal solution").
+5. prioritized sweeping, and Dyna when asked (``Spec.track_solved``): after the step, if
+   the greedy policy (ties: the lowest action) now reaches the goal of the map in force
+   within ``solved_within`` times its shortest number of steps (rounded down; 1: a
+   shortest path), and had not before, notes the time steps played (``solved_step``) and,
+   for prioritized sweeping, the updates made so far (``solved_updates``; both -1 if
+   never: Example 8.4's "updates until optimal solution");
+6. keeps a copy of ``Q`` after each of the run's ``snapshot`` time steps (1-based: after
+   that many steps; ``Spec.n_snapshots`` of them, none by default).
 
 A run is one ``vmap`` lane; the call's runs are split over the devices. A run's numbers
 depend only on its key and hyperparameters: not on the call's size or the devices (tested
@@ -49,14 +52,18 @@ class Spec(NamedTuple):
     queue_size: int = 0
     path_limit: int = 0
     n_max: int = 0
+    track_solved: bool = False  # Dyna: note when the greedy path is solved (step 5)
+    n_snapshots: int = 0
 
 
 class Inputs(NamedTuple):
-    """Per-run inputs, run axis first: keys ``k0, k1`` (uint32) and the hyperparameters."""
+    """Per-run inputs, run axis first: keys ``k0, k1`` (uint32), the hyperparameters and
+    the time steps ``snapshot`` int32 ``[max(1, n_snapshots)]`` after which ``Q`` is kept."""
 
     k0: jax.Array
     k1: jax.Array
     hp: dyna.Hyper
+    snapshot: jax.Array
 
 
 class Tables(NamedTuple):
@@ -72,12 +79,13 @@ class Tables(NamedTuple):
 
 
 def run_one(spec: Spec, x: Inputs, w: Tables) -> dict[str, jax.Array]:
-    """Every time step of one run (the module docstring's steps 1-5)."""
+    """Every time step of one run (the module docstring's steps 1-6)."""
     k0, k1, hp = x.k0, x.k1, x.hp
     sweeps = spec.algorithm == SWEEPING
+    checks = sweeps or spec.track_solved
 
     def step(carry, t):
-        agent, s, total, episodes, solved = carry
+        agent, s, total, episodes, solved, solved_t, snaps = carry
         phase = jnp.sum((t.astype(jnp.int32) >= w.switch_at).astype(jnp.int32))
         x0, x1 = rng.random_words(k0, k1, t, rng.AGENT)
         a = dyna.act(agent.q[s], hp.epsilon, x0, x1)
@@ -85,15 +93,20 @@ def run_one(spec: Spec, x: Inputs, w: Tables) -> dict[str, jax.Array]:
         if sweeps:
             agent = sweeping.observe(agent, s, a, r, s2, goal, hp, hp.theta, spec.queue_size)
             agent = sweeping.sweep(agent, hp, hp.theta, spec.queue_size, spec.n_max)
-            length = sweeping.greedy_path_length(agent.q, w.next_state[phase], w.goal[phase],
-                                                 w.start, spec.path_limit)
-            solved = jnp.where((solved < 0) & (length <= w.shortest[phase]), agent.updates,
-                               solved)
         else:
             agent = dyna.observe(agent, t, s, a, r, s2, goal, hp)
             agent = dyna.plan(agent, t, k0, k1, hp, spec.untried, spec.n_max)
+        played = t.astype(jnp.int32) + 1
+        if checks:
+            length = sweeping.greedy_path_length(agent.q, w.next_state[phase], w.goal[phase],
+                                                 w.start, spec.path_limit)
+            first = (solved_t < 0) & (length <= w.shortest[phase])
+            solved = jnp.where(first, agent.updates if sweeps else 0, solved)
+            solved_t = jnp.where(first, played, solved_t)
+        if spec.n_snapshots:
+            snaps = jnp.where((x.snapshot == played)[:, None, None], agent.q[None], snaps)
         carry = (agent, jnp.where(goal, w.start, s2), total + r,
-                 episodes + goal.astype(jnp.int32), solved)
+                 episodes + goal.astype(jnp.int32), solved, solved_t, snaps)
         return carry, None
 
     def chunk(carry, t0):
@@ -102,13 +115,20 @@ def run_one(spec: Spec, x: Inputs, w: Tables) -> dict[str, jax.Array]:
         return carry, (carry[2], carry[3], updates)
 
     agent0 = sweeping.init(spec.n_states) if sweeps else dyna.init(spec.n_states)
-    init = (agent0, w.start, jnp.float32(0.0), jnp.int32(0), jnp.int32(-1))
+    snaps0 = jnp.zeros((spec.n_snapshots, *agent0.q.shape), jnp.float32)
+    init = (agent0, w.start, jnp.float32(0.0), jnp.int32(0), jnp.int32(-1), jnp.int32(-1),
+            snaps0)
     starts = jnp.arange(0, spec.n_steps, spec.record_every, dtype=jnp.uint32)
-    (agent, _, total, episodes, solved), (cum, eps, updates) = lax.scan(chunk, init, starts)
+    (agent, _, total, episodes, solved, solved_t, snaps), (cum, eps, updates) = lax.scan(
+        chunk, init, starts)
     out = {"cum_reward": cum, "episodes": eps, "q": agent.q, "reward_total": total,
            "episodes_total": episodes}
     if sweeps:
         out |= {"updates": updates, "solved_updates": solved}
+    if checks:
+        out["solved_step"] = solved_t
+    if spec.n_snapshots:
+        out["q_snapshots"] = snaps
     return out
 
 

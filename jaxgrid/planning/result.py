@@ -8,8 +8,13 @@ order ``n, alpha, gamma, epsilon, kappa``), then ``run``, then ``record``:
 * ``episodes`` int32 ``(*sweep, run, record)``: episodes completed by then;
 * ``q`` float32 ``(*sweep, run, S, A)``: the final action values;
 * prioritized sweeping only: ``updates`` int32 ``(*sweep, run, record)``, the updates made
-  by then, and ``solved_updates`` int32 ``(*sweep, run)``, the updates made when the
-  greedy policy first took a shortest path (-1: never; Example 8.4's measure).
+  by then;
+* prioritized sweeping, and Dyna given ``solved_within``: ``solved_step`` ``(*sweep,
+  run)``, the time steps played when the greedy policy's path first was within
+  ``solved_within`` times the shortest, and ``solved_updates`` ``(*sweep, run)``, the
+  updates made by then (-1: never; Example 8.4's measure);
+* given ``snapshot_at``: ``q_snapshots`` float32 ``(*sweep, run, K, S, A)``, ``Q`` after
+  each of the run's ``K`` snapshot steps.
 
 Confidence intervals are Student t across runs (:func:`jaxgrid.stats.learning_curve`).
 """
@@ -42,6 +47,8 @@ class PlanningResult:
     wall_time: float = float("nan")
     updates: np.ndarray | None = None
     solved_updates: np.ndarray | None = None
+    solved_step: np.ndarray | None = None
+    q_snapshots: np.ndarray | None = None
 
     @property
     def n_runs(self) -> int:

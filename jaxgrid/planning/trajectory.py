@@ -19,9 +19,10 @@ Update ``k`` (0-based) of a run goes to
   at state 0), or moves to branch ``floor(u * b)`` (``u`` from ``x1``).
 
 Every ``eval_every`` updates the greedy policy (ties: the lowest action) is recorded, and
-:func:`run` evaluates it exactly on the host: ``v_pi(0)`` by
-:func:`jaxgrid.solvers.policy_evaluation` on the run's model (an absorbing terminal state
-added). Run ``i``'s task draws its next states from the blocks ``(j, NEXT)`` and its
+:func:`run` evaluates it on the host in float64 to within ``tol`` (:func:`start_values`:
+``v_pi(0)`` of the task's exact model, by iterating the policy's Bellman equation with
+guaranteed error bounds; a dense linear solve per policy would cost minutes at the book's
+200 tasks). Run ``i``'s task draws its next states from the blocks ``(j, NEXT)`` and its
 rewards from ``(j, REWARD)`` (two normals per block, :func:`jaxgrid.bandits.testbed.
 normal_pair`), ``j`` counting the ``(s, a, branch)`` triples in C order, under the key
 ``fold_in(PRNGKey(seed), first_run + i)``.
@@ -37,7 +38,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax import lax
 
-from jaxgrid import rng, solvers
+from jaxgrid import rng
 from jaxgrid.bandits.testbed import normal_pair
 from jaxgrid.planning import dyna
 from jaxgrid.validation import check_choice, check_in_range, check_int
@@ -112,33 +113,63 @@ def _compiled(n_states, branches, distribution, n_updates, eval_every, epsilon, 
 
 
 def start_values(nxt: np.ndarray, rew: np.ndarray, policies: np.ndarray,
-                 termination: float) -> np.ndarray:
-    """``v_pi(0)`` float64 of each greedy policy ``[C, S]`` on one run's task, exactly."""
-    S, A, b = nxt.shape
-    P = np.zeros((S + 1, A, S + 1))
-    for i in range(b):  # duplicate branches add up
-        np.add.at(P, (np.arange(S)[:, None], np.arange(A)[None, :], nxt[:, :, i]),
-                  (1.0 - termination) / b)
-    P[:S, :, S] = termination
-    P[S, :, S] = 1.0
-    R = np.zeros((S + 1, A))
-    R[:S] = (1.0 - termination) * rew.astype(np.float64).mean(axis=-1)
-    terminal = np.zeros(S + 1, bool)
-    terminal[S] = True
-    pi = np.zeros((len(policies), S + 1, A))
-    c, s = np.meshgrid(np.arange(len(policies)), np.arange(S), indexing="ij")
-    pi[c, s, policies.astype(np.int64)] = 1.0
-    pi[:, S, 0] = 1.0
-    return np.asarray(solvers.policy_evaluation(P, R, terminal, pi, 1.0))[:, 0]
+                 termination: float, tol: float = 1e-10) -> np.ndarray:
+    r"""``v_pi(0)`` float64 of each greedy policy ``[C, S]`` on one run's task, within
+    ``tol``.
+
+    With ``g = 1 - termination`` the policy's values solve ``v = r_pi + g P_pi v``,
+    ``r_pi(s) = g mean_i rew[s, pi(s), i]``, ``P_pi`` the uniform mix of the ``b``
+    branches (Sutton & Barto, eq. 4.4; the terminal state's value is 0).
+
+    * ``b = 1``: the policy's path from state 0 is deterministic, so ``v_pi(0) = sum_k
+      g^k r_pi(s_k)``, summed until the tail bound ``g^K max|r_pi| / (1 - g)`` is below
+      ``tol``.
+    * ``b > 1``: ``v <- T v = r_pi + g P_pi v`` from ``v = 0``. With the residual ``d = T v
+      - v``, ``v_pi`` lies between ``T v + g min(d) / (1 - g)`` and ``T v + g max(d) / (1 -
+      g)`` (MacQueen's bounds: ``(I - g P_pi)^{-1}`` is positive with row sums ``1 / (1 -
+      g)``); iterate until half that width is at most ``tol`` and return the midpoint. The
+      width shrinks with the second eigenvalue of ``P_pi``, small for random branches:
+      a few dozen sweeps where plain iteration needs about 250 (``tol = 1e-10``, ``g =
+      0.9``).
+    """
+    S, _, b = nxt.shape
+    g = 1.0 - float(termination)
+    pol = policies.astype(np.int64)
+    C, rows = len(pol), np.arange(S)
+    r_pi = g * rew.astype(np.float64)[rows, pol].mean(axis=-1)  # [C, S]
+    n_pi = nxt[rows, pol]  # [C, S, b]
+    big = float(np.abs(r_pi).max(initial=0.0))
+    if g == 0.0 or big == 0.0:
+        return r_pi[:, 0].copy()
+    # sweeps after which g^K max|r_pi| / (1 - g) <= tol: plain iteration's guarantee
+    sweeps = max(1, int(np.ceil(np.log(tol * (1 - g) / big) / np.log(g))) + 1)
+    c = np.arange(C)
+    if b == 1:
+        s, value, weight = np.zeros(C, np.int64), np.zeros(C), 1.0
+        for _ in range(sweeps):
+            value += weight * r_pi[c, s]
+            s, weight = n_pi[c, s, 0], weight * g
+        return value
+    scale, v = g / (1.0 - g), np.zeros((C, S))
+    flat = (c[:, None, None] * S + n_pi).reshape(-1)  # one take per sweep: the fast gather
+    for _ in range(sweeps):  # the bounds' width is at most the plain guarantee's
+        tv = r_pi + (g / b) * v.reshape(-1).take(flat).reshape(C, S, b).sum(axis=-1)
+        d = tv - v
+        lo, hi = d.min(axis=1), d.max(axis=1)
+        if scale * (hi - lo).max() / 2 <= tol:
+            break
+        v = tv
+    return tv[:, 0] + scale * (lo + hi) / 2
 
 
 def run(distribution: str, *, n_states: int = 1000, branches: int = 1,
         n_updates: int = 20_000, eval_every: int = 1000, n_runs: int = 20, seed: int = 0,
-        first_run: int = 0, epsilon: float = 0.1, termination: float = 0.1
-        ) -> dict[str, np.ndarray]:
+        first_run: int = 0, epsilon: float = 0.1, termination: float = 0.1,
+        tol: float = 1e-10) -> dict[str, np.ndarray]:
     """Figure 8.8 for one distribution (``"uniform"`` or ``"on_policy"``): ``{"updates":
     [C], "start_value": [run, C]}``, the value of state 0 under the greedy policy after
-    each ``eval_every`` expected updates (``eval_every`` must divide ``n_updates``)."""
+    each ``eval_every`` expected updates (``eval_every`` must divide ``n_updates``),
+    within ``tol > 0`` of its exact value (:func:`start_values`)."""
     check_choice("distribution", distribution, DISTRIBUTIONS)
     n_states = check_int("n_states", n_states, minimum=1)
     branches = check_int("branches", branches, minimum=1)
@@ -151,6 +182,7 @@ def run(distribution: str, *, n_states: int = 1000, branches: int = 1,
     first_run = check_int("first_run", first_run, minimum=0)
     epsilon = check_in_range("epsilon", epsilon, 0.0, 1.0)
     termination = check_in_range("termination", termination, 0.0, 1.0, lo_open=True)
+    tol = check_in_range("tol", tol, 0.0, np.inf, lo_open=True, hi_open=True)
     keys = rng.lane_keys(seed, np.arange(first_run, first_run + n_runs))
     fn = _compiled(n_states, branches, distribution, n_updates, eval_every, float(epsilon),
                    float(termination))
@@ -158,6 +190,6 @@ def run(distribution: str, *, n_states: int = 1000, branches: int = 1,
     values = np.empty((n_runs, policies.shape[1]))
     for i in range(n_runs):
         nxt, rew = (np.asarray(a) for a in task(keys[i, 0], keys[i, 1], n_states, branches))
-        values[i] = start_values(nxt, rew, policies[i], termination)
+        values[i] = start_values(nxt, rew, policies[i], termination, tol)
     return {"updates": np.arange(eval_every, n_updates + 1, eval_every),
             "start_value": values}

@@ -63,9 +63,11 @@ def _nth(mask: np.ndarray, u: np.float32) -> int:
 
 
 def dyna_run(world: World, n_steps: int, draw: Draw, *, n: int, alpha: float, gamma: float,
-             epsilon: float, kappa: float = 0.0, untried: bool = False
+             epsilon: float, kappa: float = 0.0, untried: bool = False,
+             trace: list[np.ndarray] | None = None
              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Cumulative reward and episodes after each time step, and the final Q."""
+    """Cumulative reward and episodes after each time step, and the final Q (and a copy of
+    Q after every step appended to ``trace``, if given)."""
     nxt, rew, goal = world.tables()
     S, A = world.n_states, 4
     alpha, gamma, epsilon, kappa = map(np.float32, (alpha, gamma, epsilon, kappa))
@@ -105,7 +107,24 @@ def dyna_run(world: World, n_steps: int, draw: Draw, *, n: int, alpha: float, ga
         episodes += done
         s = world.start_state if done else s2
         cum[t], eps[t] = total, episodes
+        if trace is not None:
+            trace.append(q.copy())
     return cum, eps, q
+
+
+def greedy_length(world: World, q: np.ndarray, phase: int = 0,
+                  tables: tuple[np.ndarray, ...] | None = None) -> int:
+    """Steps of the greedy path (ties: the lowest action) from the start to a goal of map
+    ``phase``; a large number if it loops (``tables``: ``world.tables()``, precomputed)."""
+    nxt, _, goal = world.tables() if tables is None else tables
+    x, seen = world.start_state, 0
+    while seen <= world.n_states:
+        a = int(np.argmax(q[x]))
+        seen += 1
+        if goal[phase, x, a]:
+            return seen
+        x = int(nxt[phase, x, a])
+    return 10**9
 
 
 def sweeping_run(world: World, n_steps: int, draw: Draw, *, n: int, alpha: float,

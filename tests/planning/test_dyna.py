@@ -10,7 +10,7 @@ import pytest
 
 from jaxgrid import planning, stats
 from jaxgrid.planning import World
-from tests.planning.reference import dyna_run, numpy_draw, threefry_draw
+from tests.planning.reference import dyna_run, greedy_length, numpy_draw, threefry_draw
 
 # a small world whose wall moves after step 60: episodes are short, so the switch, the
 # goal restarts and the model's overwriting all happen within 200 steps
@@ -106,3 +106,42 @@ def test_agrees_in_distribution_with_independent_numpy_runs():
         p = stats.welch_t(res.cum_reward[:, j], ref[:, j]).pvalue
         assert p > 1e-6, (j, p)
     assert res.cum_reward[:, -1].mean() > 2  # the runs learn: it is not 0 against 0
+
+
+def test_snapshots_of_q_match_the_reference_after_those_steps():
+    # per run and per setting: run i of setting j keeps Q after steps[j, i, :]
+    steps = np.array([[[1, 60, 200], [5, 61, 150], [33, 34, 35]],
+                      [[2, 2, 200], [7, 99, 100], [60, 120, 180]]])
+    res = planning.run("dyna_q", WORLD, n=[0, 3], snapshot_at=steps, **COMMON)
+    assert res.q_snapshots.shape == (2, 3, 3, WORLD.n_states, 4)
+    for j, n in enumerate((0, 3)):
+        for i in range(3):
+            trace: list[np.ndarray] = []
+            dyna_run(WORLD, T, threefry_draw(7, i, T, n), n=n, alpha=0.3, gamma=0.9,
+                     epsilon=0.2, trace=trace)
+            for k, step in enumerate(steps[j, i]):
+                np.testing.assert_array_equal(res.q_snapshots[j, i, k], trace[step - 1])
+    # snapshots change nothing else; one list serves every run
+    plain = planning.run("dyna_q", WORLD, n=[0, 3], **COMMON)
+    np.testing.assert_array_equal(plain.q, res.q)
+    assert plain.q_snapshots is None and plain.solved_step is None
+    shared = planning.run("dyna_q", WORLD, n=3, snapshot_at=[T], **COMMON)
+    np.testing.assert_array_equal(shared.q_snapshots[:, 0], plain.q[1])
+
+
+@pytest.mark.parametrize("within", [1.0, 1.5])
+def test_dyna_notes_when_the_greedy_path_is_solved(within):
+    res = planning.run("dyna_q", WORLD, n=[0, 3], solved_within=within, **COMMON)
+    allowed = np.floor(within * WORLD.shortest_paths()[0] + 1e-9)
+    tables = WORLD.tables()
+    for j, n in enumerate((0, 3)):
+        for i in range(3):
+            trace: list[np.ndarray] = []
+            dyna_run(WORLD, T, threefry_draw(7, i, T, n), n=n, alpha=0.3, gamma=0.9,
+                     epsilon=0.2, trace=trace)
+            ok = [greedy_length(WORLD, q, int(WORLD.phase(t)), tables) <= allowed
+                  for t, q in enumerate(trace)]
+            want = ok.index(True) + 1 if any(ok) else -1
+            assert res.solved_step[j, i] == want
+            assert res.solved_updates[j, i] == (want * (n + 1) if want > 0 else -1)
+    assert (res.solved_step > 0).any()

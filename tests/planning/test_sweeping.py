@@ -28,6 +28,7 @@ def test_matches_numpy_reference_step_for_step(queue_size):
         np.testing.assert_array_equal(res.updates[i], ups)
         np.testing.assert_array_equal(res.q[i], q)
         assert res.solved_updates[i] == solved
+        assert ups[res.solved_step[i] - 1] == solved  # the step it was solved at
     assert (res.solved_updates > 0).all() and (res.updates[:, -1] > 3 * 10).all()
     np.testing.assert_allclose(res.curve("updates").mean, res.updates.mean(axis=0))
     assert (res.at(T, "updates") == res.updates[:, -1]).all()

@@ -73,6 +73,18 @@ def test_bad_sweeping_arguments():
         World.scaled(W.mazes[0], 0)
 
 
+def test_bad_snapshots():
+    with pytest.raises(ValueError, match=r"snapshot_at must be time steps in 1..n_steps = "
+                       r"3000 \(after that many steps\), got 0"):
+        planning.run("dyna_q", W, n_steps=3000, snapshot_at=[0, 5])
+    with pytest.raises(ValueError, match=r"got 3001"):
+        planning.run("dyna_q", W, n_steps=3000, snapshot_at=3001)
+    with pytest.raises(ValueError, match=r"shape \(2, 4, 'K'\); got shape \(4, 1\)"):
+        planning.run("dyna_q", W, n_steps=3000, n=[1, 2], n_runs=4, snapshot_at=[[5]] * 4)
+    with pytest.raises(TypeError, match=r"snapshot_at must hold integer time steps"):
+        planning.run("dyna_q", W, n_steps=3000, snapshot_at=[2.5])
+
+
 def test_updates_are_prioritized_sweepings_record():
     res = planning.run("dyna_q", World([(".G", "S.")]), n_steps=4, n=1, n_runs=1)
     with pytest.raises(ValueError, match=r"quantity='updates' is recorded by prioritized"):
