@@ -22,7 +22,7 @@ sys.path.insert(0, str(BOOK))
 import run_all  # noqa: E402
 
 FIGURES = ("2.2", "2.6", "4.1", "4.2", "4.3", "5.2", "5.3", "6.2ex", "6.3", "6.5ex", "6.6ex",
-           "7.2", "8.2", "8.4", "12.3", "12.6", "12.8")
+           "7.2", "8.2", "8.3", "8.4", "8.4ex", "8.8", "12.3", "12.6", "12.8")
 
 
 @pytest.fixture(scope="module")
@@ -82,6 +82,18 @@ def test_curves_follow_the_schema(gallery):
     xs, _, _ = curve(rows, "12.6", "rms_error", "lambda=0.8")
     assert xs == ["0.0", "0.09", "0.18", "0.27", "0.36", "0.45", "0.54", "0.63", "0.72",
                   "0.81", "0.9"]
+    # 8.3: tenths of the second episode; without planning, episode 1 leaves exactly one
+    # arrow (only the move into the goal has a nonzero value), in every run
+    xs, arrows, sel = curve(rows, "8.3", "policy_states", "planning_steps=0")
+    assert xs == [repr(k / 10) for k in range(11)] and arrows[0] == 1
+    assert sel[0]["lo"] == sel[0]["hi"] == "1.0"
+    _, far, _ = curve(rows, "8.3", "distance_from_start", "planning_steps=50")
+    assert np.all((far >= 0) & (far <= 14))  # 14: the goal's own distance
+    # 8.4ex: the Dyna maze's 47 free cells at quick size; 8.8: updates every S / 5
+    xs, _, _ = curve(rows, "8.4ex", "updates_until_optimal", "method=dyna_q")
+    assert xs == ["47"]
+    xs, v, _ = curve(rows, "8.8", "start_value", "states=1000,b=1,distribution=uniform")
+    assert xs[:2] == ["200", "400"] and np.all(np.isfinite(v))
     xs, _, _ = curve(rows, "12.6", "rms_error", "lambda=1")
     assert xs[0] == "0.0" and xs[1] == "0.004" and xs[-1] == "0.04" and len(xs) == 11
 
