@@ -206,10 +206,94 @@ def figure_5_3(size: B.Size) -> B.Figure:
                     units=2 * more * n / 1000)
 
 
+# %% [markdown]
+# ## Figure 5.4: infinite variance of ordinary importance sampling (Example 5.5)
+#
+# The one-state MDP (`jaxgrid.make("one_state")`): *left* returns to the state with
+# probability 0.9 (reward 0) or ends the episode with +1, *right* ends it with 0; the target
+# policy always goes left (v = 1), the behaviour picks each action with probability 1/2.
+# Off-policy first-visit Monte Carlo with ordinary importance sampling, as the book (its
+# figure follows 10 runs; the reference code runs 10 runs of 100,000 episodes), and
+# weighted importance sampling beside it for the book's remark on it. Here: 100
+# runs (the book's 10 are the first 10: they cost the same, a block of lanes) of 10^6
+# episodes, recorded at 10 points a decade. The book's axis goes to 10^8 episodes: at about
+# 50 us per episode of a block on the 2-core machine (the episode loop waits for the
+# block's longest episode, and a few runs fill only one block) that would take over an
+# hour, so this gallery stops at 10^6, ten times the reference code's.
+
+# %%
+def _log_points(n: int, per_decade: int = 10) -> list[int]:
+    decades = int(round(np.log10(n)))
+    return sorted({int(round(x)) for x in np.logspace(0, decades, decades * per_decade + 1)})
+
+
+@B.figure("5.4", 5, "one-state MDP: ordinary importance sampling's infinite variance",
+          book_runs=10)
+def figure_5_4(size: B.Size) -> B.Figure:
+    env = jaxgrid.make("one_state")
+    book, more = size.runs(10, quick=10), size.runs(100, quick=32)
+    n = size.pick(10**6, 10**3)
+    target = np.zeros((env.n_states, env.n_actions))
+    target[:, 0] = 1.0  # always left
+    points = _log_points(n)
+    kw = dict(policy="uniform", target_policy=target, visits="first", gamma=1.0,
+              n_episodes=n, seed=54, states=[0], max_steps=200)
+    res = jaxgrid.predict(env, "mc_importance_sampling", sampling=["ordinary", "weighted"],
+                          n_runs=more, record=points, **kw)
+    est = res.named[0, ..., 0].astype(np.float64)  # ordinary: [run, point]
+    curves = B.Curves("5.4")
+    for i in range(book):
+        curves.exact("estimate", B.series_label(method="ordinary", run=i), points, est[i])
+    curves.runs("estimate", B.series_label(method="ordinary", runs=more), points, est)
+    verdicts = _verdicts_5_4(res, est, points, res.named[1, ..., 0], more)
+    fig, ax = plt.subplots(figsize=(7, 4.5), constrained_layout=True)
+    for i in range(book):
+        ax.plot(points, est[i], lw=0.8)
+    ax.axhline(1.0, color="k", ls="--", lw=0.8, label="v = 1")
+    ax.set_xscale("log")
+    ax.set_ylim(0, 3)
+    ax.set_xlabel("Episodes (log scale)")
+    ax.set_ylabel("Monte-Carlo estimate of v with ordinary importance sampling")
+    ax.set_title(f"Figure 5.4 ({book} runs)")
+    ax.legend()
+    return B.Figure(curves, verdicts, fig, runs=more, steps=int(res.steps.sum()),
+                    units=more * n / 1000)
+
+
+def _verdicts_5_4(res, est, points, w, runs) -> list[dict]:
+    # a finite-variance average's spread across runs shrinks as 1/sqrt(n); infinite
+    # variance makes it shrink slower: compare the spread at the last point with the spread
+    # at 100 episodes scaled by sqrt(100 / n)
+    j100, last = points.index(100), len(points) - 1
+    sd = est.std(axis=0, ddof=1)
+    expected = sd[j100] * np.sqrt(100 / points[last])
+    # weighted: [run, point]; 0 while every weight is 0, then 1 at every recorded point
+    exact_after = all(np.all(w[i, np.argmax(w[i] > 0):] == np.float32(1.0))
+                      for i in range(len(w)) if np.any(w[i] > 0))
+    started = int(sum(np.any(w[i] > 0) for i in range(len(w))))
+    return [
+        B.verdict("the target policy's value is 1", abs(float(res.v_true[0, 0]) - 1) < 1e-12,
+                  f"v(s) = {float(res.v_true[0, 0]):.12f} (exact, by policy evaluation)"),
+        B.verdict("ordinary importance sampling's estimates do not settle: their spread "
+                  f"across {runs} runs shrinks much slower than a finite variance's 1/sqrt(n) "
+                  f"(more than twice that rate's value at {points[last]:,} episodes)",
+                  bool(sd[last] > 2 * expected),
+                  f"sd across runs {sd[j100]:.3f} at 100 episodes, {sd[last]:.4f} at "
+                  f"{points[last]:,} (1/sqrt(n) from 100 would give {expected:.4f}); the "
+                  f"runs' estimates there range {est[:, last].min():.3f} .. "
+                  f"{est[:, last].max():.3f}"),
+        B.verdict("weighted importance sampling gives exactly 1 from the first episode that "
+                  "ends with the left action on (at every recorded point from then)",
+                  bool(exact_after) and started == len(w),
+                  f"{started} of {len(w)} runs had such an episode within {points[-1]:,} "
+                  "episodes; each then stays at exactly 1"),
+    ]
+
+
 # %% tags=["parameters"]
 QUICK = False
 
 # %%
 if __name__ == "__main__":
-    for fid in ("5.1", "5.2", "5.3"):
+    for fid in ("5.1", "5.2", "5.3", "5.4"):
         B.run(B.REGISTRY[fid], B.Size(quick=QUICK), None)

@@ -1,10 +1,13 @@
 """The gallery page's tables, generated from a run's ``verdicts.json`` and ``timings.json``.
 
     python experiments/sutton_barto/tables.py DIR [--page docs/sutton-barto.md]
+    python experiments/sutton_barto/tables.py DIR --merge-into docs/sutton-barto --note TEXT
 
 prints the verdict and timing tables of the run in ``DIR`` as Markdown, or, with
 ``--page``, writes them into the page between its ``<!-- gallery tables -->`` markers (the
 page's numbers are then the run's; ``tests/test_sutton_barto.py`` checks that they are).
+``--merge-into`` puts the figures of a run of some figures into the kept run (a figure
+rerun replaces its old verdicts and timing), with a ``--note`` on what the run is made of.
 """
 
 from __future__ import annotations
@@ -57,6 +60,29 @@ def tables(folder: Path) -> str:
     return "\n".join([*parts, END])
 
 
+def merge_into(run: Path, into: Path, note: str) -> None:
+    """The figures of the run in ``run`` into the run kept in ``into`` (its ``verdicts.json``
+    and ``timings.json``): each figure of ``run`` replaces the one of the same id, in the
+    gallery's order; ``note`` says what the merged run is made of."""
+    import run_all
+
+    order = list(run_all.load())
+    new_t = json.loads((run / "timings.json").read_text())
+    new_v = json.loads((run / "verdicts.json").read_text())
+    old_t = json.loads((into / "timings.json").read_text())
+    old_v = json.loads((into / "verdicts.json").read_text())
+    ids = {t["figure"] for t in new_t["figures"]}
+    key = order.index
+    figures = [t for t in old_t["figures"] if t["figure"] not in ids] + new_t["figures"]
+    verdicts = [v for v in old_v if v["figure"] not in ids] + new_v
+    old_t["figures"] = sorted(figures, key=lambda t: key(t["figure"]))
+    old_t["meta"]["wall_s"] = round(sum(t["wall_s"] for t in figures), 3)
+    old_t["meta"]["note"] = note
+    verdicts = sorted(verdicts, key=lambda v: key(v["figure"]))  # stable within a figure
+    (into / "timings.json").write_text(json.dumps(old_t, indent=2) + "\n")
+    (into / "verdicts.json").write_text(json.dumps(verdicts, indent=2, default=str) + "\n")
+
+
 def write_into(page: Path, text: str) -> None:
     body = page.read_text()
     start, stop = body.index(BEGIN), body.index(END) + len(END)
@@ -67,7 +93,13 @@ def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("folder", type=Path, help="a run_all.py output folder")
     p.add_argument("--page", type=Path, default=None, help="write the tables into this page")
+    p.add_argument("--merge-into", type=Path, default=None,
+                   help="merge the run's figures into the run kept in this folder")
+    p.add_argument("--note", default="", help="with --merge-into: what the merged run is")
     args = p.parse_args(argv)
+    if args.merge_into is not None:
+        merge_into(args.folder, args.merge_into, args.note)
+        return
     text = tables(args.folder)
     if args.page is None:
         print(text)

@@ -85,6 +85,25 @@ def _v_init(v_init: Any, S: int) -> np.ndarray:
     return np.broadcast_to(arr, (S,)).astype(np.float32)
 
 
+def _points(record: Any, n_episodes: int) -> tuple[int, ...]:
+    """The episode counts to record after (``()``: every one, or with ``record=False``
+    before and after only)."""
+    if isinstance(record, bool | np.bool_):
+        return ()
+    try:
+        points = tuple(check_int("record", e, minimum=0) for e in record)
+    except TypeError:
+        raise TypeError(f"record must be True, False or a list of episode counts, got "
+                        f"{record!r}") from None
+    if not points or any(b <= a for a, b in zip(points, points[1:], strict=False)):
+        raise ValueError(f"record: the episode counts must be a non-empty increasing list, "
+                         f"got {list(points)[:10]}")
+    if points[-1] > n_episodes:
+        raise ValueError(f"record: episode count {points[-1]} is past n_episodes = "
+                         f"{n_episodes}")
+    return points
+
+
 def _states(states: Sequence[int] | None, S: int) -> tuple[int, ...]:
     if states is None:
         return ()
@@ -136,7 +155,9 @@ def predict(env: Environment | str = "random_walk", learner: str | ValueLearner 
       weighting: the error's state weighting (above).
       states: states whose estimates are recorded after every episode.
       env_params: the environment's parameters (one value each).
-      record: record the error after every episode (False: before and after only).
+      record: record the error after every episode (True), before and after only (False),
+        or after the listed episodes only (a sorted list of episode counts in 0 ..
+        ``n_episodes``, 0 the initial values: e.g. log-spaced points of a long run).
       chunk: runs per compiled call at most (all lanes in one call by default).
       devices: how many local devices to split lanes over (default: all).
       hyperparams: the learner's own, e.g. ``n`` (n-step TD), ``lam``, ``trace``; a list
@@ -174,16 +195,20 @@ def prepare(env: Environment | str = "random_walk", learner: str | ValueLearner 
     tables, target, sweep_policy = _policies(vl, policy, target_policy, env, term)
     axes = _axes(vl, sweep_policy, len(tables), alpha, gamma, hyperparams)
     v0, named = _v_init(v_init, S), _states(states, S)
+    points = _points(record, n_episodes)
     settings = list(itertools.product(*(values for _, values, _ in axes)))
     v_true, weights = _exact(model, tables, target, axes, settings, weighting, term)
     spec = loop.Spec(env, vl, n_episodes, max_steps,
-                     all(policies.state_free(t, term) for t in tables), bool(record), named,
-                     tuple((h.name, h.choices) for h in vl.hyperparams if h.choices))
+                     all(policies.state_free(t, term) for t in tables),
+                     bool(record) if not points else True, named,
+                     tuple((h.name, h.choices) for h in vl.hyperparams if h.choices),
+                     points=points)
     if devices is not None:
         devices = check_int("devices", devices, minimum=1)
     devs = tuple(jax.local_devices()[:devices]) if devices else tuple(jax.local_devices())
     config = dict(env=repr(env), learner=vl.name, n_episodes=n_episodes, n_runs=n_runs,
-                  seed=seed, first_run=first_run, max_steps=max_steps, record=bool(record),
+                  seed=seed, first_run=first_run, max_steps=max_steps,
+                  record=list(points) if points else bool(record),
                   weighting=weighting if isinstance(weighting, str) else "given",
                   **{name: values[0] for name, values, sweep in axes
                      if not sweep and name != "policy"})
@@ -227,7 +252,7 @@ class PredictionPlan:
         """``(host, device)`` bytes a lane needs: its records on the host; its records,
         episode buffers and tables on the device."""
         spec = self.spec
-        records = (spec.n_episodes + 1 if spec.record else 2) * (1 + len(spec.states))
+        records = spec.n_records * (1 + len(spec.states))
         host = 4 * (records + spec.env.n_states + 1)
         return host, host + 4 * (4 * spec.max_steps + 8 * spec.env.n_states)
 
@@ -330,8 +355,12 @@ def _result(out: dict[str, np.ndarray], axes: list, policy: Any, v_true: np.ndar
     keep = [i for i, (_, _, sweep) in enumerate(axes) if sweep]
     vt = v_true.reshape(*[len(v) for _, v, _ in axes], S)
     vt = vt[tuple(slice(None) if i in keep else 0 for i in range(len(axes)))]
+    E, rec = config["n_episodes"], config["record"]
+    episodes = np.asarray(rec if isinstance(rec, list) else range(E + 1) if rec else [0, E],
+                          np.int64)
     return PredictionResult(
         rms=out["rms"].reshape(*shape, n_runs, -1), dims=(*dims, "run", "episode"),
+        episodes=episodes,
         coords=coords, v_true=vt, values=out["values"].reshape(*shape, n_runs, S),
         named=out["named"].reshape(*shape, n_runs, out["rms"].shape[-1], len(named)),
         states=named, steps=out["steps"].reshape(*shape, n_runs), config=config,

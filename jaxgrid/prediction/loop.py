@@ -50,6 +50,23 @@ class Spec:
     states: tuple[int, ...] = ()  # states whose estimates are recorded per episode
     choices: tuple[tuple[str, tuple[str, ...]], ...] = ()
     select_max: int = 64
+    points: tuple[int, ...] = ()  # record after these episodes only (sorted); () all of them
+
+    @property
+    def n_records(self) -> int:
+        """Records per lane: one per episode and one before any, the ``points``, or two
+        (before and after) without per-episode records."""
+        if self.points:
+            return len(self.points)
+        return self.n_episodes + 1 if self.record else 2
+
+
+def record_slot(spec: Spec, e: Array) -> tuple[Array, Array]:
+    """``(slot, hit)``: the record row of episode count ``e`` (``[]`` or ``[B]``) and whether
+    it is one of ``spec.points`` (a binary search over them: no table of E entries)."""
+    P = jnp.asarray(spec.points, jnp.int32)
+    slot = jnp.minimum(jnp.searchsorted(P, e), len(spec.points) - 1)
+    return slot, P[slot] == e
 
 
 @jax.tree_util.register_dataclass
@@ -168,22 +185,27 @@ def run_block(spec: Spec, x: Inputs, params: Any, one: Array) -> Outputs:
         ep = Episode(play.states, play.actions, play.rewards, play.length, play.terminated,
                      play.i, play.rho if learner.off_policy else None)
         state = learner.update_episode(ctx, state, ep)
-        if spec.record:
+        if spec.points:  # only after the listed episodes
+            slot, hit = record_slot(spec, e + 1)
+            recs = lax.cond(hit, lambda r: record(r, slot, learner.values(ctx, state)),
+                            lambda r: r, recs)
+        elif spec.record:
             recs = record(recs, e + 1, learner.values(ctx, state))
         return state, play.t, recs, (play.states, play.actions, play.rewards, play.rho)
 
-    n_rec = E + 1 if spec.record else 2
+    n_rec = spec.n_records
     recs = (jnp.zeros((n_rec, B), jnp.float32),
             jnp.zeros((n_rec, B, len(spec.states)), jnp.float32))
     state0 = learner.init(ctx)
-    recs = record(recs, jnp.int32(0), learner.values(ctx, state0))
+    if not spec.points or spec.points[0] == 0:
+        recs = record(recs, jnp.int32(0), learner.values(ctx, state0))
     bufs = (jnp.zeros((T + 1, B), jnp.int32), jnp.zeros((T, B), jnp.int32),
             jnp.zeros((T, B), jnp.float32),
             jnp.ones((T if learner.off_policy else 0, B), jnp.float32))
     state, t, recs, _ = lax.fori_loop(0, E, episode,
                                       (state0, jnp.zeros((B,), jnp.uint32), recs, bufs))
     V = learner.values(ctx, state)
-    if not spec.record:
+    if not spec.record and not spec.points:
         recs = record(recs, jnp.int32(1), V)
     return Outputs(rms=recs[0].T, named=jnp.moveaxis(recs[1], 0, 1),
                    values=tab.to_lane_first(V), steps=t)
@@ -217,7 +239,7 @@ def run_block_online(spec: Spec, x: Inputs, params: Any, one: Array) -> Outputs:
     v_true, w = tab.from_lane_first(x.v_true), tab.from_lane_first(x.weights)
     act = _policy(spec, x, B)
     lanes = jnp.arange(B)
-    n_rec = E + 1 if spec.record else 2
+    n_rec = spec.n_records
 
     def record(recs: tuple[Array, Array], at: Array, V: Array) -> tuple[Array, Array]:
         """Write the lanes' records at rows ``at`` ([B]; rows past the end are dropped)."""
@@ -242,7 +264,13 @@ def run_block_online(spec: Spec, x: Inputs, params: Any, one: Array) -> Outputs:
         ended = active & (term | (length >= T))
         episode = c.episode + ended.astype(jnp.int32)
         recs = c.recs
-        if spec.record:  # only in the steps where an episode ends (about half of them)
+        if spec.points:  # only where an episode ends at one of the listed counts
+            slot, hit = record_slot(spec, episode)
+            hit = ended & hit
+            at = jnp.where(hit, slot, n_rec)
+            recs = lax.cond(jnp.any(hit), lambda r: record(r, at, learner.values(ctx, state)),
+                            lambda r: r, recs)
+        elif spec.record:  # only in the steps where an episode ends (about half of them)
             at = jnp.where(ended, episode, n_rec)
             recs = lax.cond(jnp.any(ended), lambda r: record(r, at, learner.values(ctx, state)),
                             lambda r: r, recs)
@@ -255,13 +283,15 @@ def run_block_online(spec: Spec, x: Inputs, params: Any, one: Array) -> Outputs:
     recs = (jnp.zeros((n_rec, B), jnp.float32),
             jnp.zeros((n_rec, B, len(spec.states)), jnp.float32))
     state0 = learner.init(ctx)
-    recs = record(recs, jnp.zeros((B,), jnp.int32), learner.values(ctx, state0))
+    at0 = jnp.full((B,), 0 if not spec.points or spec.points[0] == 0 else n_rec, jnp.int32)
+    recs = record(recs, at0, learner.values(ctx, state0))
     first = Walk(s=start_states(env, x, jnp.uint32(0), params), length=jnp.zeros((B,), jnp.int32),
                  episode=jnp.where(x.live, 0, E).astype(jnp.int32), first=jnp.ones((B,), bool),
                  t=jnp.zeros((B,), jnp.uint32), state=state0, recs=recs)
     c = lax.while_loop(lambda c: jnp.any(c.episode < E), step, first)
     V = learner.values(ctx, c.state)
-    recs = c.recs if spec.record else record(c.recs, jnp.ones((B,), jnp.int32), V)
+    last = spec.record or spec.points
+    recs = c.recs if last else record(c.recs, jnp.ones((B,), jnp.int32), V)
     return Outputs(rms=recs[0].T, named=jnp.moveaxis(recs[1], 0, 1),
                    values=tab.to_lane_first(V), steps=c.t)
 

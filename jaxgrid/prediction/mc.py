@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
+from jax import lax
 
 from jaxgrid.learners.protocol import Hyperparam, choice
 from jaxgrid.prediction.protocol import (
@@ -79,7 +80,9 @@ def is_update(ctx: Context, state: tuple[Array, Array], ep: Episode) -> tuple[Ar
               W \leftarrow W\,\pi(A_t|S_t)/b(A_t|S_t)
 
     (``W`` includes ``A_t``: ``V(S_t)`` is the expectation over the action taken there;
-    the book's box, for ``Q``, updates ``W`` after), then with ``sampling="weighted"``
+    the book's box, for ``Q``, updates ``W`` after), then, at every visit or (``visits=
+    "first"``, Figure 5.4's estimator) at the first visit of ``S_t`` in the episode only
+    (a forward pass marks the first visits), with ``sampling="weighted"``
     (eq. 5.6) ``C(S_t) += W``, ``V(S_t) += W / C(S_t) (G - V(S_t))``, no change while
     ``C(S_t) = 0``; with ``sampling="ordinary"`` (eq. 5.5) ``N(S_t) += 1``,
     ``V(S_t) += (W G - V(S_t)) / N(S_t)``, the running mean of the scaled returns. Both
@@ -88,12 +91,15 @@ def is_update(ctx: Context, state: tuple[Array, Array], ep: Episode) -> tuple[Ar
     """
     gamma, tab = ctx.hp["gamma"], ctx.table
     weighted = ctx.is_choice("sampling", "weighted")
+    counted = _first_visits(ctx, ep) if "visits" in ctx.choices else None
 
     def body(t: Array, c: tuple) -> tuple:
         V, count, g, w = c
         st = step_at(ep, t)
         g = jnp.where(st.live, td_target(st.r, gamma, g), g)
         w = jnp.where(st.live, w * st.rho, w)
+        if counted is not None:
+            st = st._replace(live=st.live & lax.dynamic_index_in_dim(counted, t, 0, False))
         count = tab.add(count, st.s, jnp.where(st.live, jnp.where(weighted, w, 1.0), 0.0))
         c_s = ctx.get(count, st.s)
         safe = jnp.where(c_s > 0, c_s, 1.0)
@@ -106,6 +112,22 @@ def is_update(ctx: Context, state: tuple[Array, Array], ep: Episode) -> tuple[Ar
     zeros = jnp.zeros((ctx.n_lanes,), jnp.float32)
     V, count, _, _ = over_steps(ep, body, (V, count, zeros, zeros + 1.0), reverse=True)
     return V, count
+
+
+def _first_visits(ctx: Context, ep: Episode) -> Array:
+    """bool ``[T, B]``: the steps a lane counts: every one, or (``visits="first"``) those
+    whose ``S_t`` is not an earlier state of the episode."""
+    tab, first = ctx.table, ctx.is_choice("visits", "first")
+
+    def body(t: Array, c: tuple[Array, Array]) -> tuple[Array, Array]:
+        seen, out = c
+        s = lax.dynamic_index_in_dim(ep.states, t, 0, False)
+        new = ~first | (ctx.get(seen, s) == 0)
+        seen = tab.set(seen, s, jnp.ones(s.shape, jnp.float32))
+        return seen, lax.dynamic_update_index_in_dim(out, new, t, 0)
+
+    out = jnp.ones(ep.rewards.shape, bool)
+    return over_steps(ep, body, (tab.full(0.0, jnp.float32), out))[1]
 
 
 def _values(ctx: Context, state: tuple[Array, Array]) -> Array:
@@ -121,7 +143,9 @@ MC = ValueLearner(
 MC_IS = ValueLearner(
     "mc_importance_sampling", _init_counts, is_update, _values,
     (Hyperparam("sampling", "ordinary", choice(SAMPLING), "off-policy Monte Carlo: ordinary "
-                "or weighted importance sampling", choices=SAMPLING),),
+                "or weighted importance sampling", choices=SAMPLING),
+     Hyperparam("visits", "every", choice(VISITS), "off-policy Monte Carlo: count every "
+                "visit of a state or the first of each episode only", choices=VISITS)),
     off_policy=True, uses_alpha=False,
     doc="off-policy Monte Carlo prediction by importance sampling, section 5.6")
 

@@ -32,7 +32,9 @@ class PredictionResult:
     then the learner's hyperparameters. ``values[*settings, run, S]`` are the final
     tables, ``v_true[*settings, S]`` the exact values (float64),
     ``named[*settings, run, episode, k]`` the estimates of ``states[k]`` after each
-    episode, ``steps[*settings, run]`` the environment steps each run took.
+    episode, ``steps[*settings, run]`` the environment steps each run took. ``episodes``
+    holds the episode count of each record (``0 .. E``; ``[0, E]`` without per-episode
+    records; the listed counts of ``predict(..., record=[...])``).
     """
 
     rms: np.ndarray
@@ -45,6 +47,19 @@ class PredictionResult:
     steps: np.ndarray
     config: dict[str, Any]
     runs: np.ndarray
+    episodes: np.ndarray | None = None  # None: every episode, 0 .. E
+
+    @property
+    def episode_counts(self) -> np.ndarray:
+        """int64 ``[records]``: the episode count after which each record was made."""
+        if self.episodes is None:
+            return np.arange(self.rms.shape[-1])
+        return np.asarray(self.episodes)
+
+    @property
+    def every_episode(self) -> bool:
+        """Whether the error was recorded after every episode (and before the first)."""
+        return bool(np.array_equal(self.episode_counts, np.arange(self.rms.shape[-1])))
 
     @property
     def sweep_dims(self) -> tuple[str, ...]:
@@ -109,7 +124,12 @@ class PredictionResult:
         """``[*settings, run]``: each run's area under its error curve per episode.
 
         The mean of its errors after episodes 1 to E (Sutton & Barto's "average RMS
-        error over the first E episodes", Figures 7.2 and 12.3)."""
+        error over the first E episodes", Figures 7.2 and 12.3); it needs the error after
+        every episode."""
+        if not self.every_episode:
+            raise ValueError("area() needs the error after every episode; this result "
+                             f"recorded {len(self.episode_counts)} episode counts only "
+                             "(predict(..., record=True))")
         return self.rms[..., 1:].mean(axis=-1)
 
     def area_ci(self, level: float = 0.95) -> stats.CI:
@@ -120,18 +140,32 @@ class PredictionResult:
         """A table: per setting, the mean error at a few episodes (default: 0, 1, 10%,
         50% and the last) and the area under the curve, with ``level`` t intervals across
         runs (needs at least 2 runs)."""
-        E = self.rms.shape[-1] - 1
+        counts = self.episode_counts
+        E = int(counts[-1])
         if episodes is None:
-            episodes = tuple(sorted({0, 1, max(1, E // 10), max(1, E // 2), E}))
-        curve, area = self.curve(level), self.area_ci(level)
+            if self.every_episode:
+                episodes = tuple(sorted({0, 1, max(1, E // 10), max(1, E // 2), E}))
+            else:  # five of the recorded counts, evenly spread over the records
+                episodes = tuple(int(counts[i]) for i in
+                                 sorted({round(j * (len(counts) - 1) / 4) for j in range(5)}))
+        pos = {int(e): i for i, e in enumerate(counts)}
+        missing = [e for e in episodes if e not in pos]
+        if missing:
+            raise ValueError(f"summary: episode {missing[0]} was not recorded (recorded: "
+                             f"{counts[:5].tolist()} ...)")
+        curve = self.curve(level)
+        area = self.area_ci(level) if self.every_episode else None
         shape = self.rms.shape[:-2]
-        head = [*self.sweep_dims, *(f"ep {e}" for e in episodes), f"area (ep 1-{E})"]
+        head = [*self.sweep_dims, *(f"ep {e}" for e in episodes)]
+        head += [f"area (ep 1-{E})"] if area is not None else []
         rows = []
         for idx in np.ndindex(*shape):
             label = [_fmt(self.coords[d][i]) for d, i in zip(self.sweep_dims, idx, strict=True)]
-            cells = [_ci(curve.estimate[idx][e], curve.lo[idx][e], curve.hi[idx][e])
-                     for e in episodes]
-            rows.append([*label, *cells, _ci(area.estimate[idx], area.lo[idx], area.hi[idx])])
+            cells = [_ci(curve.estimate[idx][pos[e]], curve.lo[idx][pos[e]],
+                         curve.hi[idx][pos[e]]) for e in episodes]
+            if area is not None:
+                cells.append(_ci(area.estimate[idx], area.lo[idx], area.hi[idx]))
+            rows.append([*label, *cells])
         widths = [max(len(r[j]) for r in [head, *rows]) for j in range(len(head))]
         title = (f"{self.config['learner']} on {self.config['env']}: RMS error against the "
                  f"exact v_pi, mean of {self.n_runs} runs [{level:.0%} CI]")
@@ -146,7 +180,7 @@ class PredictionResult:
 
         sweep = list(self.sweep_dims)
         coords = {d: self.coords[d] for d in sweep}
-        coords.update(run=self.runs, episode=np.arange(self.rms.shape[-1]),
+        coords.update(run=self.runs, episode=self.episode_counts,
                       state=np.arange(self.values.shape[-1]))
         data = {"rms": ([*sweep, "run", "episode"], self.rms),
                 "values": ([*sweep, "run", "state"], self.values),
@@ -165,7 +199,7 @@ class PredictionResult:
         if ax is None:
             ax = plt.subplots(figsize=(7, 4.5), constrained_layout=True)[1]
         curve = self.curve(level)
-        x = np.arange(self.rms.shape[-1])
+        x = self.episode_counts
         for idx in np.ndindex(*self.rms.shape[:-2]):
             label = ", ".join(f"{d}={_fmt(self.coords[d][i])}"
                               for d, i in zip(self.sweep_dims, idx, strict=True))
@@ -185,7 +219,8 @@ class PredictionResult:
         header = {"dims": self.dims, "coords": self.coords, "states": self.states,
                   "config": self.config}
         return save_arrays(path, FORMAT, FORMAT_VERSION, header,
-                           {k: getattr(self, k) for k in (*RUN_AXIS, "v_true", "runs")})
+                           {k: getattr(self, k) for k in (*RUN_AXIS, "v_true", "runs")}
+                           | {"episodes": self.episode_counts})
 
     def __repr__(self) -> str:
         shape = ", ".join(f"{d}={n}" for d, n in zip(self.dims, self.rms.shape, strict=True))

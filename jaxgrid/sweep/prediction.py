@@ -99,7 +99,7 @@ def to_arrays(res: PredictionResult) -> dict[str, np.ndarray]:
     header = {"dims": res.dims, "coords": res.coords, "states": res.states,
               "config": res.config}
     return {"header": np.asarray(dumps(header)), "v_true": res.v_true, "runs": res.runs,
-            **{k: getattr(res, k) for k in RUN_AXIS}}
+            "episodes": res.episode_counts, **{k: getattr(res, k) for k in RUN_AXIS}}
 
 
 def from_arrays(arrays: dict[str, np.ndarray]) -> PredictionResult:

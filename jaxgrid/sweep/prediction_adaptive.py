@@ -129,7 +129,7 @@ def run_prediction_adaptive(env: Any = "random_walk", learner: Any = "td0",
     round_runs = min(check_int("round_runs", round_runs, minimum=1), max_runs)
     check_choice("statistic", statistic, STATISTICS)
     check_choice("method", method, ("eb", "betting"))
-    for key in ("n_runs", "first_run", "record"):
+    for key in ("n_runs", "first_run", "record"):  # area and final need every episode
         if key in predict_kwargs:
             raise TypeError(f"run_prediction_adaptive sets {key} itself; leave it out")
     plan = prepare(env, learner, n_runs=max_runs, **predict_kwargs)

@@ -176,8 +176,9 @@ def online_lambda(eps: list[Ep], S: int, alpha: float, gamma: float, v0: float,
 
 
 def off_policy_mc(eps: list[Ep], S: int, gamma: float, v0: float, rho_right: float,
-                  rho_left: float, weighted: bool) -> np.ndarray:
-    """Off-policy every-visit MC prediction (section 5.6), backwards, W including A_t."""
+                  rho_left: float, weighted: bool, first_visit: bool = False) -> np.ndarray:
+    """Off-policy every-visit (or first-visit) MC prediction (section 5.6), backwards, W
+    including A_t."""
     V, C, out = np.full(S, v0), np.zeros(S), []
     for states, rewards, _ in eps:
         g, w = 0.0, 1.0
@@ -185,6 +186,8 @@ def off_policy_mc(eps: list[Ep], S: int, gamma: float, v0: float, rho_right: flo
             g = gamma * g + rewards[t]
             w *= rho_right if states[t + 1] > states[t] else rho_left
             s = states[t]
+            if first_visit and s in states[:t]:
+                continue
             if weighted:
                 C[s] += w
                 if C[s] > 0:

@@ -90,6 +90,15 @@ def test_off_policy_monte_carlo_matches_the_reference():
                                      weighted)
             np.testing.assert_allclose(r.named[j, i, 1:], want, rtol=1e-5, atol=TOL)
     np.testing.assert_allclose(r.v_true[0, 1:-1], np.arange(1, 6) / 6)  # v of the target
+    first = jaxgrid.predict("random_walk", "mc_importance_sampling", policy=behaviour,
+                            target_policy="uniform", sampling=["ordinary", "weighted"],
+                            visits="first", v_init=V0, n_episodes=EPISODES, n_runs=RUNS,
+                            seed=SEED, states=ALL)
+    for j, weighted in enumerate((False, True)):
+        for i in range(CHECKED):
+            want = ref.off_policy_mc(episodes(i, 0.7), S, 1.0, V0, 0.5 / 0.3, 0.5 / 0.7,
+                                     weighted, first_visit=True)
+            np.testing.assert_allclose(first.named[j, i, 1:], want, rtol=1e-5, atol=TOL)
 
 
 def test_exact_special_cases():
