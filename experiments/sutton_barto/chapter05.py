@@ -215,11 +215,13 @@ def figure_5_3(size: B.Size) -> B.Figure:
 # Off-policy first-visit Monte Carlo with ordinary importance sampling, as the book (its
 # figure follows 10 runs; the reference code runs 10 runs of 100,000 episodes), and
 # weighted importance sampling beside it for the book's remark on it. Here: 100
-# runs (the book's 10 are the first 10: they cost the same, a block of lanes) of 10^6
-# episodes, recorded at 10 points a decade. The book's axis goes to 10^8 episodes: at about
-# 50 us per episode of a block on the 2-core machine (the episode loop waits for the
-# block's longest episode, and a few runs fill only one block) that would take over an
-# hour, so this gallery stops at 10^6, ten times the reference code's.
+# runs (the book's 10 are the first 10: they cost the same, a block of lanes) of 10^7
+# episodes, a hundred times the reference code's, recorded at 10 points a decade. The
+# book's axis goes to 10^8 episodes: that would take about 40 minutes on the 2-core
+# machine (a few runs fill one block of lanes, whose episode loop waits for its longest
+# episode), and a run's n_episodes x max_steps must stay below 2^31 (jaxgrid's 32-bit step
+# counters), which at 10^8 episodes would cut episodes at 21 steps (P = 0.45^21 = 5e-8
+# each, so about 5 episodes a run). Episodes here are cut at 200 steps (P = 1e-69).
 
 # %%
 def _log_points(n: int, per_decade: int = 10) -> list[int]:
@@ -232,7 +234,7 @@ def _log_points(n: int, per_decade: int = 10) -> list[int]:
 def figure_5_4(size: B.Size) -> B.Figure:
     env = jaxgrid.make("one_state")
     book, more = size.runs(10, quick=10), size.runs(100, quick=32)
-    n = size.pick(10**6, 10**3)
+    n = size.pick(10**7, 10**3)
     target = np.zeros((env.n_states, env.n_actions))
     target[:, 0] = 1.0  # always left
     points = _log_points(n)

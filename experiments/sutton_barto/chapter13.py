@@ -146,7 +146,7 @@ def figure_13_1(size: B.Size) -> B.Figure:
                     f"{B.ci_text(ends[alpha], *tail)} ({ends[alpha] / v_star - 1:.1%} below v*; "
                     f"the book's {book} runs: {res.total_reward[j][:book, -100:].mean():.2f}), "
                     f"within {MARGIN:.0%} of v* from episode "
-                    f"{reached(res.total_reward[j].mean(0), v_star)}, final p(right) "
+                    f"{reached(res.total_reward[j].mean(0), v_star) or 'never'}, final p(right) "
                     f"{res.probs[j, :, -1, 1].mean():.3f} ({clipped(res.probs[j, :, -1, 1])} "
                     "runs at the upper clip 0.95; the median run's final policy has the exact "
                     f"value {np.median([ENV.start_value(p) for p in res.probs[j, :, -1, 1]]):.2f})")
@@ -245,8 +245,8 @@ def figure_13_2(size: B.Size) -> B.Figure:
                   f"reward over episodes 1..{n}, paired by run; and the first episode within "
                   f"{MARGIN:.0%} of v*)", a.mean() > b.mean() and p < 0.05 and faster,
                   f"with baseline {a.mean():.2f} against {b.mean():.2f}; within {MARGIN:.0%} "
-                  f"of v* = {v_star:.2f} from episode {at['reinforce_baseline']} against "
-                  f"{at['reinforce']}; the best plain step of the sweep "
+                  f"of v* = {v_star:.2f} from episode {at['reinforce_baseline'] or 'never'} "
+                  f"against {at['reinforce'] or 'never'}; the best plain step of the sweep "
                   f"(2^{int(np.log2(best))}): {per_run.mean(1).max():.2f}", p=float(p)),
         B.verdict("the step size used for plain REINFORCE, 2^-13, is that at which it "
                   "performs best (to the nearest power of two; mean total reward over "
