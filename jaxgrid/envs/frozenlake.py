@@ -54,6 +54,41 @@ def _inc(row: Any, col: Any, a: Any, nrow: int, ncol: int) -> tuple[Any, Any]:
 _STEPS = ((0, -1), (1, 0), (0, 1), (-1, 0))
 
 
+def lake_step(s: Any, a: Any, u: tuple[Any, ...], success_rate: Any, is_slippery: bool,
+              nrow: int, ncol: int) -> Any:
+    """The cell a FrozenLake move from ``s`` with action ``a`` ends in (before the
+    absorbing terminal cells): on slippery ice the action slips to a perpendicular one
+    with probability ``(1 - success_rate) / 2`` each way, by ``u[0]``."""
+    if is_slippery:
+        fail = (1.0 - success_rate) / 2.0
+        b = jnp.where(
+            u[0] < fail,
+            (a + 3) % 4,
+            jnp.where(u[0] < fail + success_rate, a, (a + 1) % 4),
+        )
+    else:
+        b = a
+    row, col = divmod_state(s, ncol)
+    r2, c2 = _inc(row, col, b, nrow, ncol)
+    return r2 * ncol + c2
+
+
+def lake_moves(s: int, a: int, success_rate: Any, is_slippery: bool, nrow: int,
+               ncol: int) -> list[tuple[float, int]]:
+    """``(probability, next cell)`` of a FrozenLake move, the exact twin of :func:`lake_step`
+    (written from the rule, not from the sampler)."""
+    sr = float(success_rate)
+    if is_slippery:
+        moves = [((a - 1) % 4, (1 - sr) / 2), (a, sr), ((a + 1) % 4, (1 - sr) / 2)]
+    else:
+        moves = [(a, 1.0)]
+    out = []
+    for b, prob in moves:
+        r2, c2 = move_np(s // ncol, s % ncol, b, nrow, ncol, _STEPS)
+        out.append((prob, r2 * ncol + c2))
+    return out
+
+
 class FrozenLake(Environment):
     """Cross a frozen lake from S to G without falling into a hole H.
 
@@ -105,18 +140,7 @@ class FrozenLake(Environment):
 
     def transition(self, s, a, u, params):
         nrow, ncol = self.grid_shape
-        if self.is_slippery:
-            fail = (1.0 - params.success_rate) / 2.0
-            b = jnp.where(
-                u[0] < fail,
-                (a + 3) % 4,
-                jnp.where(u[0] < fail + params.success_rate, a, (a + 1) % 4),
-            )
-        else:
-            b = a
-        row, col = divmod_state(s, ncol)
-        r2, c2 = _inc(row, col, b, nrow, ncol)
-        s2 = r2 * ncol + c2
+        s2 = lake_step(s, a, u, params.success_rate, self.is_slippery, nrow, ncol)
         # Terminal cells are absorbing.
         s2 = jnp.where(self.is_terminal(s, params), s, s2)
         return s2, jnp.zeros_like(s2)
@@ -143,18 +167,10 @@ class FrozenLake(Environment):
 
     def outcomes(self, s, a, params):
         nrow, ncol = self.grid_shape
-        sr = float(params.success_rate)
-        if self.is_slippery:
-            moves = [((a - 1) % 4, (1 - sr) / 2), (a, sr), ((a + 1) % 4, (1 - sr) / 2)]
-        else:
-            moves = [(a, 1.0)]
         rewards = {"G": params.goal_reward, "H": params.hole_reward}
-        out = []
-        for b, prob in moves:
-            r2, c2 = move_np(s // ncol, s % ncol, b, nrow, ncol, _STEPS)
-            s2 = r2 * ncol + c2
-            out.append((prob, s2, float(rewards.get(self._letters[s2], params.frozen_reward))))
-        return out
+        return [(prob, s2, float(rewards.get(self._letters[s2], params.frozen_reward)))
+                for prob, s2 in lake_moves(s, a, params.success_rate, self.is_slippery,
+                                           nrow, ncol)]
 
     def __repr__(self) -> str:
         return f"FrozenLake(desc={self.desc!r}, is_slippery={self.is_slippery})"
