@@ -76,6 +76,11 @@ class SweepGrid:
         env = self.env
         if key not in env.param_names():
             check_env_params(env, {key: None})  # raises with a did-you-mean hint
+        if key in getattr(env, "instance_fields", ()):
+            raise ValueError(
+                f"env_params[{key!r}]: {env!r} draws {key} anew for every run "
+                f"(instance_params), so it cannot be set or swept; every run's {key} is "
+                "env.instance(seed, run)")
         options, swept = _param_options(key, raw, env.param_shape(key))
         checked = []
         for i, v in enumerate(options):

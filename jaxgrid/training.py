@@ -252,6 +252,8 @@ class Plan:
             else:
                 record[s.name] = given[s.name]
         record["devices"] = len(self.devices)
+        if self.env.instance_fields:  # recorded only where there are any: other configs
+            record["instance_fields"] = list(self.env.instance_fields)  # stay as they were
         for name in grid.hyperparams:
             record[name] = grid.value(name)
         return record

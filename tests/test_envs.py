@@ -22,6 +22,7 @@ from jaxgrid.envs import (
     CliffWalking,
     ExplicitMDP,
     FrozenLake,
+    RandomFrozenLake,
     ShortCorridor,
     SimpleGridWorld,
     StochasticGridWorld,
@@ -91,6 +92,10 @@ def _cases() -> list:
                 CliffWalking(is_slippery=slippery), None, not slippery, id=f"cliff-slip{slippery}"
             )
         )
+    for slippery in (True, False):  # one run's map of the random lake (the params a run gets)
+        env = RandomFrozenLake(size=8, is_slippery=slippery)
+        cases.append(pytest.param(env, env.instance(0, 3), not slippery,
+                                  id=f"random-lake-run3-slip{slippery}"))
     return cases
 
 

@@ -637,6 +637,8 @@ def _built_in_models():
     fl4 = jaxgrid_envs.FrozenLake()
     models["frozenlake-0.5"] = fl4.model(fl4.make_params(success_rate=0.5))
     models["cliffwalking-slippery"] = jaxgrid_envs.CliffWalking(is_slippery=True).model()
+    lake = jaxgrid_envs.RandomFrozenLake(size=8)
+    models["random_frozenlake-run0"] = lake.model(lake.instance(0, 0))
     models["stochastic-perpendicular"] = jaxgrid_envs.StochasticGridWorld(
         slip="perpendicular").model()
     return models

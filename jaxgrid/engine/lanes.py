@@ -112,7 +112,10 @@ def lane_inputs(
 
     ``settings`` holds per-setting values (``jaxgrid.config.SweepGrid.setting_arrays``):
     the per-lane hyperparameters ``hp_names``, the epsilon-table row and the swept env
-    params; ``q0`` is one table ``[1, S*A]`` for every lane or one per lane.
+    params; ``q0`` is one table ``[1, S*A]`` for every lane or one per lane. An
+    environment with per-run instances (``env.instance_fields``) gets those fields from
+    :meth:`~jaxgrid.envs.Environment.instance_params` of ``seed`` and each lane's seed
+    index, drawn here for this call's lanes only (:func:`instance_leaves`).
     """
     n = len(setting_idx)
     keys = lane_keys(seed, seed_idx)
@@ -125,6 +128,10 @@ def lane_inputs(
         else:
             base = np.asarray(getattr(params, name))
             leaves[name] = np.broadcast_to(base, (n, *base.shape)).copy()
+    # static: the inputs (and so the programs) of environments without instances are as
+    # they were
+    if getattr(env, "instance_fields", ()):
+        leaves.update(instance_leaves(env, seed, seed_idx))
     return LaneInputs(
         k0=keys[:, 0],
         k1=keys[:, 1],
@@ -134,6 +141,27 @@ def lane_inputs(
         q0=np.ascontiguousarray(q0, np.float32),
         env_params=type(params)(**leaves),
     )
+
+
+def instance_leaves(env: Any, seed: int, seed_idx: np.ndarray) -> dict[str, np.ndarray]:
+    """The per-lane ``env.instance_fields`` of lanes with seed indices ``seed_idx``:
+    :meth:`~jaxgrid.envs.Environment.instance_params` of each distinct run once (the
+    settings of a call share their runs' instances), checked against the params' shapes."""
+    runs, inverse = np.unique(np.asarray(seed_idx, np.int64), return_inverse=True)
+    drawn = env.instance_params(int(seed), runs)
+    if not isinstance(drawn, dict) or set(drawn) != set(env.instance_fields):
+        got = sorted(drawn) if isinstance(drawn, dict) else type(drawn).__name__
+        raise TypeError(f"{env!r}.instance_params must return a dict of its "
+                        f"instance_fields {env.instance_fields}, got {got}")
+    out = {}
+    for name in env.instance_fields:
+        value = np.asarray(drawn[name], env.param_dtype(name))
+        shape = (len(runs), *env.param_shape(name))
+        if value.shape != shape:
+            raise ValueError(f"{env!r}.instance_params: {name!r} has shape {value.shape} "
+                             f"for {len(runs)} runs, expected {shape}")
+        out[name] = np.ascontiguousarray(value[inverse.reshape(-1)])
+    return out
 
 
 def start_states(env: Any, x: LaneInputs, e: jax.Array, params: Any) -> jax.Array:

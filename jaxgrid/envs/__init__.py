@@ -12,6 +12,7 @@ from jaxgrid.envs.frozenlake import FrozenLake
 from jaxgrid.envs.maximization_bias import MaximizationBias
 from jaxgrid.envs.maze import BlockingMaze, DynaMaze, Maze, ShortcutMaze
 from jaxgrid.envs.one_state import OneStateMDP
+from jaxgrid.envs.random_lake import RandomFrozenLake
 from jaxgrid.envs.random_walk import RandomWalk
 from jaxgrid.envs.registry import REGISTRY, env_from_config, from_record, make
 from jaxgrid.envs.simple import SimpleGridWorld
@@ -31,6 +32,7 @@ __all__ = [
     "Environment",
     "ExplicitMDP",
     "FrozenLake",
+    "RandomFrozenLake",
     "RandomWalk",
     "MaximizationBias",
     "Maze",

@@ -159,6 +159,9 @@ class Environment:
     grid_shape: tuple[int, int] | None = None
 
     params_type: ClassVar[type] = NoParams
+    #: The params fields :meth:`instance_params` draws anew for every run (empty, the
+    #: default: every run of a setting trains on one environment).
+    instance_fields: ClassVar[tuple[str, ...]] = ()
 
     def __new__(cls, *args: Any, **kwargs: Any) -> Environment:
         # Remember the constructor's arguments, so a saved result can rebuild its env.
@@ -200,6 +203,35 @@ class Environment:
     def make_params(self, **values: Any) -> Any:
         """Default params with some fields replaced; values are validated first."""
         return check_env_params(self, values)
+
+    # --- a new instance for every run ------------------------------------------------
+    def instance_params(self, seed: int, runs: np.ndarray) -> dict[str, np.ndarray] | None:
+        """The params fields ``instance_fields`` of runs ``runs`` of a training with root
+        seed ``seed``: ``{name: array [len(runs), *shape]}``, or ``None`` (the default: no
+        per-run instances).
+
+        Drawn on the host, as a pure function of ``(seed, run)`` for each run (run ``i`` is
+        seed index ``i`` of :func:`jaxgrid.train`, the same in every setting), so a run's
+        instance does not depend on which other runs are drawn with it.
+        :func:`jaxgrid.engine.lanes.lane_inputs` calls it for the lanes of each compiled
+        call only; the other params fields come from the setting as usual. A subclass
+        that overrides it names the fields it returns in ``instance_fields``.
+        """
+        del seed, runs
+        return None
+
+    def instance(self, seed: int, run: int, params: Any = None) -> Any:
+        """The params run ``run`` of a training with root seed ``seed`` trained on:
+        ``params`` (default: the defaults) with that run's :meth:`instance_params`, e.g.
+        ``env.model(env.instance(0, 3))`` is the exact model of run 3 of
+        ``jaxgrid.train(env, seed=0, ...)`` (in a setting with the default params)."""
+        if not self.instance_fields:
+            raise ValueError(f"{self!r} has no per-run instances (its instance_fields is "
+                             "empty): every run trains on the setting's params")
+        run = check_int("run", run, minimum=0)
+        drawn = self.instance_params(check_int("seed", seed, minimum=0), np.array([run]))
+        base = self.default_params() if params is None else params
+        return dataclasses.replace(base, **{k: v[0] for k, v in drawn.items()})
 
     # --- dynamics (elementwise over states) ----------------------------------------
     def transition(
@@ -266,10 +298,13 @@ class Environment:
     def model(self, params: Any | None = None) -> TabularModel:
         """Exact tabular model for one setting of the params (terminal states absorbing)."""
         p = self.default_params() if params is None else params
+        return self._outcome_model(p, self.terminal_mask())
+
+    def _outcome_model(self, p: Any, terminal: np.ndarray) -> TabularModel:
+        """The model of :meth:`outcomes` under ``p``, with the terminal flags ``terminal``."""
         n, n_actions = self.n_states, self.n_actions
         P = np.zeros((n, n_actions, n))
         R = np.zeros((n, n_actions))
-        terminal = self.terminal_mask()
         for s in range(n):
             for a in range(n_actions):
                 if terminal[s]:
@@ -335,6 +370,16 @@ class Environment:
 
     def __hash__(self) -> int:
         return hash(self.structure_key())
+
+
+def refuse_instances(env: Environment, what: str) -> None:
+    """``ValueError`` if ``env`` draws a new instance for every run: ``what`` (e.g.
+    ``"jaxgrid.predict"``) supports only environments whose runs share one."""
+    if env.instance_fields:
+        raise ValueError(
+            f"{what} does not support per-run instances, but {env!r} draws its "
+            f"{', '.join(env.instance_fields)} anew for every run (instance_params); train "
+            "it with jaxgrid.train or jaxgrid.sweep.run_sweep, or fix one instance")
 
 
 def _plain(v: Any) -> bool:

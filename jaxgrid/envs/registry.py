@@ -15,6 +15,7 @@ from jaxgrid.envs.frozenlake import FrozenLake
 from jaxgrid.envs.maximization_bias import MaximizationBias
 from jaxgrid.envs.maze import BlockingMaze, DynaMaze, Maze, ShortcutMaze
 from jaxgrid.envs.one_state import OneStateMDP
+from jaxgrid.envs.random_lake import RandomFrozenLake
 from jaxgrid.envs.random_walk import RandomWalk
 from jaxgrid.envs.simple import SimpleGridWorld
 from jaxgrid.envs.stochastic import StochasticGridWorld
@@ -27,6 +28,7 @@ REGISTRY: dict[str, type[Environment]] = {
     "stochastic": StochasticGridWorld,
     "explicit": ExplicitMDP,
     "frozenlake": FrozenLake,
+    "random_frozenlake": RandomFrozenLake,
     "cliffwalking": CliffWalking,
     "random_walk": RandomWalk,
     "blackjack": Blackjack,

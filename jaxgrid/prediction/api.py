@@ -12,6 +12,7 @@ import numpy as np
 
 from jaxgrid import rng, solvers
 from jaxgrid.envs import Environment, make
+from jaxgrid.envs.base import refuse_instances
 from jaxgrid.learners.protocol import real
 from jaxgrid.memory import require
 from jaxgrid.prediction import loop, policies
@@ -36,10 +37,11 @@ def _learner(learner: str | ValueLearner) -> ValueLearner:
 
 
 def _env(env: Environment | str) -> Environment:
-    if isinstance(env, Environment):
-        return env
     if isinstance(env, str):
-        return make(env)
+        env = make(env)
+    if isinstance(env, Environment):
+        refuse_instances(env, "jaxgrid.predict")
+        return env
     raise TypeError(f"env must be an Environment or a registered name, got {env!r}")
 
 
