@@ -222,7 +222,9 @@ class Result(SweepRecord):
         default): ``optimum``, the best expected undiscounted return within
         ``max_steps``; ``online_gap_mean``/``_lo``/``_hi``, the optimum minus the final
         return; ``greedy_gap_mean``/``_lo``/``_hi``, the optimum minus the exact return of
-        each seed's greedy policy (means across seeds with 95% t-intervals).
+        each seed's greedy policy (means across seeds with 95% t-intervals). For an
+        environment with a new instance for every run (``env.instance_fields``) each seed's
+        gaps are to its own run's optimum and ``optimum`` is the mean of the runs' optima.
         """
         require_extra("pandas", "summary_frame")
         if not isinstance(gaps, bool | np.bool_):

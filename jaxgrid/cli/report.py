@@ -19,7 +19,10 @@ Prints, per setting, the mean final return (mean of the last LAST episodes per s
 with a 95% t-interval, the interquartile mean (IQM) and the mean episode length; where the
 environment has an exact model, the optimum (best expected undiscounted return within
 max_steps, by finite-horizon DP), the online gap (optimum - final return) and the greedy
-gap (optimum - exact return of each seed's greedy policy), means with 95% t-intervals.
+gap (optimum - exact return of each seed's greedy policy), means with 95% t-intervals;
+for an environment with a new instance per run (random_frozenlake: a map per run) the
+optimum and both gaps are per run, on the run's own instance, and the optimum column is
+their mean.
 Writes figures into DIR/figures: learning_curves.png (mean with 95% band, the optimum
 dashed), final_performance.png (intervals per setting) and, for grid environments,
 policy.png (greedy action per state, majority over seeds).
@@ -122,7 +125,13 @@ def run(args: argparse.Namespace) -> int:
         ref = None
         print(f"(no exact optimum or gaps: {' '.join(str(err).split())})")
     print(tables.result_table(numbers, reference=ref))
-    if ref is not None:
+    if ref is not None and ref.per_run:
+        print(f"(optimum: per run, on the run's own instance (env.instance(seed, run)): the "
+              f"best expected undiscounted return within max_steps={ref.max_steps}, by "
+              "finite-horizon DP, averaged over the runs;\n online gap = the run's optimum - "
+              "its final return; greedy gap = the run's optimum - exact return of its "
+              "greedy policy on its instance; both averaged over the runs)")
+    elif ref is not None:
         print(f"(optimum: the best expected undiscounted return within max_steps="
               f"{ref.max_steps}, by finite-horizon DP;\n online gap = optimum - final return; "
               "greedy gap = optimum - exact return of each seed's greedy policy)")

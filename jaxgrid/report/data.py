@@ -272,7 +272,9 @@ def summary_columns(result: Any, last: int = 100, reference: Any = None) -> dict
     undiscounted return within ``max_steps``), the online gap ``G*_H - final return``
     (``online_gap_mean``, ``_lo``, ``_hi``) and the greedy gap ``G*_H - G^{pi}_H`` of each
     seed's greedy policy (``greedy_gap_mean``, ``_lo``, ``_hi``), each a mean across seeds
-    with the same 95% t-interval as the return.
+    with the same 95% t-interval as the return. For an environment with a new instance for
+    every run (``reference.per_run``) each seed's gaps are to its own run's optimum, and
+    ``optimum`` is the mean of the runs' optima.
     """
     data = collect(result, last, curves=False, policy=False)
     final = data.final
@@ -304,8 +306,9 @@ def gap_columns(data: Any, reference: Any) -> dict[str, np.ndarray]:
                          f"reference is of quantity={reference.quantity!r}; use "
                          "exact_reference(result, quantity='return')")
     reference.check_matches(data)
-    optimum = reference.optimum.reshape(-1).astype(np.float64)
-    online = _mean_ci(optimum[:, None] - data.final.astype(np.float64))
+    optimum = reference.setting_optimum().reshape(-1).astype(np.float64)
+    own = reference.seed_optimum(data.n_seeds).reshape(len(optimum), -1)  # per run or shared
+    online = _mean_ci(own - data.final.astype(np.float64))
     greedy = (_mean_ci(reference.greedy_gap().reshape(len(optimum), -1))
               if reference.greedy is not None else (np.full(len(optimum), np.nan),) * 3)
     out = {"optimum": optimum}

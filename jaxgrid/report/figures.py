@@ -82,7 +82,7 @@ def _optima(result: Any, reference: Any) -> np.ndarray | None:
             raise ValueError(f"reference: learning_curves plots undiscounted returns, but the "
                              f"reference is of quantity={reference.quantity!r}")
         reference.check_matches(result)
-        reference = reference.optimum
+        reference = reference.setting_optimum()  # per-run optima: their mean per setting
     optima = np.asarray(reference, np.float64).reshape(-1)
     n_settings = int(np.prod(result.sweep_shape))
     if optima.size != n_settings or not np.all(np.isfinite(optima)):
@@ -115,8 +115,10 @@ def learning_curves(result: Any, window: int | None = None, reference: Any = Non
         if optima is not None:
             optimum_line(ax, optima[i], color=line.get_color())
     if optima is not None:  # one legend entry for all the dashed lines
+        runs = " (mean of the runs' own)" if getattr(reference, "per_run", False) else ""
         ax.plot([], [], color="0.25", ls="--", lw=1.0,
-                label=f"exact optimum within max_steps={data.config.get('max_steps', '?')}")
+                label=f"exact optimum{runs} within max_steps="
+                      f"{data.config.get('max_steps', '?')}")
     ax.set_xlabel("episode")
     ax.set_ylabel("return" + (f" (mean of {window} episodes)" if window > 1 else ""))
     ax.set_title(f"{data.config.get('env', '')} {data.config.get('algo', '')}: "

@@ -36,7 +36,12 @@ eq. 4.5, ``H`` sweeps). From them, per seed ``i`` of a setting:
   short, free of exploration and of sampling noise (0 for an optimal greedy policy).
 
 Everything is computed in float64 from the model (:meth:`Environment.model`), per setting:
-a sweep over environment parameters (``p_success``, ...) gets one optimum per value.
+a sweep over environment parameters (``p_success``, ...) gets one optimum per value. An
+environment with a new instance for every run (``env.instance_fields``, e.g. a random
+FrozenLake map per run) gets one optimum per *run*, on that run's own instance
+(:meth:`Environment.instance`), and each seed's greedy value on its own instance too: the
+gaps are then per run, and :meth:`Reference.setting_optimum` averages the optima over the
+runs of a setting.
 An environment with no exact model (a custom :class:`~jaxgrid.envs.Environment` that does
 not implement ``outcomes``), or a result whose environment cannot be rebuilt from its
 config and is not passed (``env=``, needed for a :class:`~jaxgrid.envs.TabularMDP`), has
@@ -47,6 +52,7 @@ returns ``None`` with ``missing="none"``, which is how ``jaxgrid report`` skips 
 from __future__ import annotations
 
 import dataclasses
+from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
@@ -78,6 +84,8 @@ class Reference:
       policy, or ``None`` when not computed (``exact_reference(greedy=False)``).
     * ``quantity``: ``"return"`` or ``"discounted"``; ``gamma`` float64 ``(*sweep)`` its
       discount per setting (1.0 for ``"return"``); ``max_steps`` the horizon ``H``.
+    * ``per_run``: ``True`` for an environment with a new instance for every run; then
+      ``optimum`` is ``(*sweep, seed)``, each run's own ``G*_H`` on its instance.
     """
 
     optimum: np.ndarray
@@ -85,14 +93,28 @@ class Reference:
     quantity: str
     gamma: np.ndarray
     max_steps: int
+    per_run: bool = False
+
+    def setting_optimum(self) -> np.ndarray:
+        """``(*sweep)``: the optimum of each setting; with ``per_run``, the mean of its runs'
+        optima."""
+        return self.optimum.mean(-1) if self.per_run else self.optimum
+
+    def seed_optimum(self, n_seeds: int) -> np.ndarray:
+        """``(*sweep, seed)``: the optimum each seed is compared with (its own with
+        ``per_run``, else its setting's, repeated)."""
+        if self.per_run:
+            return self.optimum
+        return np.repeat(self.optimum[..., None], n_seeds, axis=-1)
 
     def check_matches(self, result: Any, what: str = "reference") -> None:
         """Raise ``ValueError`` unless this reference has ``result``'s settings and seeds."""
-        if self.optimum.shape != tuple(result.sweep_shape):
-            raise ValueError(f"{what}: its optimum has shape {self.optimum.shape}, the "
-                             f"result's sweep {tuple(result.sweep_shape)}; compute it from "
-                             "this result (exact_reference(result))")
         seeds = (*result.sweep_shape, result.n_seeds)
+        expected = seeds if self.per_run else tuple(result.sweep_shape)
+        if self.optimum.shape != expected:
+            raise ValueError(f"{what}: its optimum has shape {self.optimum.shape}, the "
+                             f"result's {'seeds' if self.per_run else 'sweep'} {expected}; "
+                             "compute it from this result (exact_reference(result))")
         if self.greedy is not None and self.greedy.shape != seeds:
             raise ValueError(f"{what}: its greedy values have shape {self.greedy.shape}, the "
                              f"result's settings x seeds {seeds}")
@@ -111,14 +133,14 @@ class Reference:
                                  "recorded none; train with discounted=True")
         # each seed's float32 mean, as Result.final_return and the report's table take it
         final = values[..., -last:].mean(-1).astype(np.float64)
-        return self.optimum[..., None] - final
+        return self.seed_optimum(result.n_seeds) - final
 
     def greedy_gap(self) -> np.ndarray:
         """``G*_H - G^{pi}_H`` per setting and seed, float64 ``(*sweep, seed)``."""
         if self.greedy is None:
             raise ValueError("this reference has no greedy values; use "
                              "exact_reference(result, greedy=True)")
-        return self.optimum[..., None] - self.greedy
+        return self.seed_optimum(self.greedy.shape[-1]) - self.greedy
 
 
 def optimal_returns(env: Any, params: Any = None, *, max_steps: int,
@@ -205,19 +227,32 @@ def policy_returns(model: Any, policies: np.ndarray, gamma: float,
     return np.asarray(model.start_value(V), np.float64).reshape(len(policies))
 
 
-def _chunk_values(model: Any, policies: np.ndarray, gamma: float,
+def _chunk_values(model: Any, policies: np.ndarray, gamma: Any,
                   horizon: int) -> np.ndarray:
-    """``V^pi_H`` on the states each policy reaches from the start (elsewhere stale)."""
-    live = ~np.asarray(model.terminal, bool)
-    states = np.arange(len(live))
-    P = np.where(live[:, None], np.asarray(model.P, np.float64)[states, policies], 0.0)
-    R = np.where(live, np.asarray(model.R, np.float64)[states, policies], 0.0)
-    reach = _reachable(P > 0, np.asarray(model.start_probs) > 0)
+    """``V^pi_H`` on the states each policy reaches from the start (elsewhere stale).
+
+    ``model`` has one ``P [S, A, S]`` for every policy, or one model per policy (``P [U, S,
+    A, S]``, ``R``, ``terminal`` and ``start_probs`` with a leading ``U``; ``gamma`` a
+    scalar or ``[U]``): the per-run instances of :func:`_per_run_values`."""
+    terminal, start = np.asarray(model.terminal, bool), np.asarray(model.start_probs) > 0
+    live = ~terminal
+    states = np.arange(live.shape[-1])
+    P, R = np.asarray(model.P, np.float64), np.asarray(model.R, np.float64)
+    if P.ndim == 4:  # one model per policy
+        own = np.arange(len(policies))[:, None]
+        P, R = P[own, states, policies], R[own, states, policies]
+    else:
+        P, R = P[states, policies], R[states, policies]
+    P = np.where(live[..., None], P, 0.0)
+    R = np.where(live, R, 0.0)
+    reach = _reachable(P > 0, start)
+    live = np.broadcast_to(live, R.shape)
+    g = np.broadcast_to(np.asarray(gamma, np.float64), (len(policies),))[:, None]
     V = np.zeros(R.shape)
     active = np.arange(len(policies))
-    Pa, Ra, Va, reach_a = P, R, V, reach
+    Pa, Ra, Va, reach_a, live_a, g_a = P, R, V, reach, live, g
     for _ in range(horizon):
-        Vn = np.where(live, Ra + gamma * np.matmul(Pa, Va[..., None])[..., 0], 0.0)
+        Vn = np.where(live_a, Ra + g_a * np.matmul(Pa, Va[..., None])[..., 0], 0.0)
         moving = np.any((Vn != Va) & reach_a, axis=-1)
         V[active] = Vn
         if not moving.all():
@@ -225,6 +260,7 @@ def _chunk_values(model: Any, policies: np.ndarray, gamma: float,
             if not active.size:
                 break
             Pa, Ra, Vn, reach_a = Pa[moving], Ra[moving], Vn[moving], reach_a[moving]
+            live_a, g_a = live_a[moving], g_a[moving]
         Va = Vn
     return V
 
@@ -273,6 +309,9 @@ def exact_reference(result: Any, env: Any = None, *, quantity: str = "return",
         env = result_environment(result, env)
         params = setting_params(result, env)
         gamma = _setting_gammas(result) if quantity == "discounted" else np.ones(len(params))
+        if getattr(env, "instance_fields", ()):
+            return _per_run_reference(result, env, params, gamma, quantity, max_steps,
+                                      greedy, progress)
         best = optimal_returns(env, params, max_steps=max_steps, gamma=gamma)
     except NoExactModel:
         if missing == "none":
@@ -285,6 +324,72 @@ def exact_reference(result: Any, env: Any = None, *, quantity: str = "return",
         optimum=np.asarray(best, np.float64).reshape(shape),
         greedy=None if values is None else values.reshape(*shape, result.n_seeds),
         quantity=quantity, gamma=gamma.reshape(shape), max_steps=max_steps)
+
+
+def _per_run_reference(result: Any, env: Any, params: list[Any], gamma: np.ndarray,
+                       quantity: str, max_steps: int, greedy: bool,
+                       progress: bool) -> Reference:
+    """The :class:`Reference` of an environment with per-run instances: every run's
+    optimum and greedy value on its own instance (``per_run=True``)."""
+    shape, n = tuple(result.sweep_shape), result.n_seeds
+    best = np.empty((len(params), n))
+    values = np.empty((len(params), n)) if greedy else None
+    if not greedy:
+        _per_run_values(result, env, params, gamma, max_steps, 0, None, best, None)
+    elif hasattr(result, "blocks"):  # a LazyResult: one block of Q-tables at a time
+        for block in result.blocks(progress=progress, variables=("q",)):
+            policies = np.argmax(block.arrays["q"], axis=-1).reshape(len(params), -1,
+                                                                     env.n_states)
+            _per_run_values(result, env, params, gamma, max_steps, block.lo, policies,
+                            best, values)
+            del block
+    else:
+        policies = result.greedy_policy().reshape(len(params), n, env.n_states)
+        _per_run_values(result, env, params, gamma, max_steps, 0, policies, best, values)
+    return Reference(optimum=best.reshape(*shape, n),
+                     greedy=None if values is None else values.reshape(*shape, n),
+                     quantity=quantity, gamma=gamma.reshape(shape), max_steps=max_steps,
+                     per_run=True)
+
+
+def _per_run_values(result: Any, env: Any, params: list[Any], gamma: np.ndarray,
+                    max_steps: int, lo: int, policies: np.ndarray | None, best: np.ndarray,
+                    values: np.ndarray | None) -> None:
+    """Fill ``best[:, lo:hi]`` (and ``values``) for the seeds ``lo .. hi`` of ``policies``
+    ``[settings, hi - lo, S]`` (all seeds when ``policies`` is ``None``).
+
+    Run ``i`` (seed index ``first_seed + i``) is solved on ``env.instance(seed, i)`` with
+    each setting's other params: models of at most 32 MiB at once, one per distinct
+    setting params, in one batched backward induction per distinct discount."""
+    seed, first = int(result.config.get("seed", 0)), int(result.config.get("first_seed", 0))
+    hi = result.n_seeds if policies is None else lo + policies.shape[1]
+    S, A = env.n_states, env.n_actions
+    step = max(1, _CHUNK_BYTES // (8 * S * A * S))
+    for a in range(lo, hi, step):
+        b = min(a + step, hi)
+        drawn = env.instance_params(seed, first + np.arange(a, b))
+        models: dict[str, Any] = {}
+        optima: dict[tuple[str, float], np.ndarray] = {}
+        for k, p in enumerate(params):
+            key = repr(p)
+            if key not in models:
+                models[key] = _stacked([_model(env, dataclasses.replace(
+                    p, **{f: v[j] for f, v in drawn.items()})) for j in range(b - a)])
+            m = models[key]
+            if (key, gamma[k]) not in optima:
+                V = solvers.finite_horizon_value(m.P, m.R, m.terminal,
+                                                 np.full(b - a, gamma[k]), max_steps)[0]
+                optima[key, gamma[k]] = np.einsum("ms,ms->m", V, m.start_probs)
+            best[k, a:b] = optima[key, gamma[k]]
+            if values is not None:
+                V = _chunk_values(m, policies[k, a - lo:b - lo], gamma[k], max_steps)
+                values[k, a:b] = np.einsum("ms,ms->m", V, m.start_probs)
+
+
+def _stacked(models: list[Any]) -> Any:
+    """The arrays of ``models`` stacked along a new first axis (one model per policy)."""
+    return SimpleNamespace(**{k: np.stack([getattr(m, k) for m in models])
+                              for k in ("P", "R", "terminal", "start_probs")})
 
 
 def result_environment(result: Any, env: Any = None) -> Any:

@@ -72,8 +72,10 @@ def summary_table(result: Any, last: int = 100) -> str:
             for i in range(len(c["seeds"]))]
     header = [*axes, f"return(last {table['last']})", "95% CI", "IQM",
               f"len(first {table['first']})", "explore"]
-    return (format_table(header, rows)
-            + f"\n({result.n_seeds} seeds per setting, {result.n_episodes} episodes each)")
+    own = (f"; every seed on its own instance ({', '.join(fields)} per run)"
+           if (fields := result.config.get("instance_fields")) else "")
+    return (format_table(header, rows) + f"\n({result.n_seeds} seeds per setting, "
+            f"{result.n_episodes} episodes each{own})")
 
 
 def _number(x: float) -> str:
@@ -107,5 +109,6 @@ def result_table(result: Any, last: int = 100, reference: Any = None) -> str:
                     _gap_ci(c["online_gap_lo"][i], c["online_gap_hi"][i]),
                     _number(c["greedy_gap_mean"][i]),
                     _gap_ci(c["greedy_gap_lo"][i], c["greedy_gap_hi"][i])]
-        header += ["optimum", "online gap", "95% CI", "greedy gap", "95% CI"]
+        optimum = "optimum (runs' mean)" if getattr(reference, "per_run", False) else "optimum"
+        header += [optimum, "online gap", "95% CI", "greedy gap", "95% CI"]
     return format_table(header, rows)
