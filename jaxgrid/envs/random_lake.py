@@ -9,7 +9,7 @@ from typing import Any
 import jax.numpy as jnp
 import numpy as np
 
-from jaxgrid.envs.base import Environment, params_dataclass, select_by_index
+from jaxgrid.envs.base import Environment, params_dataclass
 from jaxgrid.envs.frozenlake import lake_moves, lake_step
 from jaxgrid.validation import check_finite_scalar, check_in_range, check_int
 
@@ -129,8 +129,9 @@ class RandomFrozenLake(Environment):
     arguments, not params: the size fixes the state count, and ``p`` only shapes the
     maps, which a run draws before training. The other params can be swept as usual;
     ``tiles`` cannot be set in ``env_params`` (train one fixed map with
-    ``FrozenLake(desc=tiles_desc(tiles, size))``). The step reads ``tiles`` with a select
-    chain over the cells (elementwise over the lanes).
+    ``FrozenLake(desc=tiles_desc(tiles, size))``). The step reads each lane's ``tiles`` at
+    its cell with a gather (so the training loops put their fusion barrier before the
+    environment's step, as for a :class:`~jaxgrid.envs.TabularMDP`).
     """
 
     name = "random_frozenlake"
@@ -191,7 +192,15 @@ class RandomFrozenLake(Environment):
 
     # --- dynamics -------------------------------------------------------------------------
     def _tile(self, s: Any, params: Any) -> Any:
-        return select_by_index(s, jnp.asarray(params.tiles, jnp.int32), self.n_states)
+        # One read per lane at its own cell: on an 8x8 lake a select chain over the 64
+        # cells made Q-learning's step loop 3 times slower per step than this gather (the
+        # environments guide, "A new problem for every run").
+        tiles = jnp.asarray(params.tiles, jnp.int32)
+        s = jnp.asarray(s, jnp.int32)
+        if tiles.ndim == 1:  # one map for every state given
+            return tiles[s]
+        return jnp.take_along_axis(tiles, jnp.broadcast_to(s, tiles.shape[:-1])[..., None],
+                                   axis=-1)[..., 0]
 
     def transition(self, s, a, u, params):
         n = self.size
