@@ -85,7 +85,8 @@ class LinearSoftmax:
         return int(self.features.shape[2])
 
     def probs(self, theta: Any, s: int) -> np.ndarray:
-        """``pi(. | s, theta)`` (clipped; float64, on the host): for reading results."""
+        """``pi(a | s, theta)`` for every action ``a`` (clipped; float64, on the host): for
+        reading results."""
         h = self.features[s].astype(np.float64) @ np.asarray(theta, np.float64)
         e = np.exp(h - h.max())
         return clip_probs_np(e / e.sum(), self.clip)

@@ -260,7 +260,7 @@ class PredictionPlan:
 
     def run(self, first_run: int | None = None, n_runs: int | None = None,
             chunk: int | None = None, call_lanes: int | None = None) -> PredictionResult:
-        """Runs ``first_run .. first_run + n_runs - 1`` (default: the plan's) of every
+        """Run ``n_runs`` runs from ``first_run`` on (default: the plan's) of every
         setting, in compiled calls of at most ``chunk`` lanes (``call_lanes``: pad every
         call to that many, so that calls of fewer runs reuse one compilation). The memory
         they need is checked first (:func:`jaxgrid.memory.require`)."""
