@@ -23,6 +23,7 @@ from jaxgrid.envs import (
     ExplicitMDP,
     FrozenLake,
     RandomFrozenLake,
+    RandomMDP,
     ShortCorridor,
     SimpleGridWorld,
     StochasticGridWorld,
@@ -96,6 +97,8 @@ def _cases() -> list:
         env = RandomFrozenLake(size=8, is_slippery=slippery)
         cases.append(pytest.param(env, env.instance(0, 3), not slippery,
                                   id=f"random-lake-run3-slip{slippery}"))
+    env = RandomMDP(n_states=5, branches=3)  # one run's task (two branches may share s2)
+    cases.append(pytest.param(env, env.instance(0, 2), False, id="random-mdp-run2"))
     return cases
 
 

@@ -13,6 +13,7 @@ from jaxgrid.envs.maximization_bias import MaximizationBias
 from jaxgrid.envs.maze import BlockingMaze, DynaMaze, Maze, ShortcutMaze
 from jaxgrid.envs.one_state import OneStateMDP
 from jaxgrid.envs.random_lake import RandomFrozenLake
+from jaxgrid.envs.random_mdp import RandomMDP
 from jaxgrid.envs.random_walk import RandomWalk
 from jaxgrid.envs.registry import REGISTRY, env_from_config, from_record, make
 from jaxgrid.envs.simple import SimpleGridWorld
@@ -33,6 +34,7 @@ __all__ = [
     "ExplicitMDP",
     "FrozenLake",
     "RandomFrozenLake",
+    "RandomMDP",
     "RandomWalk",
     "MaximizationBias",
     "Maze",

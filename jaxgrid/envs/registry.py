@@ -16,6 +16,7 @@ from jaxgrid.envs.maximization_bias import MaximizationBias
 from jaxgrid.envs.maze import BlockingMaze, DynaMaze, Maze, ShortcutMaze
 from jaxgrid.envs.one_state import OneStateMDP
 from jaxgrid.envs.random_lake import RandomFrozenLake
+from jaxgrid.envs.random_mdp import RandomMDP
 from jaxgrid.envs.random_walk import RandomWalk
 from jaxgrid.envs.simple import SimpleGridWorld
 from jaxgrid.envs.stochastic import StochasticGridWorld
@@ -29,6 +30,7 @@ REGISTRY: dict[str, type[Environment]] = {
     "explicit": ExplicitMDP,
     "frozenlake": FrozenLake,
     "random_frozenlake": RandomFrozenLake,
+    "random_mdp": RandomMDP,
     "cliffwalking": CliffWalking,
     "random_walk": RandomWalk,
     "blackjack": Blackjack,

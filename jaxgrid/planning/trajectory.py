@@ -49,9 +49,11 @@ DISTRIBUTIONS = ("uniform", "on_policy")
 N_ACTIONS = 2
 
 
-def task(k0: Any, k1: Any, n_states: int, branches: int) -> tuple[jax.Array, jax.Array]:
-    """One run's next states int32 and rewards float32, ``[S, 2, b]``."""
-    n = n_states * N_ACTIONS * branches
+def task(k0: Any, k1: Any, n_states: int, branches: int,
+         n_actions: int = N_ACTIONS) -> tuple[jax.Array, jax.Array]:
+    """One run's next states int32 and rewards float32, ``[S, A, b]`` (the book's ``A =
+    2``; :class:`jaxgrid.envs.RandomMDP` draws its tasks here too)."""
+    n = n_states * n_actions * branches
     j = jnp.arange(n, dtype=jnp.uint32)
     k0, k1 = jnp.broadcast_to(k0, j.shape), jnp.broadcast_to(k1, j.shape)
     u = rng.uniform24(rng.random_word(k0, k1, j, NEXT))
@@ -59,7 +61,7 @@ def task(k0: Any, k1: Any, n_states: int, branches: int) -> tuple[jax.Array, jax
     half = jnp.arange(-(-n // 2), dtype=jnp.uint32)
     z0, z1 = normal_pair(*rng.random_words(k0[:half.size], k1[:half.size], half, REWARD))
     r = jnp.stack([z0, z1], axis=1).reshape(-1)[:n]
-    shape = (n_states, N_ACTIONS, branches)
+    shape = (n_states, n_actions, branches)
     return nxt.reshape(shape), r.reshape(shape)
 
 
