@@ -62,6 +62,7 @@ def learner_stream(n_env_uniforms: int) -> int:
 _ROTATIONS = ((13, 15, 26, 6), (17, 29, 16, 24))
 _PARITY = np.uint32(0x1BD11BDA)
 _INV_2_24 = np.float32(2.0**-24)
+_TWO_PI = np.float32(2.0 * np.pi)
 
 
 def _rotl(x: jax.Array, r: int) -> jax.Array:
@@ -116,3 +117,19 @@ def lane_keys(seed: int, seed_index: np.ndarray) -> np.ndarray:
     idx = jnp.asarray(seed_index, dtype=jnp.uint32)
     keys = jax.vmap(lambda i: jax.random.fold_in(root, i))(idx)
     return np.asarray(keys, dtype=np.uint32).reshape(-1, 2)
+
+
+def normal_pair(x0: jax.Array, x1: jax.Array) -> tuple[jax.Array, jax.Array]:
+    r"""Two independent standard normals from two uint32 words (Box-Muller).
+
+    .. math:: Z_0 = \sqrt{-2\ln U_1}\cos(2\pi U_2),\quad Z_1 = \sqrt{-2\ln U_1}\sin(2\pi U_2)
+
+    with ``U_1 = (top 24 bits of x0 + 1) / 2**24`` in (0, 1] (never 0, so the logarithm
+    is finite) and ``U_2`` the top 24 bits of ``x1`` over ``2**24``. Float32; the radius
+    is at most ``sqrt(2 * 24 ln 2) = 5.77``, so ``|Z|`` is truncated there (probability
+    of a normal beyond it: 8e-9).
+    """
+    u1 = ((x0 >> np.uint32(8)) + np.uint32(1)).astype(jnp.float32) * _INV_2_24
+    radius = jnp.sqrt(np.float32(-2.0) * jnp.log(u1))
+    theta = _TWO_PI * uniform24(x1)
+    return radius * jnp.cos(theta), radius * jnp.sin(theta)

@@ -31,7 +31,7 @@ from typing import Any
 import numpy as np
 
 from jaxgrid import solvers
-from jaxgrid.envs.base import refuse_instances
+from jaxgrid.envs.base import require_one_model
 from jaxgrid.report import reference
 from jaxgrid.report.reference import optimal_returns
 from jaxgrid.result import Result
@@ -247,7 +247,7 @@ def _tasks(result: Result, *, env: Any, max_steps: int | None, last: int,
     else:
         env = reference.result_environment(result, env)
         label = repr(env)
-    refuse_instances(env, "rliable_scores (one normalisation per task)")
+    require_one_model(env, "rliable_scores (one normalisation per task)")
     max_steps = reference.max_steps_of(result, max_steps)
     params = reference.setting_params(result, env)
     best, rand = reference_returns(env, params, max_steps=max_steps)

@@ -85,6 +85,7 @@ class Plan:
             raise ValueError(f"n_episodes * max_steps must be below 2**31 per seed, got "
                              f"{n_episodes} * {max_steps}")
         self.env = env = resolve_env(env)
+        env.check_run(n_episodes, max_steps)
         self.grid = SweepGrid(
             env, alpha=given["alpha"], gamma=given["gamma"], epsilon=given["epsilon"],
             n_episodes=n_episodes, env_params=given["env_params"],

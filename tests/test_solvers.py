@@ -626,9 +626,10 @@ def _built_in_models():
     variants whose ties differ: slippery FrozenLake 8x8 and its other slip rates, slippery
     CliffWalking, the perpendicular slip of the stochastic grid. ``maze`` needs its map: the
     book's mazes (``dyna_maze``, ``blocking_maze``, ``shortcut_maze``) stand for it, and the
-    blocking and shortcut mazes' other phase is added."""
+    blocking and shortcut mazes' other phase is added. ``changing`` needs its phases (each
+    a model here) and has no model of its own."""
     models = {name: jaxgrid_envs.make(name).model() for name in jaxgrid_envs.REGISTRY
-              if name != "maze"}
+              if name not in ("maze", "changing")}
     models["blocking_maze-after"] = jaxgrid_envs.make("blocking_maze", phase="after").model()
     models["shortcut_maze-after"] = jaxgrid_envs.make("shortcut_maze", phase="after").model()
     fl8 = jaxgrid_envs.FrozenLake(map_name="8x8")
@@ -639,6 +640,8 @@ def _built_in_models():
     models["cliffwalking-slippery"] = jaxgrid_envs.CliffWalking(is_slippery=True).model()
     lake = jaxgrid_envs.RandomFrozenLake(size=8)
     models["random_frozenlake-run0"] = lake.model(lake.instance(0, 0))
+    tasks = jaxgrid_envs.RandomMDP(n_states=50, branches=3)
+    models["random_mdp-run0"] = tasks.model(tasks.instance(0, 0))
     models["stochastic-perpendicular"] = jaxgrid_envs.StochasticGridWorld(
         slip="perpendicular").model()
     return models

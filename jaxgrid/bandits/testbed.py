@@ -13,7 +13,7 @@ Random streams. Run ``i`` owns the key ``fold_in(PRNGKey(seed), i)``
 every number it draws is a Threefry block ``threefry2x32(key, (counter, stream))``:
 
 * :data:`INSTANCE` (``2**31 + 2**30``): ``q*_0``; counter ``j`` gives arms ``2j`` and
-  ``2j + 1`` (two normals per block, :func:`normal_pair`);
+  ``2j + 1`` (two normals per block, :func:`jaxgrid.rng.normal_pair`);
 * ``jaxgrid.rng.AGENT`` (0), counter ``t``: the learner's policy at step ``t`` (see
   :mod:`jaxgrid.bandits.learners`);
 * ``jaxgrid.rng.ENV`` (3), counter ``t``: the reward noise ``Z_t`` (the first normal of
@@ -38,6 +38,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxgrid import rng
+from jaxgrid.rng import normal_pair
 from jaxgrid.validation import check_choice, check_finite_scalar, check_int
 
 __all__ = ["INSTANCE", "WALK", "Testbed", "normal_pair", "normals"]
@@ -47,24 +48,6 @@ INSTANCE = (1 << 31) + (1 << 30)
 #: First stream of the nonstationary walk: arms ``2j, 2j + 1`` draw from ``WALK + j``.
 WALK = rng.LEARNER_STREAM
 
-_TWO_PI = np.float32(2.0 * np.pi)
-_INV_2_24 = np.float32(2.0**-24)
-
-
-def normal_pair(x0: jax.Array, x1: jax.Array) -> tuple[jax.Array, jax.Array]:
-    r"""Two independent standard normals from two uint32 words (Box-Muller).
-
-    .. math:: Z_0 = \sqrt{-2\ln U_1}\cos(2\pi U_2),\quad Z_1 = \sqrt{-2\ln U_1}\sin(2\pi U_2)
-
-    with ``U_1 = (top 24 bits of x0 + 1) / 2**24`` in (0, 1] (never 0, so the logarithm
-    is finite) and ``U_2`` the top 24 bits of ``x1`` over ``2**24``. Float32; the radius
-    is at most ``sqrt(2 * 24 ln 2) = 5.77``, so ``|Z|`` is truncated there (probability
-    of a normal beyond it: 8e-9).
-    """
-    u1 = ((x0 >> np.uint32(8)) + np.uint32(1)).astype(jnp.float32) * _INV_2_24
-    radius = jnp.sqrt(np.float32(-2.0) * jnp.log(u1))
-    theta = _TWO_PI * rng.uniform24(x1)
-    return radius * jnp.cos(theta), radius * jnp.sin(theta)
 
 
 def normals(k0: jax.Array, k1: jax.Array, counter: Any, stream: int, n: int) -> jax.Array:

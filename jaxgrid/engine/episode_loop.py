@@ -174,7 +174,7 @@ def play_step(b: Block, c: Play, state: Any, eps: Array) -> Play:
     """One step of every lane still playing (the others keep their state): act, the
     environment's step, then the episode's buffers and counters."""
     env, ctx = b.spec.env, b.ctx
-    p = from_component_major(b.pT)
+    p = env.params_at(from_component_major(b.pT), c.t)  # a changing world's phase
     active = ~c.done
     act = b.spec.learner.act(ctx, state, c.s, c.t, eps)
     u = rng.env_uniforms(ctx.k0, ctx.k1, c.t, env.n_uniforms)

@@ -238,7 +238,7 @@ def run_block(spec: StepSpec, x: LaneInputs, eps_table: Array, max_steps, one) -
 # --------------------------------------------------------------------------- one step
 def step(b: Block, c: Carry) -> Carry:
     """One step of every lane: act, evaluate, apply, record."""
-    p = from_component_major(b.pT)
+    p = b.env.params_at(from_component_major(b.pT), c.t)  # a changing world's phase
     active = c.ep < b.E
     eps = b.eps_slots.get(c.records.eps, c.records.n)  # preloaded (see preload)
     st = b.rows.load(c.learner, b.kept)

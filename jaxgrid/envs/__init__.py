@@ -5,6 +5,7 @@ from __future__ import annotations
 from jaxgrid.envs.base import Environment, EnvState, TabularModel
 from jaxgrid.envs.blackjack import Blackjack
 from jaxgrid.envs.bridges import from_gymnasium, to_gymnasium
+from jaxgrid.envs.changing import Changing
 from jaxgrid.envs.cliffwalking import CliffWalking
 from jaxgrid.envs.corridor import ShortCorridor
 from jaxgrid.envs.explicit import ExplicitMDP
@@ -26,6 +27,7 @@ __all__ = [
     "REGISTRY",
     "Blackjack",
     "BlockingMaze",
+    "Changing",
     "CliffWalking",
     "Discrete",
     "DynaMaze",

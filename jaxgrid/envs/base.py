@@ -162,6 +162,8 @@ class Environment:
     #: The params fields :meth:`instance_params` draws anew for every run (empty, the
     #: default: every run of a setting trains on one environment).
     instance_fields: ClassVar[tuple[str, ...]] = ()
+    #: Whether the world changes during a run (:meth:`params_at` depends on the time).
+    changes: ClassVar[bool] = False
 
     def __new__(cls, *args: Any, **kwargs: Any) -> Environment:
         # Remember the constructor's arguments, so a saved result can rebuild its env.
@@ -232,6 +234,20 @@ class Environment:
         drawn = self.instance_params(check_int("seed", seed, minimum=0), np.array([run]))
         base = self.default_params() if params is None else params
         return dataclasses.replace(base, **{k: v[0] for k, v in drawn.items()})
+
+    # --- time: a world that changes during a run ---------------------------------
+    def params_at(self, params: Any, t: Array) -> Any:
+        """The params in force at the run's step ``t`` (uint32, steps since the start of
+        training, across episodes), which the training loops pass to :meth:`transition`,
+        :meth:`reward` and :meth:`is_terminal`. The default is ``params``: the world does
+        not change (:class:`~jaxgrid.envs.Changing` does)."""
+        del t
+        return params
+
+    def check_run(self, n_episodes: int, max_steps: int) -> None:
+        """Raise ``ValueError`` if the environment cannot be trained for ``n_episodes``
+        episodes of at most ``max_steps`` steps (checked before compiling; the default
+        accepts every run)."""
 
     # --- dynamics (elementwise over states) ----------------------------------------
     def transition(
@@ -372,9 +388,14 @@ class Environment:
         return hash(self.structure_key())
 
 
-def refuse_instances(env: Environment, what: str) -> None:
-    """``ValueError`` if ``env`` draws a new instance for every run: ``what`` (e.g.
-    ``"jaxgrid.predict"``) supports only environments whose runs share one."""
+def require_one_model(env: Environment, what: str) -> None:
+    """``ValueError`` unless every run of ``env`` has one model: ``what`` (e.g.
+    ``"jaxgrid.predict"``) supports neither a new instance for every run nor a world that
+    changes during a run."""
+    if env.changes:
+        raise ValueError(f"{what} does not support a world that changes during a run, but "
+                         f"{env!r} does; train it with jaxgrid.train or "
+                         "jaxgrid.sweep.run_sweep, or use one of its phases")
     if env.instance_fields:
         raise ValueError(
             f"{what} does not support per-run instances, but {env!r} draws its "
@@ -385,6 +406,8 @@ def refuse_instances(env: Environment, what: str) -> None:
 def _plain(v: Any) -> bool:
     if isinstance(v, list | tuple):
         return all(_plain(x) for x in v)
+    if isinstance(v, dict):
+        return all(isinstance(k, str) and _plain(x) for k, x in v.items())
     return v is None or isinstance(v, bool | int | float | str)
 
 

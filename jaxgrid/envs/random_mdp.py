@@ -27,10 +27,33 @@ class RandomMDPParams:
     termination: Any = np.float32(0.1)
 
 
+#: Streams of a run's task (far above every stream training draws from).
+NEXT, REWARD = (1 << 31) + (1 << 29), (1 << 31) + (1 << 29) + 1
+#: The book's actions per state.
+N_ACTIONS = 2
+
+
+def task(k0: Any, k1: Any, n_states: int, branches: int,
+         n_actions: int = N_ACTIONS) -> tuple[jax.Array, jax.Array]:
+    """One run's next states int32 and rewards float32, ``[S, A, b]`` (the book's ``A =
+    2``; :class:`RandomMDP`'s tasks and :mod:`jaxgrid.planning.trajectory`'s): the next
+    states from the blocks ``(j, NEXT)``, the rewards from ``(j, REWARD)`` (two normals a
+    block, :func:`jaxgrid.rng.normal_pair`), ``j`` counting the ``(s, a, branch)`` triples
+    in C order."""
+    n = n_states * n_actions * branches
+    j = jnp.arange(n, dtype=jnp.uint32)
+    k0, k1 = jnp.broadcast_to(k0, j.shape), jnp.broadcast_to(k1, j.shape)
+    u = rng.uniform24(rng.random_word(k0, k1, j, NEXT))
+    nxt = jnp.minimum((u * np.float32(n_states)).astype(jnp.int32), n_states - 1)
+    half = jnp.arange(-(-n // 2), dtype=jnp.uint32)
+    z0, z1 = rng.normal_pair(*rng.random_words(k0[:half.size], k1[:half.size], half, REWARD))
+    r = jnp.stack([z0, z1], axis=1).reshape(-1)[:n]
+    shape = (n_states, n_actions, branches)
+    return nxt.reshape(shape), r.reshape(shape)
+
+
 @functools.lru_cache(maxsize=8)
 def _drawer(n_states: int, n_actions: int, branches: int) -> Any:
-    from jaxgrid.planning.trajectory import task  # the one statement of the draw
-
     def one(key: jax.Array) -> tuple[jax.Array, jax.Array]:
         nxt, rew = task(key[0], key[1], n_states, branches, n_actions)
         return nxt.reshape(-1), rew.reshape(-1)

@@ -41,6 +41,8 @@ REGISTRY: dict[str, type[Environment]] = {
     "dyna_maze": DynaMaze,
     "blocking_maze": BlockingMaze,
     "shortcut_maze": ShortcutMaze,
+    # "changing": jaxgrid.envs.changing.Changing registers itself there (it builds its
+    # phases by name from this registry, so this module cannot import it)
 }
 
 

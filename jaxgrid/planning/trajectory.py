@@ -23,7 +23,7 @@ Every ``eval_every`` updates the greedy policy (ties: the lowest action) is reco
 ``v_pi(0)`` of the task's exact model, by iterating the policy's Bellman equation with
 guaranteed error bounds; a dense linear solve per policy would cost minutes at the book's
 200 tasks). Run ``i``'s task draws its next states from the blocks ``(j, NEXT)`` and its
-rewards from ``(j, REWARD)`` (two normals per block, :func:`jaxgrid.bandits.testbed.
+rewards from ``(j, REWARD)`` (two normals per block, :func:`jaxgrid.rng.
 normal_pair`), ``j`` counting the ``(s, a, branch)`` triples in C order, under the key
 ``fold_in(PRNGKey(seed), first_run + i)``.
 """
@@ -31,7 +31,6 @@ normal_pair`), ``j`` counting the ``(s, a, branch)`` triples in C order, under t
 from __future__ import annotations
 
 import functools
-from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -39,30 +38,12 @@ import numpy as np
 from jax import lax
 
 from jaxgrid import rng
-from jaxgrid.bandits.testbed import normal_pair
+from jaxgrid.envs.random_mdp import task
 from jaxgrid.planning import dyna
 from jaxgrid.validation import check_choice, check_in_range, check_int
 
-#: Streams of a run's task (far above the per-update streams).
-NEXT, REWARD = (1 << 31) + (1 << 29), (1 << 31) + (1 << 29) + 1
 DISTRIBUTIONS = ("uniform", "on_policy")
 N_ACTIONS = 2
-
-
-def task(k0: Any, k1: Any, n_states: int, branches: int,
-         n_actions: int = N_ACTIONS) -> tuple[jax.Array, jax.Array]:
-    """One run's next states int32 and rewards float32, ``[S, A, b]`` (the book's ``A =
-    2``; :class:`jaxgrid.envs.RandomMDP` draws its tasks here too)."""
-    n = n_states * n_actions * branches
-    j = jnp.arange(n, dtype=jnp.uint32)
-    k0, k1 = jnp.broadcast_to(k0, j.shape), jnp.broadcast_to(k1, j.shape)
-    u = rng.uniform24(rng.random_word(k0, k1, j, NEXT))
-    nxt = jnp.minimum((u * np.float32(n_states)).astype(jnp.int32), n_states - 1)
-    half = jnp.arange(-(-n // 2), dtype=jnp.uint32)
-    z0, z1 = normal_pair(*rng.random_words(k0[:half.size], k1[:half.size], half, REWARD))
-    r = jnp.stack([z0, z1], axis=1).reshape(-1)[:n]
-    shape = (n_states, n_actions, branches)
-    return nxt.reshape(shape), r.reshape(shape)
 
 
 def _run_one(k0, k1, n_states, branches, distribution, n_updates, eval_every, epsilon,

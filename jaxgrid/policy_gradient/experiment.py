@@ -20,7 +20,7 @@ import jax
 import numpy as np
 
 from jaxgrid import rng
-from jaxgrid.envs.base import Environment, refuse_instances
+from jaxgrid.envs.base import Environment, require_one_model
 from jaxgrid.grid import coordinate
 from jaxgrid.policy_gradient import loop
 from jaxgrid.policy_gradient.policy import LinearSoftmax
@@ -76,7 +76,7 @@ def run(learner: str, env: Environment, policy: LinearSoftmax, *, n_episodes: in
                          f"{learner!r}{suggest(str(learner), LEARNERS)}")
     if not isinstance(env, Environment):
         raise TypeError(f"env must be a jaxgrid Environment, got {env!r}")
-    refuse_instances(env, "jaxgrid.policy_gradient")
+    require_one_model(env, "jaxgrid.policy_gradient")
     if not isinstance(policy, LinearSoftmax):
         raise TypeError(f"policy must be a jaxgrid.policy_gradient.LinearSoftmax, got "
                         f"{policy!r}")

@@ -12,7 +12,7 @@ import numpy as np
 
 from jaxgrid import rng, solvers
 from jaxgrid.envs import Environment, make
-from jaxgrid.envs.base import refuse_instances
+from jaxgrid.envs.base import require_one_model
 from jaxgrid.learners.protocol import real
 from jaxgrid.memory import require
 from jaxgrid.prediction import loop, policies
@@ -40,7 +40,7 @@ def _env(env: Environment | str) -> Environment:
     if isinstance(env, str):
         env = make(env)
     if isinstance(env, Environment):
-        refuse_instances(env, "jaxgrid.predict")
+        require_one_model(env, "jaxgrid.predict")
         return env
     raise TypeError(f"env must be an Environment or a registered name, got {env!r}")
 

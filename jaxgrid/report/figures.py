@@ -161,7 +161,7 @@ def policy_map(env: Any, result: Any):
     labels = setting_labels(data)
     majority, share = majority_of_counts(data.policy_counts)
     A = env.n_actions
-    terminal = np.asarray(env.model().terminal, bool)
+    terminal = np.asarray(env.terminal_mask(), bool)  # a changing world: its last phase's
     glyphs = [ARROW_GLYPHS.get(g, g) for g in env.action_glyphs] or [str(a) for a in range(A)]
     k = min(len(labels), 12)
     ncol = min(k, 3)

@@ -454,9 +454,9 @@ def _table_shape(result: Any) -> tuple[int, int] | None:
 def _model(env: Any, params: Any) -> Any:
     try:
         return env.model(params)
-    except NotImplementedError:
-        raise NoExactModel(f"{env!r} has no exact model (its outcomes() or terminal_mask() "
-                           "is not implemented)") from None
+    except NotImplementedError as err:
+        why = str(err) or ("its outcomes() or terminal_mask() is not implemented")
+        raise NoExactModel(f"{env!r} has no exact model: {why}") from None
 
 
 def _setting_gammas(result: Any) -> np.ndarray:

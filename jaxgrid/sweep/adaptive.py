@@ -45,7 +45,7 @@ from typing import Any
 import numpy as np
 
 from jaxgrid import config
-from jaxgrid.envs.base import refuse_instances
+from jaxgrid.envs.base import require_one_model
 from jaxgrid.report.adaptive import adaptive_table, write_figure
 from jaxgrid.report.reference import policy_returns
 from jaxgrid.sweep.bounds import check_within, setting_params, statistic_bounds
@@ -177,7 +177,7 @@ def _adaptive_plan(env: Any, train_settings: dict[str, Any], rule: str, last: in
         raise ValueError("q_init with one table per lane cannot be used in an adaptive run "
                          "(the lanes change between rounds); give one value or one table")
     plan = Plan(env, **train_settings, n_seeds=1)
-    refuse_instances(plan.env, "an adaptive run")  # its bounds come from one model
+    require_one_model(plan.env, "an adaptive run")  # its bounds come from one model
     if last > plan.n_episodes:
         raise ValueError(f"last={last} exceeds n_episodes={plan.n_episodes}")
     if rule != "halfwidth" and plan.grid.n_settings < 2:
