@@ -10,13 +10,14 @@ every sweep setting, which the lanes of that setting receive.
 from __future__ import annotations
 
 import itertools
-from typing import Any
+from collections.abc import Callable, Sequence
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from jaxgrid import config
 from jaxgrid.schedules import Schedule, as_schedule
-from jaxgrid.validation import as_sweep_list, check_env_params
+from jaxgrid.validation import as_sweep_list, check_env_params, suggest
 
 
 class SweepGrid:
@@ -176,3 +177,42 @@ def _param_options(key: str, raw: Any, shape: tuple[int, ...]) -> tuple[list[Any
         f"env_params[{key!r}] must have shape {shape} (or be a list of such arrays), got shape "
         f"{got}"
     )
+
+
+class StudyParam(NamedTuple):
+    """A hyperparameter of a study's grid (:func:`product_grid`): its name, default,
+    ``check(label, value) -> value`` and the dtype of its settings' array."""
+
+    name: str
+    default: Any
+    check: Callable[[str, Any], Any]
+    dtype: Any = np.float32
+
+
+def product_grid(learner: str, names: tuple[str, ...], params: Sequence[StudyParam],
+                 given: dict[str, Any], unused: Any = None
+                 ) -> tuple[list[str], dict[str, list[Any]], dict[str, np.ndarray]]:
+    """``(axes, coords, settings)`` of the hyperparameters ``given`` to a study's
+    ``learner`` (whose own are ``names``): a list is a sweep axis, in the order of
+    ``params``; ``settings[name]`` holds every combination's value, C order over the axes.
+    The learner's other parameters hold ``unused`` (default: their defaults). Raises
+    ``TypeError`` naming a key that is not the learner's, ``ValueError`` from a check."""
+    for key in given:
+        if key not in names:
+            raise TypeError(f"unexpected hyperparameter {key!r} for learner {learner!r}"
+                            f"{suggest(key, names)}; it takes {', '.join(map(repr, names))}")
+    axes, coords, values = [], {}, {}
+    for p in params:
+        held = p.default if unused is None or p.name in names else unused
+        raw, swept = as_sweep_list(p.name, given.get(p.name, held))
+        values[p.name] = [p.check(f"{p.name}[{i}]" if swept else p.name, v)
+                          for i, v in enumerate(raw)]
+        if swept:
+            axes.append(p.name)
+            integer = np.issubdtype(p.dtype, np.integer)
+            coords[p.name] = [v if integer else coordinate(np.float32(v))
+                              for v in values[p.name]]
+    combos = list(itertools.product(*(range(len(values[p.name])) for p in params)))
+    settings = {p.name: np.asarray([values[p.name][c[j]] for c in combos], p.dtype)
+                for j, p in enumerate(params)}
+    return axes, coords, settings

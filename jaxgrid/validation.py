@@ -153,3 +153,14 @@ def check_env_params(env: Any, values: dict[str, Any]) -> Any:
         env.validate_param(key, arr)
         updates[key] = arr.astype(dtype)
     return dataclasses.replace(base, **updates)
+
+
+def check_run_range(n_runs: Any, first_run: Any, *, min_runs: int = 1) -> tuple[int, int]:
+    """``(n_runs, first_run)`` checked: whole numbers, ``n_runs >= min_runs``,
+    ``first_run >= 0``, and run indices that fit a uint32 (``first_run + n_runs <=
+    2**32``), as every study's keys ``fold_in(PRNGKey(seed), run)`` need."""
+    n_runs = check_int("n_runs", n_runs, minimum=min_runs)
+    first_run = check_int("first_run", first_run, minimum=0)
+    if first_run + n_runs > 2**32:
+        raise ValueError(f"first_run + n_runs must be at most 2**32, got {first_run + n_runs}")
+    return n_runs, first_run

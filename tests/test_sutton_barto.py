@@ -164,6 +164,27 @@ def test_the_gallery_page_shows_the_committed_full_run():
     assert {v["figure"] for v in verdicts} <= set(run_all.load())
 
 
+def test_the_chapter_pages_are_generated_from_the_kept_run():
+    """Each chapter page is chapters.py's output for the kept run (its figures, verdicts,
+    timings, and the gallery page's settings by chapter), shows every figure of its
+    chapter and the figure's committed PNG, and the gallery page lists every page."""
+    import chapters
+
+    kept = BOOK.parents[1] / "docs" / "sutton-barto"
+    page = (kept.parent / "sutton-barto.md").read_text()
+    timings = json.loads((kept / "timings.json").read_text())["figures"]
+    assert chapters.chapters(kept) == sorted(chapters.TITLES)
+    for chapter in chapters.chapters(kept):
+        text = (kept / chapters.page_name(chapter)).read_text()
+        assert text == chapters.chapter_page(chapter, kept, page), chapter
+        assert f"sutton-barto/{chapters.page_name(chapter)[:-3]}" in page
+        for t in timings:
+            if chapters.chapter_of(t["figure"]) == chapter:
+                png = f"figures/figure_{t['figure'].replace('.', '_')}.png"
+                assert f"]({png})" in text and (kept / png).exists(), t["figure"]
+    assert chapters.settings_by_chapter(page)[6][0].startswith("* **6.3**")
+
+
 def test_bad_arguments_fail_before_running(capsys):
     with pytest.raises(SystemExit):
         run_all.main(["--figures", "4.3,9.9", "--out", "unused"])

@@ -24,7 +24,14 @@ from jaxgrid.bandits.result import BanditResult
 from jaxgrid.bandits.testbed import Testbed
 from jaxgrid.grid import coordinate
 from jaxgrid.training import resolve_devices
-from jaxgrid.validation import as_sweep_list, check_choice, check_int, plural, suggest
+from jaxgrid.validation import (
+    as_sweep_list,
+    check_choice,
+    check_int,
+    check_run_range,
+    plural,
+    suggest,
+)
 
 #: ``records="auto"`` keeps per-run records up to this many run-steps (settings x runs x
 #: steps; 13 bytes each), and per-step aggregates above it. A count, not a memory probe:
@@ -101,12 +108,9 @@ def run(learner: str | bl.BanditLearner, *, testbed: Testbed | None = None,
     testbed = Testbed() if testbed is None else testbed
     if not isinstance(testbed, Testbed):
         raise TypeError(f"testbed must be a jaxgrid.bandits.Testbed, got {testbed!r}")
-    n_runs = check_int("n_runs", n_runs, minimum=2)
+    n_runs, first_run = check_run_range(n_runs, first_run, min_runs=2)
     n_steps = check_int("n_steps", n_steps, minimum=1)
     seed = check_int("seed", seed, minimum=0)
-    first_run = check_int("first_run", first_run, minimum=0)
-    if first_run + n_runs > 2**32:
-        raise ValueError(f"first_run + n_runs must be at most 2**32, got {first_run + n_runs}")
     if n_steps >= 2**24:
         raise ValueError(f"n_steps must be below 2**24 (counts are exact float32), got "
                          f"{n_steps}")

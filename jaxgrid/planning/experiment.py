@@ -10,26 +10,19 @@ random numbers by run (common random numbers: comparisons are paired by run).
 
 from __future__ import annotations
 
-import itertools
 import time
-from typing import Any, NamedTuple
+from typing import Any
 
 import jax
 import numpy as np
 
 from jaxgrid import rng
-from jaxgrid.grid import coordinate
+from jaxgrid.grid import StudyParam, coordinate, product_grid
 from jaxgrid.planning import dyna, loop
 from jaxgrid.planning.result import PlanningResult
 from jaxgrid.planning.world import World
 from jaxgrid.training import resolve_devices
-from jaxgrid.validation import as_sweep_list, check_in_range, check_int, suggest
-
-
-class Param(NamedTuple):
-    name: str
-    default: Any
-    check: Any
+from jaxgrid.validation import check_in_range, check_int, check_run_range, suggest
 
 
 def _check_n(label: str, v: Any) -> int:
@@ -50,9 +43,9 @@ def _check_kappa(label: str, v: Any) -> float:
 
 #: The hyperparameters, their order (the sweep axes') and defaults (Figure 8.4's; theta:
 #: Example 8.4's 1e-4).
-PARAMS = (Param("n", 10, _check_n), Param("alpha", 1.0, _check_alpha),
-          Param("gamma", 0.95, _check_unit), Param("epsilon", 0.1, _check_unit),
-          Param("kappa", 1e-4, _check_kappa), Param("theta", 1e-4, _check_kappa))
+PARAMS = (StudyParam("n", 10, _check_n, np.int32), StudyParam("alpha", 1.0, _check_alpha),
+          StudyParam("gamma", 0.95, _check_unit), StudyParam("epsilon", 0.1, _check_unit),
+          StudyParam("kappa", 1e-4, _check_kappa), StudyParam("theta", 1e-4, _check_kappa))
 #: Each learner's hyperparameters (the others are unused and held at 0).
 LEARNER_PARAMS = {"dyna_q": ("n", "alpha", "gamma", "epsilon"),
                   "dyna_q_plus": ("n", "alpha", "gamma", "epsilon", "kappa"),
@@ -103,11 +96,8 @@ def run(learner: str, world: World, *, n_steps: int, n_runs: int = 20, seed: int
         raise ValueError(f"n_steps must be below 2**24 (times are exact float32), got "
                          f"{n_steps}")
     world.check_steps(n_steps)
-    n_runs = check_int("n_runs", n_runs, minimum=1)
+    n_runs, first_run = check_run_range(n_runs, first_run)
     seed = check_int("seed", seed, minimum=0)
-    first_run = check_int("first_run", first_run, minimum=0)
-    if first_run + n_runs > 2**32:
-        raise ValueError(f"first_run + n_runs must be at most 2**32, got {first_run + n_runs}")
     record_every = check_int("record_every", record_every, minimum=1)
     if n_steps % record_every:
         raise ValueError(f"record_every must divide n_steps = {n_steps}, got {record_every}")
@@ -117,7 +107,7 @@ def run(learner: str, world: World, *, n_steps: int, n_runs: int = 20, seed: int
     solved_within = check_in_range("solved_within", 1.0 if solved_within is None
                                    else solved_within, 1.0, np.inf, hi_open=True)
     names = LEARNER_PARAMS[learner]
-    axes, coords, settings = _grid(learner, names, hyperparams)
+    axes, coords, settings = product_grid(learner, names, PARAMS, hyperparams, unused=0.0)
     shape = tuple(len(coords[a]) for a in axes)
     snaps = _snapshots(snapshot_at, (*shape, n_runs), n_steps)
     spec = loop.Spec(world.n_states, n_steps, record_every, untried, algorithm, queue_size,
@@ -191,29 +181,6 @@ def _options(learner: str, untried: Any, queue_size: Any,
         size = full if queue_size is None else check_int("queue_size", queue_size, minimum=1)
         return False, loop.SWEEPING, min(size, full)
     return learner == "dyna_q_plus" and untried is not False, loop.DYNA, 0
-
-
-def _grid(learner: str, names: tuple[str, ...], given: dict[str, Any]
-          ) -> tuple[list[str], dict[str, list[Any]], dict[str, np.ndarray]]:
-    for key in given:
-        if key not in names:
-            raise TypeError(f"unexpected hyperparameter {key!r} for learner {learner!r}"
-                            f"{suggest(key, names)}; it takes {', '.join(map(repr, names))}")
-    axes, coords, values = [], {}, {}
-    for p in PARAMS:
-        raw, swept = as_sweep_list(p.name, given.get(p.name, p.default if p.name in names
-                                                                 else 0.0))
-        checked = [p.check(f"{p.name}[{i}]" if swept else p.name, v) for i, v in enumerate(raw)]
-        values[p.name] = checked
-        if swept:
-            axes.append(p.name)
-            coords[p.name] = [v if p.name == "n" else coordinate(np.float32(v))
-                              for v in checked]
-    combos = list(itertools.product(*(range(len(values[p.name])) for p in PARAMS)))
-    settings = {p.name: np.asarray([values[p.name][c[j]] for c in combos],
-                                   np.int32 if p.name == "n" else np.float32)
-                for j, p in enumerate(PARAMS)}
-    return axes, coords, settings
 
 
 def _execute(spec: loop.Spec, devices: tuple[jax.Device, ...], tables: loop.Tables,

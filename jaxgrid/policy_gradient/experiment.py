@@ -12,37 +12,34 @@ by run).
 
 from __future__ import annotations
 
-import itertools
 import time
-from typing import Any, NamedTuple
+from typing import Any
 
 import jax
 import numpy as np
 
 from jaxgrid import rng
 from jaxgrid.envs.base import Environment, require_one_model
-from jaxgrid.grid import coordinate
+from jaxgrid.grid import StudyParam, coordinate, product_grid
 from jaxgrid.policy_gradient import loop
 from jaxgrid.policy_gradient.policy import LinearSoftmax
 from jaxgrid.policy_gradient.result import PolicyGradientResult
 from jaxgrid.training import resolve_devices
-from jaxgrid.validation import as_sweep_list, check_in_range, check_int, suggest
-
-
-class Param(NamedTuple):
-    name: str
-    default: float
-    lo: float
-    hi: float
-    lo_open: bool
-    hi_open: bool
+from jaxgrid.validation import check_in_range, check_int, check_run_range, suggest
 
 
 #: The hyperparameters in the order of the sweep axes, with their defaults (Figure 13.2's
 #: baseline step 2^-6) and allowed ranges.
-PARAMS = (Param("alpha", 2.0**-13, 0.0, np.inf, True, True),
-          Param("alpha_w", 2.0**-6, 0.0, np.inf, True, True),
-          Param("gamma", 1.0, 0.0, 1.0, False, False))
+def _positive(label: str, v: Any) -> float:
+    return check_in_range(label, v, 0.0, np.inf, lo_open=True, hi_open=True)
+
+
+def _unit(label: str, v: Any) -> float:
+    return check_in_range(label, v, 0.0, 1.0)
+
+
+PARAMS = (StudyParam("alpha", 2.0**-13, _positive), StudyParam("alpha_w", 2.0**-6, _positive),
+          StudyParam("gamma", 1.0, _unit))
 #: Each learner's hyperparameters.
 LEARNER_PARAMS = {"reinforce": ("alpha", "gamma"),
                   "reinforce_baseline": ("alpha", "alpha_w", "gamma")}
@@ -85,12 +82,9 @@ def run(learner: str, env: Environment, policy: LinearSoftmax, *, n_episodes: in
                          f"{policy.n_actions} actions; {env!r} has {env.n_states} x "
                          f"{env.n_actions}")
     n_episodes = check_int("n_episodes", n_episodes, minimum=1)
-    n_runs = check_int("n_runs", n_runs, minimum=1)
+    n_runs, first_run = check_run_range(n_runs, first_run)
     max_steps = check_int("max_steps", max_steps, minimum=1)
     seed = check_int("seed", seed, minimum=0)
-    first_run = check_int("first_run", first_run, minimum=0)
-    if first_run + n_runs > 2**32:
-        raise ValueError(f"first_run + n_runs must be at most 2**32, got {first_run + n_runs}")
     if n_episodes * max_steps >= 2**32:
         raise ValueError(f"n_episodes * max_steps must be below 2**32 (the step counter of "
                          f"the random streams), got {n_episodes * max_steps}")
@@ -102,7 +96,7 @@ def run(learner: str, env: Environment, policy: LinearSoftmax, *, n_episodes: in
         raise TypeError(f"env_params must be a {env.params_type.__name__} (env.make_params"
                         f"(...)), got {type(params).__name__}")
     names = LEARNER_PARAMS[learner]
-    axes, coords, settings = _grid(learner, names, hyperparams)
+    axes, coords, settings = product_grid(learner, names, PARAMS, hyperparams)
     shape = tuple(len(coords[a]) for a in axes)
     spec = loop.Spec(env, n_episodes, max_steps, learner == "reinforce_baseline",
                      policy.clip, policy.blind, bool(np.all(x_v == x_v[:1])), state)
@@ -148,28 +142,6 @@ def _record_state(given: int | None, env: Environment) -> int:
     if s >= env.n_states:
         raise ValueError(f"record_state must be a state 0..{env.n_states - 1}, got {s}")
     return s
-
-
-def _grid(learner: str, names: tuple[str, ...], given: dict[str, Any]
-          ) -> tuple[list[str], dict[str, list[Any]], dict[str, np.ndarray]]:
-    for key in given:
-        if key not in names:
-            raise TypeError(f"unexpected hyperparameter {key!r} for learner {learner!r}"
-                            f"{suggest(key, names)}; it takes {', '.join(map(repr, names))}")
-    axes, coords, values = [], {}, {}
-    for p in PARAMS:
-        raw, swept = as_sweep_list(p.name, given.get(p.name, p.default))
-        checked = [check_in_range(f"{p.name}[{i}]" if swept else p.name, v, p.lo, p.hi,
-                                  lo_open=p.lo_open, hi_open=p.hi_open)
-                   for i, v in enumerate(raw)]
-        values[p.name] = checked
-        if swept and p.name in names:
-            axes.append(p.name)
-            coords[p.name] = [coordinate(np.float32(v)) for v in checked]
-    combos = list(itertools.product(*(range(len(values[p.name])) for p in PARAMS)))
-    settings = {p.name: np.asarray([values[p.name][c[j]] for c in combos], np.float32)
-                for j, p in enumerate(PARAMS)}
-    return axes, coords, settings
 
 
 def _execute(spec: loop.Spec, devices: tuple[jax.Device, ...], shared: loop.Shared,

@@ -21,7 +21,7 @@ from jaxgrid.prediction.mc import LEARNERS as _MC
 from jaxgrid.prediction.protocol import ValueLearner
 from jaxgrid.prediction.result import PredictionResult
 from jaxgrid.prediction.td import LEARNERS as _TD
-from jaxgrid.validation import as_sweep_list, check_choice, check_int
+from jaxgrid.validation import as_sweep_list, check_choice, check_int, check_run_range
 
 #: The built-in value learners by name.
 LEARNERS: dict[str, ValueLearner] = {**_TD, **_MC, **_BATCH}
@@ -264,11 +264,8 @@ class PredictionPlan:
         setting, in compiled calls of at most ``chunk`` lanes (``call_lanes``: pad every
         call to that many, so that calls of fewer runs reuse one compilation). The memory
         they need is checked first (:func:`jaxgrid.memory.require`)."""
-        first = self.first_run if first_run is None else check_int("first_run", first_run,
-                                                                   minimum=0)
-        n = self.n_runs if n_runs is None else check_int("n_runs", n_runs, minimum=1)
-        if first + n > 2**32:
-            raise ValueError(f"first_run + n_runs must be at most 2**32, got {first + n}")
+        n, first = check_run_range(self.n_runs if n_runs is None else n_runs,
+                                   self.first_run if first_run is None else first_run)
         n_lanes = len(self.settings) * n
         host, device = self.lane_bytes()
         per_call = loop.pad_to(max(call_lanes or 0, min(chunk or n_lanes, n_lanes)),
@@ -288,11 +285,8 @@ class PredictionPlan:
 
 def _counts(n_episodes: Any, n_runs: Any, max_steps: Any, first_run: Any) -> tuple[int, ...]:
     n_episodes = check_int("n_episodes", n_episodes, minimum=1)
-    n_runs = check_int("n_runs", n_runs, minimum=1)
+    n_runs, first_run = check_run_range(n_runs, first_run)
     max_steps = check_int("max_steps", max_steps, minimum=1)
-    first_run = check_int("first_run", first_run, minimum=0)
-    if first_run + n_runs > 2**32:
-        raise ValueError(f"first_run + n_runs must be at most 2**32, got {first_run + n_runs}")
     if n_episodes * max_steps >= 2**31:
         raise ValueError(f"n_episodes * max_steps must be below 2**31, got {n_episodes} * "
                          f"{max_steps}")
