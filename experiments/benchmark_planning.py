@@ -12,6 +12,7 @@ of every run at the recorded steps.
 
     python experiments/benchmark_planning.py                 # 10^4 runs
     python experiments/benchmark_planning.py --runs 2000
+    python experiments/benchmark_planning.py --n 0,10    # the cost of a planning update
 
 Prints the CPU, the steps/s of each (time steps of all runs per second, after
 compilation), their ratio, jaxgrid's compile time and the agreement.
@@ -130,18 +131,34 @@ def main() -> None:
     parser.add_argument("--runs", type=int, default=10_000)
     parser.add_argument("--repeats", type=int, default=3,
                         help="alternating pairs timed (the ratio is their median)")
+    parser.add_argument("--n", default=str(N),
+                        help="planning updates per step; a list (e.g. 0,10) times each and "
+                             "the cost of one planning update, the difference per update")
     args = parser.parse_args()
+    cpu = cpu_info()
+    print(f"CPU: {cpu.model or platform.processor()}, ISA {', '.join(cpu.isa)}")
+    times = {n: measure(args.runs, args.repeats, n) for n in map(int, args.n.split(","))}
+    if len(times) > 1:
+        (n0, t0), (n1, t1) = min(times.items()), max(times.items())
+        per = [1e9 * (b - a) / (args.runs * STEPS * (n1 - n0)) for a, b in zip(t0, t1, strict=True)]
+        print(f"one planning update (n = {n0} to {n1}), wall ns per run: jaxgrid {per[0]:.1f}, "
+              f"numba {per[1]:.1f}; a real step with n = {n0}: jaxgrid "
+              f"{1e9 * t0[0] / (args.runs * STEPS):.1f}, numba "
+              f"{1e9 * t0[1] / (args.runs * STEPS):.1f}")
+
+
+def measure(n_runs: int, repeats: int, n: int) -> tuple[float, float]:
+    """Time jaxgrid and Numba at ``n`` planning updates per step; print the row; return
+    the median wall times ``(jaxgrid, numba)``."""
     world = planning.World.blocking(switch_at=SWITCH)
     nxt, rew, goal = world.tables()
     switch = np.asarray(world.switch_at, np.int64)
     f32 = np.float32
-    hp = dict(n=N, alpha=ALPHA, epsilon=EPSILON, gamma=GAMMA, kappa=KAPPA)
-    cpu = cpu_info()
-    print(f"CPU: {cpu.model or platform.processor()}, ISA {', '.join(cpu.isa)}")
+    hp = dict(n=n, alpha=ALPHA, epsilon=EPSILON, gamma=GAMMA, kappa=KAPPA)
 
     def native(n_runs: int, seed: int) -> np.ndarray:
         out = np.zeros((n_runs, STEPS // RECORD), np.float32)
-        dyna_q_plus_native(nxt, rew, goal, switch, world.start_state, STEPS, N, f32(ALPHA),
+        dyna_q_plus_native(nxt, rew, goal, switch, world.start_state, STEPS, n, f32(ALPHA),
                            f32(GAMMA), f32(EPSILON), f32(KAPPA), RECORD,
                            np.uint64(seed * 7919 + 1), out)
         return out
@@ -152,22 +169,22 @@ def main() -> None:
         return res.cum_reward
 
     t = time.perf_counter()
-    jax_run(args.runs, 1)  # compiles (the same call shapes as the timed call)
+    jax_run(n_runs, 1)  # compiles (the same call shapes as the timed call)
     compile_s = time.perf_counter() - t
     native(64, 1)  # compiles the Numba kernel
     pairs = []
-    for _ in range(args.repeats):  # alternating, so that load hits both alike
+    for _ in range(repeats):  # alternating, so that load hits both alike
         t = time.perf_counter()
-        ours = jax_run(args.runs, 0)
+        ours = jax_run(n_runs, 0)
         t_jax = time.perf_counter() - t
         t = time.perf_counter()
-        theirs = native(args.runs, 0)
+        theirs = native(n_runs, 0)
         pairs.append((t_jax, time.perf_counter() - t))
     t_jax, t_native = (float(np.median([p[i] for p in pairs])) for i in (0, 1))
     ratio = float(np.median([n / j for j, n in pairs]))
-    steps = args.runs * STEPS
-    print(f"Dyna-Q+ blocking maze, {args.runs} runs x {STEPS} steps, n = {N}; medians of "
-          f"{args.repeats} alternating pairs")
+    steps = n_runs * STEPS
+    print(f"Dyna-Q+ blocking maze, {n_runs} runs x {STEPS} steps, n = {n}; medians of "
+          f"{repeats} alternating pairs")
     print(f"  jaxgrid: {steps / t_jax:,.0f} steps/s ({t_jax:.2f} s; first call with "
           f"compilation {compile_s:.2f} s)")
     print(f"  numba:   {steps / t_native:,.0f} steps/s ({t_native:.2f} s)")
@@ -178,6 +195,7 @@ def main() -> None:
         print(f"  cumulative reward after {(j + 1) * RECORD} steps: jaxgrid "
               f"{ours[:, j].mean():.2f}, numba {theirs[:, j].mean():.2f}, Welch "
               f"t = {w.statistic:.2f}, p = {w.pvalue:.3f}")
+    return t_jax, t_native
 
 
 if __name__ == "__main__":
