@@ -11,7 +11,9 @@ Python loops as written. Work is counted in *units*: episodes x settings for the
 figures (a setting: one method at one step size), one for an exact solve; the ratio is the
 reference code's seconds per unit over jaxgrid's at the book's run counts
 (``run_all.py``'s ``timings.json``), on the same machine. Writes ``DIR/reference.json``
-and prints the comparison as a Markdown table (``DIR/comparison.md``).
+and prints the comparison as a Markdown table (``DIR/comparison.md``). The reference code
+needs matplotlib, seaborn and tqdm in the interpreter that runs this script (the figures it
+has no function for, 2.5ex, 2.11ex and 8.3, are not timed).
 """
 
 from __future__ import annotations
@@ -37,11 +39,48 @@ class Ref:
     settings: str  # what was timed, in words
 
 
+_BANDITS = "chapter02/ten_armed_testbed.py"
+_LAMBDA = "chapter12/random_walk.py"
+_BLACKJACK = "chapter05/blackjack.py"
+_WALK = "chapter06/random_walk.py"
+
+
+def _runs(function: str, n: int) -> tuple[tuple[str, str], ...]:
+    """The testbed's ``figure_2_x(runs=2000, ...)`` at ``n`` runs."""
+    return ((f"def {function}(runs=2000, time=1000)", f"def {function}(runs={n}, time=1000)"),
+            ("dtype=np.float)", "dtype=float)"))  # NumPy 1.24 removed np.float
+
+
 REFERENCE = {
+    # the testbed: a unit is one run of 1000 steps of one setting
+    "2.2": Ref(_BANDITS, "figure_2_2", _runs("figure_2_2", 20), 60,
+               "20 of its 2,000 runs (3 epsilons, 1000 steps)"),
+    "2.3": Ref(_BANDITS, "figure_2_3", _runs("figure_2_3", 20), 40,
+               "20 of its 2,000 runs (2 methods)"),
+    "2.4": Ref(_BANDITS, "figure_2_4", _runs("figure_2_4", 20), 40,
+               "20 of its 2,000 runs (2 methods)"),
+    "2.5": Ref(_BANDITS, "figure_2_5", _runs("figure_2_5", 20), 80,
+               "20 of its 2,000 runs (4 settings)"),
+    "2.6": Ref(_BANDITS, "figure_2_6", _runs("figure_2_6", 10), 250,
+               "10 of its 2,000 runs (25 settings)"),
     "4.1": Ref("chapter04/grid_world.py", "figure_4_1", (), 1, "as written"),
     "4.2": Ref("chapter04/car_rental.py", "figure_4_2", (), 1,
                "as written (constant returns, Poisson cut at 11)"),
     "4.3": Ref("chapter04/gamblers_problem.py", "figure_4_3", (), 1, "as written"),
+    # a unit is 1000 episodes of one run (5.1, 5.3, 5.4: both estimators from the same
+    # episodes in 5.3, counted twice as jaxgrid's are); 5.2 is one run of 500,000 episodes
+    "5.1": Ref(_BLACKJACK, "figure_5_1", (("monte_carlo_on_policy(500000)",
+                                           "monte_carlo_on_policy(50000)"),), 60,
+               "10,000 and 50,000 of its 10,000 and 500,000 episodes"),
+    "5.2": Ref(_BLACKJACK, "figure_5_2", (("monte_carlo_es(500000)",
+                                           "monte_carlo_es(50000)"),), 0.1,
+               "50,000 of its 500,000 episodes"),
+    "5.3": Ref(_BLACKJACK, "figure_5_3", (("runs = 100\n    error_ordinary",
+                                           "runs = 10\n    error_ordinary"),), 200,
+               "10 of its 100 runs (10,000 episodes)"),
+    "5.4": Ref("chapter05/infinite_variance.py", "figure_5_4",
+               (("runs = 10\n    episodes = 100000", "runs = 1\n    episodes = 100000"),), 100,
+               "1 of its 10 runs (100,000 episodes)"),
     # its own run: 10 runs x 1000 episodes x 10 step sizes x 3 methods
     "6.3": Ref("chapter06/cliff_walking.py", "figure_6_6", (("runs = 10", "runs = 1"),), 30_000,
                "1 of its 10 runs (1000 episodes, 10 alphas, 3 methods)"),
@@ -49,6 +88,54 @@ REFERENCE = {
                  "as written (1 run of 500 episodes)"),
     "6.6ex": Ref("chapter06/cliff_walking.py", "figure_6_4", (("runs = 50", "runs = 5"),),
                  5_000, "5 of its 50 runs (500 episodes, 2 methods)"),
+    # an episode of one setting (7 step sizes; 6.2: TD and MC)
+    "6.2ex": Ref(_WALK, "example_6_2", (("episodes = 100 + 1\n    runs = 100",
+                                         "episodes = 100 + 1\n    runs = 10"),), 7_000,
+                 "10 of its 100 runs (101 episodes, 7 step sizes) and the values"),
+    "6.2": Ref(_WALK, "figure_6_2", (("runs = 100\n    total_errors",
+                                      "runs = 2\n    total_errors"),), 400,
+               "2 of its 100 runs (101 episodes, TD and MC)"),
+    "6.5": Ref("chapter06/maximization_bias.py", "figure_6_7",
+               (("runs = 1000", "runs = 100"),), 60_000,
+               "100 of its 1,000 runs (300 episodes, 2 methods)"),
+    # a unit is an episode of one setting (10 n x 11 alphas)
+    "7.2": Ref("chapter07/random_walk.py", "figure7_2", (("runs = 100", "runs = 2"),), 2_200,
+               "2 of its 100 runs (10 episodes, 110 settings)"),
+    # a unit: 1000 steps of one method (8.4: 3000 steps, 8.5: 6000), or an episode (8.2)
+    "8.2": Ref("chapter08/maze.py", "figure_8_2", (("runs = 10", "runs = 1"),), 150,
+               "1 of its 10 runs (50 episodes, 3 planning counts)"),
+    "8.4": Ref("chapter08/maze.py", "figure_8_4",
+               (("dyna_params.runs = 20", "dyna_params.runs = 2"),), 12,
+               "2 of its 20 runs (3000 steps, 2 methods)"),
+    "8.5": Ref("chapter08/maze.py", "figure_8_5",
+               (("dyna_params.runs = 5", "dyna_params.runs = 1"),), 12,
+               "1 of its 5 runs (6000 steps, 2 methods)"),
+    # a unit: one method on one maze size (8.4ex) or one task (8.8) of one run
+    "8.4ex": Ref("chapter08/maze.py", "example_8_4",
+                 (("many runs...\n    runs = 5", "many runs...\n    runs = 1"),
+                  ("num_of_mazes = 5", "num_of_mazes = 4")), 8,
+                 "1 of its 5 runs, its first 4 maze sizes (jaxgrid's)"),
+    "8.8": Ref("chapter08/trajectory_sampling.py", "figure_8_8",
+               (("n_tasks = 30", "n_tasks = 1"), ("num_states = [1000, 10000]",
+                                                  "num_states = [1000]")), 6,
+               "1 of its 30 tasks, 1,000 states only (b = 1, 3, 10)"),
+    # an episode of one (lambda, alpha) setting: 88 or 89 settings x 10 episodes per run
+    "12.3": Ref(_LAMBDA, "figure_12_3", (("OffLineLambdaReturn, 50,",
+                                          "OffLineLambdaReturn, 1,"),), 880,
+                "1 of its 50 runs (88 settings, 10 episodes)"),
+    "12.6": Ref(_LAMBDA, "figure_12_6", (("TemporalDifferenceLambda, 50,",
+                                          "TemporalDifferenceLambda, 1,"),), 890,
+                "1 of its 50 runs (89 settings, 10 episodes)"),
+    "12.8": Ref(_LAMBDA, "figure_12_8", (("TrueOnlineTemporalDifferenceLambda, 50,",
+                                          "TrueOnlineTemporalDifferenceLambda, 1,"),), 880,
+                "1 of its 50 runs (88 settings, 10 episodes)"),
+    # an episode of one agent
+    "13.1": Ref("chapter13/short_corridor.py", "figure_13_1",
+                (("num_trials = 100", "num_trials = 2"),), 6_000,
+                "2 of its 100 runs (1000 episodes, 3 step sizes)"),
+    "13.2": Ref("chapter13/short_corridor.py", "figure_13_2",
+                (("num_trials = 100", "num_trials = 2"),), 4_000,
+                "2 of its 100 runs (1000 episodes, 2 agents)"),
 }
 
 CHILD = """

@@ -29,16 +29,27 @@ def verdict_table(verdicts: list[dict]) -> str:
     return "\n".join(lines)
 
 
-def timing_table(timings: dict) -> str:
-    lines = ["| figure | runs (book) | runs here | environment steps | wall | of it compiling |",
-             "| --- | ---: | ---: | ---: | ---: | ---: |"]
+def timing_table(timings: dict, warm: dict | None = None) -> str:
+    """The run's timings per figure; with ``warm`` (a second run's ``timings.json``, the
+    compilation cache filled by the first), its wall and compile times beside them."""
+    second = {t["figure"]: t for t in warm["figures"]} if warm else {}
+    extra = " second run, warm cache | of it compiling |" if warm else ""
+    rule = "| --- | ---: | ---: | ---: | ---: | ---: |" + (" ---: | ---: |" if warm else "")
+    lines = ["| figure | runs (book) | runs here | environment steps | wall | of it compiling |"
+             + extra, rule]
     for t in timings["figures"]:
+        w = second.get(t["figure"])
+        cells = f" {w['wall_s']:.1f} s | {w['compile_s']:.1f} s |" if w else (" | |" * bool(warm))
         lines.append(f"| {t['figure']} | {t['book_runs']:,} | {t['runs']:,} | {t['steps']:.3g} | "
-                     f"{t['wall_s']:.1f} s | {t['compile_s']:.1f} s |")
+                     f"{t['wall_s']:.1f} s | {t['compile_s']:.1f} s |" + cells)
     meta = timings["meta"]
     total = sum(t["wall_s"] for t in timings["figures"])
     compiling = sum(t["compile_s"] for t in timings["figures"])
-    lines.append(f"| all | | | | {total:.0f} s | {compiling:.0f} s |")
+    cells = ""
+    if warm:
+        cells = (f" {sum(t['wall_s'] for t in warm['figures']):.0f} s | "
+                 f"{sum(t['compile_s'] for t in warm['figures']):.0f} s |")
+    lines.append(f"| all | | | | {total:.0f} s | {compiling:.0f} s |" + cells)
     lines.append("")
     lines.append(f"CPU: {meta['cpu']} ({', '.join(meta['isa'])}); {meta.get('note', '')}.")
     return "\n".join(lines)
@@ -47,16 +58,22 @@ def timing_table(timings: dict) -> str:
 def tables(folder: Path) -> str:
     verdicts = json.loads((folder / "verdicts.json").read_text())
     timings = json.loads((folder / "timings.json").read_text())
+    warm_file = folder / "timings_warm.json"  # a second run with the cache warm, if kept
+    warm = json.loads(warm_file.read_text()) if warm_file.exists() else None
     n_ok = sum(v["supported"] for v in verdicts)
     parts = [BEGIN, "", f"{n_ok} of {len(verdicts)} verdicts SUPPORTED.", "",
-             verdict_table(verdicts), "", "Timings:", "", timing_table(timings), ""]
+             verdict_table(verdicts), "", "Timings:", "", timing_table(timings, warm), ""]
     if (folder / "reference.json").exists():  # reference_timings.py's comparison
         from reference_timings import markdown
 
         rows = json.loads((folder / "reference.json").read_text())
         parts += ["Against the reference code, same machine (`reference_timings.py`; a unit is "
-                  "an episode of one setting, or one exact solve; jaxgrid's time includes "
-                  "its compilation):", "", markdown(rows).rstrip("\n"), ""]
+                  "a run of 1000 steps of one setting in chapter 2 and in 8.4 and 8.5, 1000 "
+                  "episodes of one run in chapter 5 (5.2: one run), an episode of one setting "
+                  "in chapters 6, 7, 12 and 13 and in 8.2, one method on one maze size or "
+                  "task in 8.4ex and 8.8, one exact solve in chapter 4; jaxgrid's time "
+                  "includes its compilation; per unit is the reference code's seconds per "
+                  "unit over jaxgrid's):", "", markdown(rows).rstrip("\n"), ""]
     return "\n".join([*parts, END])
 
 
