@@ -335,7 +335,8 @@ def figure_8_3(size: B.Size) -> B.Figure:
 # per step (the real one and n planning updates), as the reference counts; prioritized
 # sweeping's real step updates nothing (the book's box), so only its pops count, where the
 # reference adds one per real step: the evidence gives both counts. Each run plays at most
-# a fixed number of steps per size; runs that are not solved by then are left out of the
+# a fixed number of steps per size and stops once solved (`stop_when_solved`: the same
+# counts, without the steps after); runs that are not solved by then are left out of the
 # means and counted. The reference averages 5 runs; here 5 and 50.
 #
 # Found at full size: prioritized sweeping needs fewer updates at every size (in 94-98% of
@@ -361,7 +362,7 @@ def example_8_4(size: B.Size) -> B.Figure:
     book, more = size.runs(5, quick=4), size.runs(50, quick=8)
     factors = size.pick(FACTORS, (1,))
     common = dict(n=5, alpha=0.5, gamma=0.95, epsilon=0.1, solved_within=1.2, n_runs=more,
-                  seed=844)
+                  seed=844, stop_when_solved=True)
     got, states, total = {}, [], 0
     for f in factors:
         world = planning.World.scaled(DYNA_MAZE, f)
@@ -371,7 +372,8 @@ def example_8_4(size: B.Size) -> B.Figure:
                           record_every=n_steps, **common)
         dq = planning.run("dyna_q", world, n_steps=n_steps, record_every=n_steps, **common)
         got[f] = {"prioritized_sweeping": _solved(ps), "dyna_q": _solved(dq)}
-        total += 2 * more * n_steps
+        total += sum(int(np.where(r.solved_step < 0, n_steps, r.solved_step).sum())
+                     for r in (ps, dq))
     curves = B.Curves("8.4ex")
     for method in ("prioritized_sweeping", "dyna_q"):
         for runs in (book, more):

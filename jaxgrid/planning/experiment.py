@@ -58,8 +58,8 @@ LANES = 8
 def run(learner: str, world: World, *, n_steps: int, n_runs: int = 20, seed: int = 0,
         first_run: int = 0, record_every: int = 1, untried: bool | None = None,
         queue_size: int | None = None, solved_within: float | None = None,
-        snapshot_at: Any = None, devices: Any = None, chunk_runs: int = 4096,
-        **hyperparams: Any) -> PlanningResult:
+        snapshot_at: Any = None, stop_when_solved: bool = False, devices: Any = None,
+        chunk_runs: int = 4096, **hyperparams: Any) -> PlanningResult:
     """Run ``learner`` for ``n_steps`` continuing time steps in ``world``, ``n_runs`` runs per
     setting (:mod:`jaxgrid.planning.dyna` gives the algorithm and its random draws).
 
@@ -75,7 +75,11 @@ def run(learner: str, world: World, *, n_steps: int, n_runs: int = 20, seed: int
     updates per step). ``snapshot_at`` keeps copies of ``Q``: ``K`` time steps in
     ``1..n_steps`` (after that many steps), one list for every run ``(K,)`` or one per run
     ``(*sweep, n_runs, K)``; the result's ``q_snapshots`` is ``(*sweep, run, K, S, 4)``.
-    ``untried``
+    ``stop_when_solved`` (with ``solved_within`` or prioritized sweeping, one record:
+    ``record_every = n_steps``, no snapshots) ends each run at its ``solved_step``, so that
+    its records, ``q`` and totals are those at that step (at ``n_steps`` if never solved):
+    the same ``solved_step`` and ``solved_updates`` as the full run, without the steps after
+    (Example 8.4's 752-cell maze plays a third of its steps). ``untried``
     (Dyna-Q+ only; default True) lets planning try actions never taken, modelled as
     self-loops of reward 0 (the book's footnote).
     Each hyperparameter is one value or a list (a sweep axis); ``n`` is an integer ``>=
@@ -106,6 +110,13 @@ def run(learner: str, world: World, *, n_steps: int, n_runs: int = 20, seed: int
     track = solved_within is not None or algorithm == loop.SWEEPING
     solved_within = check_in_range("solved_within", 1.0 if solved_within is None
                                    else solved_within, 1.0, np.inf, hi_open=True)
+    if not isinstance(stop_when_solved, bool | np.bool_):
+        raise TypeError(f"stop_when_solved must be True or False, got {stop_when_solved!r}")
+    if stop_when_solved and (not track or record_every != n_steps or snapshot_at is not None):
+        raise ValueError("stop_when_solved=True needs solved_within (or prioritized "
+                         f"sweeping), record_every = n_steps = {n_steps} and no snapshot_at; "
+                         f"got solved_within={solved_within if track else None}, "
+                         f"record_every={record_every}, snapshot_at={snapshot_at!r}")
     names = LEARNER_PARAMS[learner]
     axes, coords, settings = product_grid(learner, names, PARAMS, hyperparams, unused=0.0)
     shape = tuple(len(coords[a]) for a in axes)
@@ -113,7 +124,7 @@ def run(learner: str, world: World, *, n_steps: int, n_runs: int = 20, seed: int
     spec = loop.Spec(world.n_states, n_steps, record_every, untried, algorithm, queue_size,
                      int(loop.solved_lengths(world, solved_within).max()),
                      int(settings["n"].max()), track and algorithm == loop.DYNA,
-                     0 if snaps is None else snaps.shape[-1])
+                     0 if snaps is None else snaps.shape[-1], bool(stop_when_solved))
     devs = resolve_devices(devices)
     arrays = _execute(spec, devs, loop.tables(world, solved_within), seed, settings, n_runs,
                       first_run, chunk_runs, snaps)
@@ -122,6 +133,7 @@ def run(learner: str, world: World, *, n_steps: int, n_runs: int = 20, seed: int
               "record_every": record_every, "untried": untried, "queue_size": queue_size,
               "solved_within": solved_within if track else None,
               "snapshot_at": None if snaps is None else snaps.tolist(),
+              "stop_when_solved": bool(stop_when_solved),
               **{n: (coords[n] if n in axes else
                      coordinate(np.asarray(settings[n][0], np.float32))) for n in names}}
     lead = (*shape, n_runs)

@@ -20,6 +20,12 @@ At time step ``t`` (0-based) each run in state ``S_t``
 6. keeps a copy of ``Q`` after each of the run's ``snapshot`` time steps (1-based: after
    that many steps; ``Spec.n_snapshots`` of them, none by default).
 
+With ``Spec.until_solved`` (one record, at the end) a run stops after the step of step 5
+that solves it: a ``while_loop`` whose lanes finish one by one (``vmap`` keeps a finished
+lane's state), so a block of runs plays only until its slowest run is solved, and the
+greedy-path check of every step (``path_limit`` gathers, most of a large maze's step) ends
+with it (Example 8.4 on the 752-cell maze: see ``planning.run``'s ``stop_when_solved``).
+
 A run is one ``vmap`` lane; the call's runs are split over the devices. A run's numbers
 depend only on its key and hyperparameters: not on the call's size or the devices (tested
 bitwise).
@@ -54,6 +60,7 @@ class Spec(NamedTuple):
     n_max: int = 0
     track_solved: bool = False  # Dyna: note when the greedy path is solved (step 5)
     n_snapshots: int = 0
+    until_solved: bool = False  # stop each run once solved (one record, no snapshots)
 
 
 class Inputs(NamedTuple):
@@ -76,6 +83,7 @@ class Tables(NamedTuple):
     switch_at: jax.Array
     start: jax.Array
     shortest: jax.Array  # the longest greedy path counted as solved, per phase
+    pred: jax.Array  # sweeping.predecessors of the maps, [S, P]
 
 
 def run_one(spec: Spec, x: Inputs, w: Tables) -> dict[str, jax.Array]:
@@ -92,7 +100,7 @@ def run_one(spec: Spec, x: Inputs, w: Tables) -> dict[str, jax.Array]:
         r, s2, goal = w.reward[phase, s, a], w.next_state[phase, s, a], w.goal[phase, s, a]
         if sweeps:
             agent = sweeping.observe(agent, s, a, r, s2, goal, hp, hp.theta, spec.queue_size)
-            agent = sweeping.sweep(agent, hp, hp.theta, spec.queue_size, spec.n_max)
+            agent = sweeping.sweep(agent, hp, hp.theta, spec.queue_size, spec.n_max, w.pred)
         else:
             agent = dyna.observe(agent, t, s, a, r, s2, goal, hp)
             agent = dyna.plan(agent, t, k0, k1, hp, spec.untried, spec.n_max)
@@ -114,13 +122,22 @@ def run_one(spec: Spec, x: Inputs, w: Tables) -> dict[str, jax.Array]:
         updates = carry[0].updates if sweeps else jnp.int32(0)
         return carry, (carry[2], carry[3], updates)
 
+    def until_solved(carry):
+        def body(ct):
+            return step(ct[0], ct[1])[0], ct[1] + 1
+
+        carry, _ = lax.while_loop(
+            lambda ct: (ct[0][5] < 0) & (ct[1] < spec.n_steps), body, (carry, jnp.uint32(0)))
+        return carry, (carry[2][None], carry[3][None], carry[0].updates[None] if sweeps
+                       else jnp.zeros(1, jnp.int32))
+
     agent0 = sweeping.init(spec.n_states) if sweeps else dyna.init(spec.n_states)
     snaps0 = jnp.zeros((spec.n_snapshots, *agent0.q.shape), jnp.float32)
     init = (agent0, w.start, jnp.float32(0.0), jnp.int32(0), jnp.int32(-1), jnp.int32(-1),
             snaps0)
     starts = jnp.arange(0, spec.n_steps, spec.record_every, dtype=jnp.uint32)
-    (agent, _, total, episodes, solved, solved_t, snaps), (cum, eps, updates) = lax.scan(
-        chunk, init, starts)
+    (agent, _, total, episodes, solved, solved_t, snaps), (cum, eps, updates) = (
+        until_solved(init) if spec.until_solved else lax.scan(chunk, init, starts))
     out = {"cum_reward": cum, "episodes": eps, "q": agent.q, "reward_total": total,
            "episodes_total": episodes}
     if sweeps:
@@ -166,7 +183,8 @@ def tables(world: Any, solved_within: float = 1.0) -> Tables:
     nxt, rew, goal = world.tables()
     allowed = solved_lengths(world, solved_within)
     return Tables(nxt, rew, goal, np.asarray(world.switch_at, np.int32),
-                  np.int32(world.start_state), allowed.astype(np.int32))
+                  np.int32(world.start_state), allowed.astype(np.int32),
+                  sweeping.predecessors(nxt))
 
 
 def solved_lengths(world: Any, solved_within: float) -> np.ndarray:

@@ -20,6 +20,13 @@ insertion (step 3, or all the predecessors of one pop at once) leaves more than
 ``queue_size`` pairs queued, only the ``queue_size`` highest priorities stay (ties: the
 lower flat index stays). With ``queue_size >= S * 4`` nothing is ever dropped, the book's
 unbounded queue.
+
+Step 4's predecessors come from :func:`predecessors`, every pair that any map of the world
+sends to ``s`` (at most 8 in a maze: the neighbours' moves and ``s``'s own blocked ones),
+filtered by the model: the same pairs as a scan of the whole model, without one. The pops'
+cost hardly grows with the maze's size: the queue's maximum is found through its kept
+group and row maxima (:data:`GROUP`), where a scan of the whole model made each pop
+several passes over the pairs.
 """
 
 from __future__ import annotations
@@ -36,7 +43,9 @@ from jaxgrid.planning import dyna
 
 class Sweeper(NamedTuple):
     """One run's learner: ``q``, the model ``(model_r, model_next, model_goal)``, ``tried``
-    and the queue's priorities ``priority``, all ``[S, A]``; ``updates`` made so far."""
+    and the queue's priorities ``priority``, all ``[S, A]``; the queue's maxima, kept
+    exact, ``row_max`` of each state's row (``[G * ceil(S / G)]``, zero beyond ``S``) and
+    ``group_max`` of each group of :data:`GROUP` states; ``updates`` made so far."""
 
     q: jax.Array
     model_r: jax.Array
@@ -44,15 +53,26 @@ class Sweeper(NamedTuple):
     model_goal: jax.Array
     tried: jax.Array
     priority: jax.Array
+    row_max: jax.Array
+    group_max: jax.Array
     updates: jax.Array
+
+
+#: States per group of the queue's maxima: a pop reads ``S / GROUP`` group maxima, then
+#: ``GROUP`` row maxima, then a row, not ``S * A`` priorities (a pass over the whole table
+#: per pop was most of a step on the 752-cell maze, where XLA:CPU emits the reductions of
+#: a run's table as scalar loops).
+GROUP = 16
 
 
 def init(n_states: int) -> Sweeper:
     S, A = n_states, dyna.N_ACTIONS
+    groups = -(-S // GROUP)
     return Sweeper(q=jnp.zeros((S, A), jnp.float32), model_r=jnp.zeros((S, A), jnp.float32),
                    model_next=jnp.zeros((S, A), jnp.int32), model_goal=jnp.zeros((S, A), bool),
                    tried=jnp.zeros((S, A), bool), priority=jnp.zeros((S, A), jnp.float32),
-                   updates=jnp.int32(0))
+                   row_max=jnp.zeros((groups * GROUP,), jnp.float32),
+                   group_max=jnp.zeros((groups,), jnp.float32), updates=jnp.int32(0))
 
 
 def insert(priority: jax.Array, candidate: jax.Array, queue_size: int) -> jax.Array:
@@ -69,6 +89,62 @@ def insert(priority: jax.Array, candidate: jax.Array, queue_size: int) -> jax.Ar
     return jnp.where(jnp.sum(merged > 0) > queue_size, bounded, merged)
 
 
+def predecessors(next_state: np.ndarray) -> np.ndarray:
+    """``[S, P]`` flat indices ``s' * 4 + a'`` of the pairs that some map in
+    ``next_state`` ``[phase, S, A]`` sends to each state, padded with -1 (``P``: the most
+    of any state, at least 1)."""
+    lead: list[set[int]] = [set() for _ in range(next_state.shape[1])]
+    for phase in np.asarray(next_state):
+        for flat, s2 in enumerate(phase.reshape(-1)):
+            lead[int(s2)].add(flat)
+    out = np.full((len(lead), max(1, *map(len, lead))), -1, np.int32)
+    for s, pairs in enumerate(lead):
+        out[s, :len(pairs)] = sorted(pairs)
+    return out
+
+
+def first_argmax(x: jax.Array) -> jax.Array:
+    """``jnp.argmax(x)`` of a 1-D ``x`` without NaN (the first maximum), as a max and a min:
+    XLA:CPU emits ``argmax``'s (value, index) reduction as a scalar loop, two plain
+    reductions as faster code (five pops on the 752-cell maze, 64 runs: 46 -> 6.5 us a
+    run's step, AMD EPYC Zen 5)."""
+    return jnp.min(jnp.where(x == jnp.max(x), jnp.arange(x.size, dtype=jnp.int32),
+                             jnp.int32(x.size)))
+
+
+def _pop_index(ag: Sweeper) -> tuple[jax.Array, jax.Array]:
+    """The queue's first maximum ``(s, a)``: the first group, then the first state of it,
+    then the first action of that state's row holding the largest priority (the lowest
+    flat index, as a search of the whole table)."""
+    g = first_argmax(ag.group_max)
+    s = g * GROUP + first_argmax(lax.dynamic_slice(ag.row_max, (g * GROUP,), (GROUP,)))
+    return s, first_argmax(ag.priority[s])
+
+
+def _rows_changed(ag: Sweeper, s: jax.Array) -> Sweeper:
+    """The maxima after state ``s``'s row of ``ag.priority`` fell (a pop)."""
+    row_max = ag.row_max.at[s].set(jnp.max(ag.priority[s]))
+    g = s // GROUP
+    group = jnp.max(lax.dynamic_slice(row_max, (g * GROUP,), (GROUP,)))
+    return ag._replace(row_max=row_max, group_max=ag.group_max.at[g].set(group))
+
+
+def _queue_max(ag: Sweeper, priority: jax.Array, at: jax.Array, p: jax.Array,
+               queue_size: int) -> Sweeper:
+    """:func:`insert` of the priorities ``p`` (0: none) at the flat indices ``at`` into
+    ``priority``, and the row maxima kept with it."""
+    if queue_size >= priority.size:  # no top-k: a scatter of the few pairs
+        s = at // dyna.N_ACTIONS
+        return ag._replace(priority=priority.reshape(-1).at[at].max(p).reshape(priority.shape),
+                           row_max=ag.row_max.at[s].max(p),
+                           group_max=ag.group_max.at[s // GROUP].max(p))
+    cand = jnp.zeros(priority.size, jnp.float32).at[at].max(p).reshape(priority.shape)
+    bounded = insert(priority, cand, queue_size)  # dense: every maximum again
+    rows = jnp.zeros_like(ag.row_max).at[:priority.shape[0]].set(jnp.max(bounded, axis=1))
+    return ag._replace(priority=bounded, row_max=rows,
+                       group_max=jnp.max(rows.reshape(-1, GROUP), axis=1))
+
+
 def _gap(r: jax.Array, goal: jax.Array, v_next: jax.Array, q: jax.Array,
          gamma: jax.Array) -> jax.Array:
     """``|r + gamma (1 - goal) v_next - q|``, the update's size."""
@@ -79,33 +155,35 @@ def observe(ag: Sweeper, s: jax.Array, a: jax.Array, r: jax.Array, s2: jax.Array
             goal: jax.Array, hp: dyna.Hyper, theta: jax.Array, queue_size: int) -> Sweeper:
     """Steps 2-3: the model's record and the real pair's entry into the queue."""
     p = _gap(r, goal, jnp.max(ag.q[s2]), ag.q[s, a], hp.gamma)
-    cand = jnp.zeros_like(ag.priority).at[s, a].set(jnp.where(p > theta, p, 0.0))
-    return ag._replace(model_r=ag.model_r.at[s, a].set(r),
-                       model_next=ag.model_next.at[s, a].set(s2),
-                       model_goal=ag.model_goal.at[s, a].set(goal),
-                       tried=ag.tried.at[s, a].set(True),
-                       priority=insert(ag.priority, cand, queue_size))
+    at = (s * dyna.N_ACTIONS + a)[None]
+    ag = ag._replace(model_r=ag.model_r.at[s, a].set(r),
+                     model_next=ag.model_next.at[s, a].set(s2),
+                     model_goal=ag.model_goal.at[s, a].set(goal),
+                     tried=ag.tried.at[s, a].set(True))
+    return _queue_max(ag, ag.priority, at, jnp.where(p > theta, p, 0.0)[None], queue_size)
 
 
-def sweep(ag: Sweeper, hp: dyna.Hyper, theta: jax.Array, queue_size: int,
-          n_max: int) -> Sweeper:
+def sweep(ag: Sweeper, hp: dyna.Hyper, theta: jax.Array, queue_size: int, n_max: int,
+          pred: jax.Array) -> Sweeper:
     """Step 4: up to ``hp.n`` pops, each an update and its predecessors' insertion (the loop
     runs ``n_max`` times for every run, pop ``j`` doing nothing where ``j >= n``, as
-    :func:`.dyna.plan`)."""
+    :func:`.dyna.plan`); ``pred`` is :func:`predecessors` of the world's maps."""
 
     def one(j, ag):
-        nonempty = jnp.any(ag.priority > 0) & (j < hp.n)
-        flat = jnp.argmax(ag.priority.reshape(-1))  # the first maximum: lowest index
-        s, a = flat // dyna.N_ACTIONS, flat % dyna.N_ACTIONS
+        s, a = _pop_index(ag)
+        # priorities are >= 0: the queue is empty iff its maximum is 0
+        nonempty = (ag.priority[s, a] > 0) & (j < hp.n)
         q = dyna.q_update(ag.q, s, a, ag.model_r[s, a], ag.model_next[s, a],
-                          ag.model_goal[s, a], hp)
-        priority = ag.priority.at[s, a].set(0.0)
-        lead = ag.tried & (ag.model_next == s)
-        p = _gap(ag.model_r, ag.model_goal, jnp.max(q[s]), q, hp.gamma)
-        priority = insert(priority, jnp.where(lead & (p > theta), p, 0.0), queue_size)
-        return ag._replace(q=jnp.where(nonempty, q, ag.q),
-                           priority=jnp.where(nonempty, priority, ag.priority),
-                           updates=ag.updates + nonempty.astype(jnp.int32))
+                          ag.model_goal[s, a], hp, nonempty)
+        priority = ag.priority.at[s, a].set(jnp.where(nonempty, 0.0, ag.priority[s, a]))
+        ag = _rows_changed(ag._replace(priority=priority), s)
+        at = jnp.maximum(pred[s], 0)  # the padding reads pair 0 and inserts nothing
+        ps, pa = at // dyna.N_ACTIONS, at % dyna.N_ACTIONS
+        lead = (pred[s] >= 0) & ag.tried[ps, pa] & (ag.model_next[ps, pa] == s)
+        p = _gap(ag.model_r[ps, pa], ag.model_goal[ps, pa], jnp.max(q[s]), q[ps, pa], hp.gamma)
+        p = jnp.where(nonempty & lead & (p > theta), p, 0.0)
+        ag = _queue_max(ag, ag.priority, at, p, queue_size)
+        return ag._replace(q=q, updates=ag.updates + nonempty.astype(jnp.int32))
 
     return lax.fori_loop(0, n_max, one, ag)
 

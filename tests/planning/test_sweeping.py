@@ -60,3 +60,34 @@ def test_scaled_maze_and_solved_within():
     lax = planning.run("prioritized_sweeping", WORLD, solved_within=2.0, **kw)
     np.testing.assert_array_equal(strict.q, lax.q)
     assert ((lax.solved_updates <= strict.solved_updates) & (lax.solved_updates >= 0)).all()
+
+
+@pytest.mark.parametrize("learner", ["prioritized_sweeping", "dyna_q"])
+def test_stop_when_solved_is_the_full_run_cut_at_its_solved_step(learner):
+    # 11 runs: blocks finish at different steps, and a padded lane joins them
+    kw = dict(n=3, alpha=0.3, gamma=0.9, epsilon=0.2, n_steps=T, n_runs=11, seed=5,
+              solved_within=1.0)
+    if learner == "prioritized_sweeping":
+        kw["theta"] = 1e-4
+    full = planning.run(learner, WORLD, **kw)
+    cut = planning.run(learner, WORLD, record_every=T, stop_when_solved=True, **kw)
+    np.testing.assert_array_equal(cut.solved_step, full.solved_step)
+    np.testing.assert_array_equal(cut.solved_updates, full.solved_updates)
+    solved = full.solved_step > 0
+    assert solved.sum() >= 6 and (full.solved_step < T).any()
+    at = np.where(solved, full.solved_step, T) - 1  # the records at the step it stopped
+    runs = np.arange(11)
+    np.testing.assert_array_equal(cut.cum_reward[:, 0], full.cum_reward[runs, at])
+    np.testing.assert_array_equal(cut.episodes[:, 0], full.episodes[runs, at])
+    if learner == "prioritized_sweeping":
+        np.testing.assert_array_equal(cut.updates[:, 0], full.updates[runs, at])
+
+
+def test_stop_when_solved_needs_one_record_and_a_criterion():
+    kw = dict(n=3, n_steps=T, n_runs=2, stop_when_solved=True)
+    with pytest.raises(ValueError, match="stop_when_solved=True needs solved_within"):
+        planning.run("dyna_q", WORLD, record_every=T, **kw)
+    with pytest.raises(ValueError, match="record_every=1"):
+        planning.run("prioritized_sweeping", WORLD, **kw)
+    with pytest.raises(TypeError, match="stop_when_solved must be True or False"):
+        planning.run("dyna_q", WORLD, n_steps=T, stop_when_solved="yes")
