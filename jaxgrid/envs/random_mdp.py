@@ -53,7 +53,10 @@ def task(k0: Any, k1: Any, n_states: int, branches: int,
 
 
 @functools.lru_cache(maxsize=8)
-def _drawer(n_states: int, n_actions: int, branches: int) -> Any:
+def drawer(n_states: int, n_actions: int, branches: int) -> Any:
+    """``f(keys [R, 2]) -> (next states, rewards)``, each ``[R, S * A * b]``: :func:`task`
+    of every key in one compiled call (the same numbers as one at a time)."""
+
     def one(key: jax.Array) -> tuple[jax.Array, jax.Array]:
         nxt, rew = task(key[0], key[1], n_states, branches, n_actions)
         return nxt.reshape(-1), rew.reshape(-1)
@@ -140,7 +143,7 @@ class RandomMDP(Environment):
         if not runs.size:
             return {"next_states": np.zeros((0, self.n_entries), np.int32),
                     "rewards": np.zeros((0, self.n_entries), np.float32)}
-        nxt, rew = _drawer(self.n_live, self.n_actions, self.branches)(
+        nxt, rew = drawer(self.n_live, self.n_actions, self.branches)(
             jnp.asarray(rng.lane_keys(seed, runs)))
         return {"next_states": np.asarray(nxt, np.int32), "rewards": np.asarray(rew, np.float32)}
 

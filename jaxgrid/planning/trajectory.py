@@ -38,12 +38,15 @@ import numpy as np
 from jax import lax
 
 from jaxgrid import rng
-from jaxgrid.envs.random_mdp import task
+from jaxgrid.envs.random_mdp import drawer, task
 from jaxgrid.planning import dyna
 from jaxgrid.validation import check_choice, check_in_range, check_int
 
 DISTRIBUTIONS = ("uniform", "on_policy")
 N_ACTIONS = 2
+#: Tasks drawn again on the host per compiled call (one call per task, op by op, took a
+#: fifth of Figure 8.8's time).
+TASKS_PER_CALL = 64
 
 
 def _run_one(k0, k1, n_states, branches, distribution, n_updates, eval_every, epsilon,
@@ -134,9 +137,11 @@ def start_values(nxt: np.ndarray, rew: np.ndarray, policies: np.ndarray,
             s, weight = n_pi[c, s, 0], weight * g
         return value
     scale, v = g / (1.0 - g), np.zeros((C, S))
-    flat = (c[:, None, None] * S + n_pi).reshape(-1)  # one take per sweep: the fast gather
+    # one take per sweep (the fast gather), branch-major so that the branches' sum adds
+    # whole [C, S] planes (a sum over a last axis of b entries took two thirds of the time)
+    flat = (c[None, :, None] * S + n_pi.transpose(2, 0, 1)).reshape(-1)
     for _ in range(sweeps):  # the bounds' width is at most the plain guarantee's
-        tv = r_pi + (g / b) * v.reshape(-1).take(flat).reshape(C, S, b).sum(axis=-1)
+        tv = r_pi + (g / b) * v.reshape(-1).take(flat).reshape(b, C, S).sum(axis=0)
         d = tv - v
         lo, hi = d.min(axis=1), d.max(axis=1)
         if scale * (hi - lo).max() / 2 <= tol:
@@ -171,8 +176,11 @@ def run(distribution: str, *, n_states: int = 1000, branches: int = 1,
                    float(termination))
     policies = np.asarray(fn(keys[:, 0], keys[:, 1]))
     values = np.empty((n_runs, policies.shape[1]))
-    for i in range(n_runs):
-        nxt, rew = (np.asarray(a) for a in task(keys[i, 0], keys[i, 1], n_states, branches))
-        values[i] = start_values(nxt, rew, policies[i], termination, tol)
+    draw, shape = drawer(n_states, N_ACTIONS, branches), (n_states, N_ACTIONS, branches)
+    for first in range(0, n_runs, TASKS_PER_CALL):  # the tasks, a call at a time
+        nxt, rew = (np.asarray(a) for a in draw(keys[first:first + TASKS_PER_CALL]))
+        for i in range(len(nxt)):
+            values[first + i] = start_values(nxt[i].reshape(shape), rew[i].reshape(shape),
+                                             policies[first + i], termination, tol)
     return {"updates": np.arange(eval_every, n_updates + 1, eval_every),
             "start_value": values}
