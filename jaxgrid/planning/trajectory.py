@@ -31,6 +31,8 @@ normal_pair`), ``j`` counting the ``(s, a, branch)`` triples in C order, under t
 from __future__ import annotations
 
 import functools
+import os
+from concurrent.futures import ThreadPoolExecutor
 
 import jax
 import jax.numpy as jnp
@@ -177,10 +179,16 @@ def run(distribution: str, *, n_states: int = 1000, branches: int = 1,
     policies = np.asarray(fn(keys[:, 0], keys[:, 1]))
     values = np.empty((n_runs, policies.shape[1]))
     draw, shape = drawer(n_states, N_ACTIONS, branches), (n_states, N_ACTIONS, branches)
-    for first in range(0, n_runs, TASKS_PER_CALL):  # the tasks, a call at a time
-        nxt, rew = (np.asarray(a) for a in draw(keys[first:first + TASKS_PER_CALL]))
-        for i in range(len(nxt)):
-            values[first + i] = start_values(nxt[i].reshape(shape), rew[i].reshape(shape),
-                                             policies[first + i], termination, tol)
+    # the runs evaluated on every core: NumPy's loops free the GIL (Figure 8.8 on 2 cores:
+    # 48 -> 33 s); each run's value is its own, whichever thread computes it
+    with ThreadPoolExecutor(os.cpu_count() or 1) as pool:
+        for first in range(0, n_runs, TASKS_PER_CALL):  # the tasks, a call at a time
+            nxt, rew = (np.asarray(a) for a in draw(keys[first:first + TASKS_PER_CALL]))
+
+            def one(i, nxt=nxt, rew=rew, first=first):
+                return start_values(nxt[i].reshape(shape), rew[i].reshape(shape),
+                                    policies[first + i], termination, tol)
+
+            values[first:first + len(nxt)] = list(pool.map(one, range(len(nxt))))
     return {"updates": np.arange(eval_every, n_updates + 1, eval_every),
             "start_value": values}
