@@ -79,7 +79,7 @@ def run(learner: str, world: World, *, n_steps: int, n_runs: int = 20, seed: int
     ``record_every = n_steps``, no snapshots) ends each run at its ``solved_step``, so that
     its records, ``q`` and totals are those at that step (at ``n_steps`` if never solved):
     the same ``solved_step`` and ``solved_updates`` as the full run, without the steps after
-    (Example 8.4's 752-cell maze plays a third of its steps). ``untried``
+    (the gallery's Example 8.4 plays 36% of its steps). ``untried``
     (Dyna-Q+ only; default True) lets planning try actions never taken, modelled as
     self-loops of reward 0 (the book's footnote).
     Each hyperparameter is one value or a list (a sweep axis); ``n`` is an integer ``>=

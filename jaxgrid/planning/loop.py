@@ -22,9 +22,8 @@ At time step ``t`` (0-based) each run in state ``S_t``
 
 With ``Spec.until_solved`` (one record, at the end) a run stops after the step of step 5
 that solves it: a ``while_loop`` whose lanes finish one by one (``vmap`` keeps a finished
-lane's state), so a block of runs plays only until its slowest run is solved, and the
-greedy-path check of every step (``path_limit`` gathers, most of a large maze's step) ends
-with it (Example 8.4 on the 752-cell maze: see ``planning.run``'s ``stop_when_solved``).
+lane's state), so a block of runs plays only until its slowest run is solved (see
+``planning.run``'s ``stop_when_solved``).
 
 A run is one ``vmap`` lane; the call's runs are split over the devices. A run's numbers
 depend only on its key and hyperparameters: not on the call's size or the devices (tested
