@@ -47,8 +47,7 @@ _WALK = "chapter06/random_walk.py"
 
 def _runs(function: str, n: int) -> tuple[tuple[str, str], ...]:
     """The testbed's ``figure_2_x(runs=2000, ...)`` at ``n`` runs."""
-    return ((f"def {function}(runs=2000, time=1000)", f"def {function}(runs={n}, time=1000)"),
-            ("dtype=np.float)", "dtype=float)"))  # NumPy 1.24 removed np.float
+    return ((f"def {function}(runs=2000, time=1000)", f"def {function}(runs={n}, time=1000)"),)
 
 
 REFERENCE = {
@@ -139,8 +138,9 @@ REFERENCE = {
 }
 
 CHILD = """
-import sys, time, matplotlib
+import sys, time, matplotlib, numpy
 matplotlib.use("Agg")
+numpy.int, numpy.float, numpy.bool = int, float, bool  # aliases NumPy 1.24 removed
 source = open(sys.argv[1]).read().split("if __name__ == '__main__':")[0]
 for old, new in eval(sys.argv[3]):
     assert old in source, old
