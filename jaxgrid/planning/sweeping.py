@@ -129,10 +129,10 @@ def _rows_changed(ag: Sweeper, s: jax.Array) -> Sweeper:
     return ag._replace(row_max=row_max, group_max=ag.group_max.at[g].set(group))
 
 
-def _queue_max(ag: Sweeper, priority: jax.Array, at: jax.Array, p: jax.Array,
-               queue_size: int) -> Sweeper:
+def _queue_max(ag: Sweeper, at: jax.Array, p: jax.Array, queue_size: int) -> Sweeper:
     """:func:`insert` of the priorities ``p`` (0: none) at the flat indices ``at`` into
-    ``priority``, and the row maxima kept with it."""
+    ``ag.priority``, and the queue's maxima kept with it."""
+    priority = ag.priority
     if queue_size >= priority.size:  # no top-k: a scatter of the few pairs
         s = at // dyna.N_ACTIONS
         return ag._replace(priority=priority.reshape(-1).at[at].max(p).reshape(priority.shape),
@@ -160,7 +160,7 @@ def observe(ag: Sweeper, s: jax.Array, a: jax.Array, r: jax.Array, s2: jax.Array
                      model_next=ag.model_next.at[s, a].set(s2),
                      model_goal=ag.model_goal.at[s, a].set(goal),
                      tried=ag.tried.at[s, a].set(True))
-    return _queue_max(ag, ag.priority, at, jnp.where(p > theta, p, 0.0)[None], queue_size)
+    return _queue_max(ag, at, jnp.where(p > theta, p, 0.0)[None], queue_size)
 
 
 def sweep(ag: Sweeper, hp: dyna.Hyper, theta: jax.Array, queue_size: int, n_max: int,
@@ -182,7 +182,7 @@ def sweep(ag: Sweeper, hp: dyna.Hyper, theta: jax.Array, queue_size: int, n_max:
         lead = (pred[s] >= 0) & ag.tried[ps, pa] & (ag.model_next[ps, pa] == s)
         p = _gap(ag.model_r[ps, pa], ag.model_goal[ps, pa], jnp.max(q[s]), q[ps, pa], hp.gamma)
         p = jnp.where(nonempty & lead & (p > theta), p, 0.0)
-        ag = _queue_max(ag, ag.priority, at, p, queue_size)
+        ag = _queue_max(ag, at, p, queue_size)
         return ag._replace(q=q, updates=ag.updates + nonempty.astype(jnp.int32))
 
     return lax.fori_loop(0, n_max, one, ag)

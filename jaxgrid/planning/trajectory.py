@@ -46,8 +46,8 @@ from jaxgrid.validation import check_choice, check_in_range, check_int
 
 DISTRIBUTIONS = ("uniform", "on_policy")
 N_ACTIONS = 2
-#: Tasks drawn again on the host per compiled call (one call per task, op by op, took a
-#: fifth of Figure 8.8's time).
+#: Tasks drawn again on the host per compiled call, the last call padded to it (one call
+#: per task, op by op, took a sixth of Figure 8.8's time).
 TASKS_PER_CALL = 64
 
 
@@ -183,7 +183,10 @@ def run(distribution: str, *, n_states: int = 1000, branches: int = 1,
     # 48 -> 33 s); each run's value is its own, whichever thread computes it
     with ThreadPoolExecutor(os.cpu_count() or 1) as pool:
         for first in range(0, n_runs, TASKS_PER_CALL):  # the tasks, a call at a time
-            nxt, rew = (np.asarray(a) for a in draw(keys[first:first + TASKS_PER_CALL]))
+            chunk = keys[first:first + TASKS_PER_CALL]
+            padded = np.concatenate([chunk, np.repeat(chunk[-1:], TASKS_PER_CALL - len(chunk),
+                                                      axis=0)])  # one compiled shape
+            nxt, rew = (np.asarray(a)[:len(chunk)] for a in draw(padded))
 
             def one(i, nxt=nxt, rew=rew, first=first):
                 return start_values(nxt[i].reshape(shape), rew[i].reshape(shape),
